@@ -1,0 +1,55 @@
+//! `nullspace`: learn constraints and null-space policies from your own recorded data.
+//!
+//! Each subcommand lives in its own module; errors are reported as one line on stderr
+//! with a non-zero exit status.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod fk;
+mod learn_constraint;
+mod policy;
+mod simulate;
+
+/// Learn robot constraints and null-space policies from demonstrations.
+#[derive(Debug, Parser)]
+#[command(name = "nullspace", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Forward kinematics and Jacobians of a robot at one configuration.
+    Fk(fk::Args),
+    /// Generate demonstration data with a simulator.
+    #[command(subcommand)]
+    Simulate(simulate::Simulate),
+    /// Learn the constraint matrix Lambda of each constraint set in a data file.
+    LearnConstraint(learn_constraint::Args),
+    /// Learn an unconstrained policy (CPL or CCL) from null-space observations.
+    LearnPolicy(policy::LearnArgs),
+    /// Predict the unconstrained policy on the states of a data file.
+    Predict(policy::PredictArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Fk(args) => fk::run(args),
+        Command::Simulate(cmd) => simulate::run(cmd),
+        Command::LearnConstraint(args) => learn_constraint::run(args),
+        Command::LearnPolicy(args) => policy::learn(args),
+        Command::Predict(args) => policy::predict(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            // One clear line: the chain of contexts, outermost first.
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,294 @@
+//! The error metrics of constraint and null-space policy learning (Armesto et al.,
+//! ICRA 2017, eq. 4-8, after Howard et al. 2009 and Lin et al. 2015).
+//!
+//! Every metric is a mean squared distance between per-sample vectors divided by a
+//! **total variance**: the sum over dimensions of the per-dimension sample variance
+//! (N-1 denominator), as the CCL toolbox normalises.
+//!
+//! | metric | numerator (mean over samples of) | normaliser |
+//! |---|---|---|
+//! | [`nupe`] (eq. 4) | `‖π_n − π̂_n‖²` | total variance of `π` |
+//! | [`ncpe`] (eq. 5) | `‖ns_u_n − N_n π̂_n‖²` (true `N`) | total variance of `π` |
+//! | [`ncce`] (eq. 6) | `‖ns_u_n − P_n π̂_n‖²`, `P_n = û_n û_nᵀ` | total variance of `π` |
+//! | [`nppe`] (eq. 7) | `‖N_n π_n − N̂_n π_n‖²` (true `π`) | total variance of `u` |
+//! | [`npoe`] (eq. 8) | `‖ns_u_n − N̂_n ns_u_n‖²` | total variance of `u` |
+//!
+//! The functions take the projected vectors, not the projectors, so that they stay
+//! independent of how a projector is represented: rows are samples, every argument is an
+//! `N x q` matrix. On noise-free data `nUPE ≥ nCPE ≥ nCCE` and `nPPE ≥ nPOE`.
+//!
+//! # Example
+//! ```
+//! use faer::mat;
+//! // Two samples of a 2-D policy and a perfect and an imperfect estimate.
+//! let pi = mat![[1.0, 0.0], [0.0, 1.0]];
+//! let good = pi.clone();
+//! let bad = mat![[0.0, 0.0], [0.0, 1.0]];
+//! assert_eq!(nullspace_eval::nupe(pi.as_ref(), good.as_ref())?, 0.0);
+//! // Total variance of pi: 0.5 + 0.5 = 1; mean squared error: (1 + 0) / 2.
+//! assert_eq!(nullspace_eval::nupe(pi.as_ref(), bad.as_ref())?, 0.5);
+//! # Ok::<(), nullspace_eval::Error>(())
+//! ```
+#![warn(missing_docs)]
+
+use faer::MatRef;
+
+/// What went wrong when computing a metric.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Two arrays that must have the same shape do not.
+    #[error("{what}: expected {expected_rows} x {expected_cols}, found {found_rows} x {found_cols}")]
+    DimensionMismatch {
+        /// Which argument.
+        what: &'static str,
+        /// Rows expected.
+        expected_rows: usize,
+        /// Columns expected.
+        expected_cols: usize,
+        /// Rows found.
+        found_rows: usize,
+        /// Columns found.
+        found_cols: usize,
+    },
+    /// A metric needs at least two samples (the variance has an N-1 denominator).
+    #[error("{what}: need at least 2 samples, found {found}")]
+    TooFewSamples {
+        /// Which argument.
+        what: &'static str,
+        /// Samples found.
+        found: usize,
+    },
+    /// An entry is NaN or infinite.
+    #[error("{what}: non-finite value at sample {row}, dimension {col}")]
+    NonFinite {
+        /// Which argument.
+        what: &'static str,
+        /// Sample index.
+        row: usize,
+        /// Dimension index.
+        col: usize,
+    },
+    /// The normalising data have zero total variance, so the error is undefined.
+    #[error("{what}: total variance is zero, the normalised error is undefined")]
+    ZeroVariance {
+        /// Which argument.
+        what: &'static str,
+    },
+}
+
+fn check_finite(what: &'static str, m: MatRef<'_, f64>) -> Result<(), Error> {
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            if !m[(i, j)].is_finite() {
+                return Err(Error::NonFinite { what, row: i, col: j });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_same_shape(
+    what: &'static str,
+    reference: MatRef<'_, f64>,
+    m: MatRef<'_, f64>,
+) -> Result<(), Error> {
+    if m.nrows() != reference.nrows() || m.ncols() != reference.ncols() {
+        return Err(Error::DimensionMismatch {
+            what,
+            expected_rows: reference.nrows(),
+            expected_cols: reference.ncols(),
+            found_rows: m.nrows(),
+            found_cols: m.ncols(),
+        });
+    }
+    check_finite(what, m)
+}
+
+/// Total variance of `data` (rows are samples): the sum over columns of the sample
+/// variance with an N-1 denominator.
+pub fn total_variance(data: MatRef<'_, f64>) -> Result<f64, Error> {
+    let n = data.nrows();
+    if n < 2 {
+        return Err(Error::TooFewSamples { what: "variance data", found: n });
+    }
+    check_finite("variance data", data)?;
+    let mut total = 0.0;
+    for j in 0..data.ncols() {
+        let col = data.col(j);
+        let mean = col.iter().sum::<f64>() / n as f64;
+        total += col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>();
+    }
+    Ok(total / (n - 1) as f64)
+}
+
+/// Mean over samples of `‖a_n − b_n‖²`.
+pub fn mean_squared_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f64, Error> {
+    if a.nrows() == 0 {
+        return Err(Error::TooFewSamples { what: "samples", found: 0 });
+    }
+    check_finite("first argument", a)?;
+    check_same_shape("second argument", a, b)?;
+    let mut sum = 0.0;
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            let d = a[(i, j)] - b[(i, j)];
+            sum += d * d;
+        }
+    }
+    Ok(sum / a.nrows() as f64)
+}
+
+/// `mean ‖a_n − b_n‖² / total_variance(normaliser)`, with the arguments named in errors.
+fn normalised(
+    names: [&'static str; 3],
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    normaliser: MatRef<'_, f64>,
+) -> Result<f64, Error> {
+    if a.nrows() < 2 {
+        return Err(Error::TooFewSamples { what: names[0], found: a.nrows() });
+    }
+    check_finite(names[0], a)?;
+    check_same_shape(names[1], a, b)?;
+    check_same_shape(names[2], a, normaliser)?;
+    let var = total_variance(normaliser)?;
+    if var == 0.0 {
+        return Err(Error::ZeroVariance { what: names[2] });
+    }
+    Ok(mean_squared_distance(a, b)? / var)
+}
+
+/// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
+pub fn nupe(pi: MatRef<'_, f64>, pi_hat: MatRef<'_, f64>) -> Result<f64, Error> {
+    normalised(["pi", "pi_hat", "pi"], pi, pi_hat, pi)
+}
+
+/// Normalised Constrained Policy Error (eq. 5): `mean ‖ns_u_n − N_n π̂_n‖² / var(π)`,
+/// with the true projector `N_n`; `true_n_times_pi_hat` holds `N_n π̂_n` per row.
+pub fn ncpe(
+    ns_u: MatRef<'_, f64>,
+    true_n_times_pi_hat: MatRef<'_, f64>,
+    pi: MatRef<'_, f64>,
+) -> Result<f64, Error> {
+    normalised(["ns_u", "N pi_hat", "pi"], ns_u, true_n_times_pi_hat, pi)
+}
+
+/// Normalised Constraint Consistent policy Error (eq. 6):
+/// `mean ‖ns_u_n − P_n π̂_n‖² / var(π)` with `P_n = û_n û_nᵀ`; `ccl_p_times_pi_hat` holds
+/// `P_n π̂_n` per row (see [`ccl_project`]).
+pub fn ncce(
+    ns_u: MatRef<'_, f64>,
+    ccl_p_times_pi_hat: MatRef<'_, f64>,
+    pi: MatRef<'_, f64>,
+) -> Result<f64, Error> {
+    normalised(["ns_u", "P pi_hat", "pi"], ns_u, ccl_p_times_pi_hat, pi)
+}
+
+/// Normalised Projected Policy Error (eq. 7): `mean ‖N_n π_n − N̂_n π_n‖² / var(u)`, with
+/// the true policy `π`.
+pub fn nppe(
+    true_n_times_pi: MatRef<'_, f64>,
+    learned_n_times_pi: MatRef<'_, f64>,
+    u: MatRef<'_, f64>,
+) -> Result<f64, Error> {
+    normalised(["N pi", "learned N pi", "u"], true_n_times_pi, learned_n_times_pi, u)
+}
+
+/// Normalised Projected Observation Error (eq. 8): `mean ‖ns_u_n − N̂_n ns_u_n‖² / var(u)`.
+pub fn npoe(
+    ns_u: MatRef<'_, f64>,
+    learned_n_times_ns_u: MatRef<'_, f64>,
+    u: MatRef<'_, f64>,
+) -> Result<f64, Error> {
+    normalised(["ns_u", "learned N ns_u", "u"], ns_u, learned_n_times_ns_u, u)
+}
+
+/// The CCL projection `P v = û (ûᵀ v)` with `û = ns_u / ‖ns_u‖` (Howard et al. 2009),
+/// written into `out`. A zero `ns_u` gives `P = 0`.
+///
+/// # Panics
+/// If the three slices differ in length (a programming error, not a data error).
+pub fn ccl_project(ns_u_row: &[f64], v: &[f64], out: &mut [f64]) {
+    assert!(
+        ns_u_row.len() == v.len() && v.len() == out.len(),
+        "ccl_project: lengths differ ({}, {}, {})",
+        ns_u_row.len(),
+        v.len(),
+        out.len()
+    );
+    let norm2: f64 = ns_u_row.iter().map(|a| a * a).sum();
+    if norm2 == 0.0 {
+        out.fill(0.0);
+        return;
+    }
+    let dot: f64 = ns_u_row.iter().zip(v).map(|(a, b)| a * b).sum();
+    let scale = dot / norm2;
+    for (o, a) in out.iter_mut().zip(ns_u_row) {
+        *o = scale * a;
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use faer::mat;
+
+    #[test]
+    fn total_variance_by_hand() {
+        // Column 0: 1, 2, 3 -> var 1; column 1: 0, 0, 6 -> mean 2, var (4+4+16)/2 = 12.
+        let d = mat![[1.0, 0.0], [2.0, 0.0], [3.0, 6.0]];
+        assert!((total_variance(d.as_ref()).unwrap() - 13.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn hand_computed_values() {
+        let pi = mat![[1.0, 0.0], [0.0, 2.0], [-1.0, 0.0]];
+        // var: col0 mean 0 -> (1+0+1)/2 = 1; col1 mean 2/3 -> (4/9+16/9+4/9)/2 = 4/3.
+        let var = 1.0 + 4.0 / 3.0;
+        let est = mat![[1.0, 1.0], [0.0, 2.0], [-1.0, 0.0]];
+        let v = nupe(pi.as_ref(), est.as_ref()).unwrap();
+        assert!((v - (1.0 / 3.0) / var).abs() < 1e-15);
+        let v = npoe(pi.as_ref(), est.as_ref(), pi.as_ref()).unwrap();
+        assert!((v - (1.0 / 3.0) / var).abs() < 1e-15);
+    }
+
+    #[test]
+    fn ccl_projection_is_rank_one_projector() {
+        let ns = [3.0, 4.0];
+        let mut out = [0.0; 2];
+        ccl_project(&ns, &[1.0, 0.0], &mut out);
+        assert!((out[0] - 9.0 / 25.0).abs() < 1e-15 && (out[1] - 12.0 / 25.0).abs() < 1e-15);
+        let mut twice = [0.0; 2];
+        ccl_project(&ns, &out, &mut twice);
+        assert!((twice[0] - out[0]).abs() < 1e-15 && (twice[1] - out[1]).abs() < 1e-15);
+        ccl_project(&[0.0, 0.0], &[1.0, 2.0], &mut out);
+        assert_eq!(out, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn errors_name_the_input() {
+        let a = mat![[1.0, 0.0], [0.0, 1.0]];
+        let b = mat![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        assert!(matches!(
+            nupe(a.as_ref(), b.as_ref()),
+            Err(Error::DimensionMismatch { what: "pi_hat", found_cols: 3, .. })
+        ));
+        let nan = mat![[f64::NAN, 0.0], [0.0, 1.0]];
+        assert!(matches!(
+            nupe(a.as_ref(), nan.as_ref()),
+            Err(Error::NonFinite { what: "pi_hat", row: 0, col: 0 })
+        ));
+        let constant = mat![[1.0, 1.0], [1.0, 1.0]];
+        assert!(matches!(
+            nupe(constant.as_ref(), a.as_ref()),
+            Err(Error::ZeroVariance { what: "pi" })
+        ));
+        let one = mat![[1.0, 1.0]];
+        assert!(matches!(
+            nupe(one.as_ref(), one.as_ref()),
+            Err(Error::TooFewSamples { found: 1, .. })
+        ));
+    }
+}

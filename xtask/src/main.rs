@@ -1,0 +1,47 @@
+//! `cargo xtask ...`: reproduces the paper's experiments (SPEC section 6) and writes a
+//! markdown table, `DIR/<name>.json` and, where there is one, an SVG figure.
+
+use clap::{Parser, Subcommand};
+
+mod common;
+mod fig3;
+mod fig5;
+mod fig6;
+mod plot_wiping;
+mod table1;
+mod table2;
+
+#[derive(Debug, Parser)]
+#[command(name = "xtask", about = "Reproduce the experiments of Armesto et al. (ICRA 2017)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Table I: constraint learning, AL-Newton vs closed form vs spherical LM.
+    ReproduceTable1(common::Options),
+    /// Fig. 3: constraint learning errors against the number of constraint rows.
+    ReproduceFig3(common::Options),
+    /// Table II: LWCPL vs LWCCL policy learning.
+    ReproduceTable2(table2::Args),
+    /// Fig. 5: ground truth vs learned policies on an unseen constraint.
+    ReproduceFig5(common::Options),
+    /// Fig. 6: policy errors against noise.
+    ReproduceFig6(table2::Args),
+    /// Fig. 4: tip paths of the wiping simulator with 2% and 20% noise.
+    PlotWiping(common::Options),
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::ReproduceTable1(o) => common::in_pool(&o, || table1::run(&o)),
+        Command::ReproduceFig3(o) => common::in_pool(&o, || fig3::run(&o)),
+        Command::ReproduceTable2(a) => common::in_pool(&a.options, || table2::run(&a)),
+        Command::ReproduceFig5(o) => common::in_pool(&o, || fig5::run(&o)),
+        Command::ReproduceFig6(a) => common::in_pool(&a.options, || fig6::run(&a)),
+        Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
+    }
+}

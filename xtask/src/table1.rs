@@ -1,0 +1,5 @@
+//! Placeholder, replaced by its owner.
+use crate::common::Options;
+pub fn run(_o: &Options) -> anyhow::Result<()> {
+    anyhow::bail!("table1: not built yet")
+}
