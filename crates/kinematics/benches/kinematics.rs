@@ -1,0 +1,73 @@
+//! Forward kinematics and Jacobians of the iiwa 7, this crate beside the `k` crate.
+//!
+//! Both load the same file, `models/kuka_iiwa7_r800.urdf`, each with its own URDF
+//! reader. Run with `cargo bench -p nullspace-kinematics --bench kinematics`; the
+//! figures are recorded in `docs/kinematics.md`.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nullspace_kinematics::{Chain, Jacobians};
+
+const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/kuka_iiwa7_r800.urdf");
+const TIP_JOINT: &str = "iiwa7_flange_joint";
+
+/// Configurations cycled through, so neither library sees one repeated input.
+fn configurations() -> Vec<[f64; 7]> {
+    (0..64)
+        .map(|k| {
+            let t = f64::from(k);
+            std::array::from_fn(|i| 1.5 * (0.37 * t + 1.3 * i as f64).sin())
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let qs = configurations();
+    let ours = Chain::from_urdf_file(URDF).expect("the shipped URDF loads");
+    let theirs = k::Chain::<f64>::from_urdf_file(URDF).expect("k loads the shipped URDF");
+    let arm = k::SerialChain::from_end(theirs.find(TIP_JOINT).expect("k finds the flange joint"));
+    assert_eq!(arm.dof(), 7);
+
+    let mut group = c.benchmark_group("fk");
+    let mut i = 0;
+    group.bench_function(BenchmarkId::new("nullspace", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            black_box(ours.forward(black_box(&qs[i])).expect("valid q"))
+        })
+    });
+    group.bench_function(BenchmarkId::new("k", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            arm.set_joint_positions_unchecked(black_box(&qs[i]));
+            black_box(arm.end_transform())
+        })
+    });
+    group.finish();
+
+    let mut group = c.benchmark_group("fk_jacobians");
+    let mut out = Jacobians::new(ours.dof());
+    group.bench_function(BenchmarkId::new("nullspace", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            ours.jacobians_into(black_box(&qs[i]), &mut out).expect("valid q");
+            black_box(&out);
+        })
+    });
+    // k's least work for the same answer: `jacobian` computes the tip transform and
+    // every joint's world transform itself; the tip pose is then read from its cache.
+    let tip = theirs.find(TIP_JOINT).expect("k finds the flange joint");
+    group.bench_function(BenchmarkId::new("k", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            arm.set_joint_positions_unchecked(black_box(&qs[i]));
+            let jacobian = k::jacobian(&arm);
+            black_box((jacobian, tip.world_transform()))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
