@@ -1,0 +1,149 @@
+//! The crate's one error type.
+
+/// Everything that can go wrong when allocating receptive fields, fitting a policy,
+/// predicting with it or reading it back from bytes.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An input had the wrong number of rows or columns (or a slice the wrong length).
+    #[error("{what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// Which input and which dimension.
+        what: &'static str,
+        /// The size that the other inputs imply.
+        expected: usize,
+        /// The size that was passed.
+        found: usize,
+    },
+    /// A projector did not have the shape `q x q`.
+    #[error("projector of sample {sample}: expected {expected}x{expected}, found {rows}x{cols}")]
+    ProjectorShape {
+        /// Index of the offending sample.
+        sample: usize,
+        /// The action dimension `q`.
+        expected: usize,
+        /// Rows passed.
+        rows: usize,
+        /// Columns passed.
+        cols: usize,
+    },
+    /// A value was NaN or infinite.
+    #[error("{what}: non-finite value at row {row}, column {col}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Row (sample) of the first bad value.
+        row: usize,
+        /// Column of the first bad value.
+        col: usize,
+    },
+    /// There were no samples, or zero-dimensional states or actions.
+    #[error("empty data: {what}")]
+    EmptyData {
+        /// Which input was empty.
+        what: &'static str,
+    },
+    /// More clusters or local models were asked for than there are samples.
+    #[error("{models} local models requested for only {samples} samples")]
+    TooManyModels {
+        /// Models requested.
+        models: usize,
+        /// Samples available.
+        samples: usize,
+    },
+    /// A parameter was outside its valid range.
+    #[error("invalid parameter {name}: {reason}")]
+    InvalidParameter {
+        /// The parameter's field name.
+        name: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A local model's normal equations were not positive definite even with the ridge
+    /// (only possible with `ridge = 0`).
+    #[error("local model {model}: normal equations not positive definite (pivot {pivot})")]
+    NotPositiveDefinite {
+        /// Index of the local model.
+        model: usize,
+        /// The failing Cholesky pivot.
+        pivot: usize,
+    },
+    /// A serialised policy was shorter than its header says.
+    #[error("truncated policy file: needed {needed} bytes, found {found}")]
+    Truncated {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes available.
+        found: usize,
+    },
+    /// The bytes do not start with the policy file magic.
+    #[error("not a nullspace policy file (bad magic)")]
+    BadMagic,
+    /// The file was written by an incompatible version of this crate.
+    #[error("unsupported policy file version {found} (this build reads {supported})")]
+    UnsupportedVersion {
+        /// Version in the file.
+        found: u32,
+        /// Version this build reads.
+        supported: u32,
+    },
+    /// The payload checksum does not match: the file is corrupt.
+    #[error(
+        "policy file checksum mismatch: header says {expected:#018x}, payload gives {found:#018x}"
+    )]
+    ChecksumMismatch {
+        /// Checksum stored in the header.
+        expected: u64,
+        /// Checksum of the payload read.
+        found: u64,
+    },
+    /// The payload decoded but does not describe a consistent policy, or did not decode.
+    #[error("corrupt policy file: {reason}")]
+    Corrupt {
+        /// What is inconsistent.
+        reason: String,
+    },
+    /// Encoding the policy failed.
+    #[error("encoding the policy: {reason}")]
+    Encode {
+        /// The encoder's message.
+        reason: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Checks that every entry of a row-major `rows x cols` slice is finite.
+pub(crate) fn check_finite(what: &'static str, data: &[f64], cols: usize) -> Result<()> {
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        let cols = cols.max(1);
+        return Err(Error::NonFinite { what, row: i / cols, col: i % cols });
+    }
+    Ok(())
+}
+
+/// Copies a faer view into a row-major vector, checking finiteness.
+pub(crate) fn to_row_major(what: &'static str, m: faer::MatRef<'_, f64>) -> Result<Vec<f64>> {
+    let (r, c) = (m.nrows(), m.ncols());
+    let mut out = Vec::with_capacity(r * c);
+    for i in 0..r {
+        for j in 0..c {
+            let v = m[(i, j)];
+            if !v.is_finite() {
+                return Err(Error::NonFinite { what, row: i, col: j });
+            }
+            out.push(v);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,542 @@
+//! Gaussian receptive fields of the local models (eq. 19).
+//!
+//! `w_m(x) = exp(-1/2 (x - c_m)^T D^-1 (x - c_m))` with one diagonal `D` shared by all
+//! models. Internally states are standardised, `z_j = (x_j - mean_j) / std_j` (sample
+//! mean and standard deviation of the training states, a constant dimension gets
+//! `std_j = 1`), so that `D = diag(h^2 std_j^2)` and `w_m = exp(-|z - c_m|^2 / (2 h^2))`.
+//!
+//! # Width rule
+//! The width `h` is in units of the per-dimension data spread ([`WidthRule::Spread`]), or
+//! proportional to the typical spacing of the centres ([`WidthRule::Spacing`]: `h` = factor
+//! x median distance from a centre to its nearest other centre, in standardised units).
+//!
+//! # Allocation
+//! Centres come from k-means on the standardised states. [`Allocation::Coverage`] is the
+//! paper's rule (Section V-B): start from k-means with `N / samples_per_model` centres,
+//! then, while some training sample has weight below `threshold` (0.7 in the paper) from
+//! every model, add a centre at the least-covered sample (farthest-point insertion). The
+//! final set covers every training sample with weight at least `threshold` by
+//! construction. [`Allocation::Fixed`] uses exactly the k-means centres.
+
+use std::time::Instant;
+
+use faer::MatRef;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{to_row_major, Error, Result};
+use crate::kdtree::KdTree;
+use crate::kmeans::{dist2, kmeans_row_major, KMeansParams};
+
+/// How many local models to use.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Allocation {
+    /// Exactly this many k-means centres.
+    Fixed {
+        /// Number of local models `K`.
+        models: usize,
+    },
+    /// k-means with `ceil(N / samples_per_model)` centres, then centres added until every
+    /// training sample has weight at least `threshold` from some model.
+    Coverage {
+        /// Training samples per k-means centre before the coverage pass.
+        samples_per_model: f64,
+        /// Required maximum weight of every sample (the paper: 0.7).
+        threshold: f64,
+    },
+}
+
+/// How wide the receptive fields are.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WidthRule {
+    /// `h` in units of each dimension's standard deviation.
+    Spread(f64),
+    /// `h` = factor x median nearest-centre distance (standardised units).
+    Spacing(f64),
+}
+
+/// Parameters of [`ReceptiveFields::allocate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FieldParams {
+    /// Number of local models.
+    pub allocation: Allocation,
+    /// Width rule.
+    pub width: WidthRule,
+    /// k-means settings (its `clusters` field is set from the allocation).
+    pub kmeans: KMeansParams,
+    /// Weights below this are negligible: such samples are skipped in a model's fit.
+    pub cutoff: f64,
+}
+
+impl Default for FieldParams {
+    fn default() -> Self {
+        Self {
+            allocation: Allocation::Coverage { samples_per_model: 30.0, threshold: 0.7 },
+            width: WidthRule::Spread(0.25),
+            kmeans: KMeansParams {
+                restarts: 1,
+                max_iterations: 30,
+                tolerance: 1e-4,
+                ..Default::default()
+            },
+            cutoff: 1e-4,
+        }
+    }
+}
+
+impl FieldParams {
+    /// Validates the parameters.
+    pub fn check(&self) -> Result<()> {
+        match self.allocation {
+            Allocation::Fixed { models: 0 } => {
+                return Err(Error::InvalidParameter {
+                    name: "allocation.models",
+                    reason: "must be >= 1".into(),
+                })
+            }
+            Allocation::Coverage { samples_per_model, threshold } => {
+                if !(samples_per_model >= 1.0) {
+                    return Err(Error::InvalidParameter {
+                        name: "allocation.samples_per_model",
+                        reason: format!("must be >= 1, got {samples_per_model}"),
+                    });
+                }
+                if !(threshold > 0.0 && threshold < 1.0) {
+                    return Err(Error::InvalidParameter {
+                        name: "allocation.threshold",
+                        reason: format!("must be in (0, 1), got {threshold}"),
+                    });
+                }
+            }
+            _ => {}
+        }
+        let (WidthRule::Spread(h) | WidthRule::Spacing(h)) = self.width;
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(Error::InvalidParameter {
+                name: "width",
+                reason: format!("must be > 0, got {h}"),
+            });
+        }
+        if !(self.cutoff > 0.0 && self.cutoff < 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "cutoff",
+                reason: format!("must be in (0, 1), got {}", self.cutoff),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What allocation did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FieldReport {
+    /// Centres placed by k-means.
+    pub kmeans_models: usize,
+    /// Centres added by the coverage pass.
+    pub added_models: usize,
+    /// Smallest over training samples of the largest model weight.
+    pub min_max_weight: f64,
+    /// k-means inertia (standardised units).
+    pub kmeans_inertia: f64,
+    /// k-means iterations.
+    pub kmeans_iterations: usize,
+    /// Seconds in k-means.
+    pub seconds_kmeans: f64,
+    /// Seconds in the coverage pass and the index build.
+    pub seconds_coverage: f64,
+}
+
+/// The receptive fields: centres, shared diagonal width, and a spatial index.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReceptiveFields {
+    pub(crate) dim: usize,
+    pub(crate) offset: Vec<f64>,
+    pub(crate) scale: Vec<f64>,
+    /// Centres in standardised coordinates, row-major `K x dim`.
+    pub(crate) centres: Vec<f64>,
+    pub(crate) width: f64,
+    pub(crate) cutoff: f64,
+    pub(crate) tree: KdTree,
+    pub(crate) report: FieldReport,
+}
+
+/// Non-negligible weights, grouped by model (compressed rows).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightTable {
+    offsets: Vec<usize>,
+    samples: Vec<u32>,
+    weights: Vec<f64>,
+    max_weight: Vec<f64>,
+}
+
+impl WeightTable {
+    /// Samples and weights of model `m` (samples in increasing order).
+    pub fn model(&self, m: usize) -> (&[u32], &[f64]) {
+        let (a, b) = (self.offsets[m], self.offsets[m + 1]);
+        (&self.samples[a..b], &self.weights[a..b])
+    }
+    /// Number of models.
+    pub fn models(&self) -> usize {
+        self.offsets.len() - 1
+    }
+    /// Largest weight of every sample over all models.
+    pub fn max_weight(&self) -> &[f64] {
+        &self.max_weight
+    }
+    /// Total number of stored (sample, model) pairs.
+    pub fn pairs(&self) -> usize {
+        self.samples.len()
+    }
+}
+
+impl ReceptiveFields {
+    /// Places the receptive fields on the training states `x` (`N x n`).
+    ///
+    /// # Errors
+    /// Empty or non-finite data, invalid parameters, more models than samples.
+    pub fn allocate(x: MatRef<'_, f64>, params: &FieldParams) -> Result<Self> {
+        params.check()?;
+        let (n, d) = (x.nrows(), x.ncols());
+        if n == 0 {
+            return Err(Error::EmptyData { what: "states x" });
+        }
+        if d == 0 {
+            return Err(Error::EmptyData { what: "state dimension" });
+        }
+        let raw = to_row_major("states x", x)?;
+        let (offset, scale) = standardisation(&raw, d);
+        let z = standardise_all(&raw, d, &offset, &scale);
+        let k0 = match params.allocation {
+            Allocation::Fixed { models } => models,
+            Allocation::Coverage { samples_per_model, .. } => {
+                ((n as f64 / samples_per_model).ceil() as usize).clamp(1, n)
+            }
+        };
+        if k0 > n {
+            return Err(Error::TooManyModels { models: k0, samples: n });
+        }
+        let t0 = Instant::now();
+        let km = KMeansParams { clusters: k0, ..params.kmeans.clone() };
+        km.check(n)?;
+        let run = kmeans_row_major(&z, d, &km);
+        let seconds_kmeans = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut centres = run.centres;
+        let width = match params.width {
+            WidthRule::Spread(h) => h,
+            WidthRule::Spacing(f) => f * median_spacing(&centres, d).max(1e-12),
+        };
+        // Distance of every sample to its labelled centre: an upper bound on the
+        // distance to the nearest one (exact at k-means convergence).
+        let mut near: Vec<f64> = z
+            .chunks_exact(d)
+            .zip(&run.labels)
+            .map(|(p, &l)| dist2(p, &centres[l * d..(l + 1) * d]))
+            .collect();
+        let mut added = 0;
+        if let Allocation::Coverage { threshold, .. } = params.allocation {
+            // w >= threshold  <=>  |z - c|^2 <= 2 h^2 ln(1/threshold).
+            let limit = 2.0 * width * width * (1.0 / threshold).ln();
+            while let Some((worst, &dmax)) =
+                near.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
+            {
+                if dmax <= limit {
+                    break;
+                }
+                let c0 = centres.len();
+                centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
+                let cnew = &centres[c0..c0 + d];
+                for (p, nd) in z.chunks_exact(d).zip(near.iter_mut()) {
+                    let v = dist2(p, cnew);
+                    if v < *nd {
+                        *nd = v;
+                    }
+                }
+                added += 1;
+            }
+        }
+        let dmax = near.iter().copied().fold(0.0, f64::max);
+        let tree = KdTree::build(&centres, d);
+        let report = FieldReport {
+            kmeans_models: k0,
+            added_models: added,
+            min_max_weight: (-0.5 * dmax / (width * width)).exp(),
+            kmeans_inertia: run.inertia,
+            kmeans_iterations: run.iterations,
+            seconds_kmeans,
+            seconds_coverage: t1.elapsed().as_secs_f64(),
+        };
+        Ok(Self { dim: d, offset, scale, centres, width, cutoff: params.cutoff, tree, report })
+    }
+
+    /// Number of local models `K`.
+    pub fn len(&self) -> usize {
+        self.centres.len() / self.dim
+    }
+    /// Whether there are no models (never true for allocated fields).
+    pub fn is_empty(&self) -> bool {
+        self.centres.is_empty()
+    }
+    /// State dimension `n`.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// The allocation report.
+    pub fn report(&self) -> &FieldReport {
+        &self.report
+    }
+    /// Width `h` in standardised units.
+    pub fn width(&self) -> f64 {
+        self.width
+    }
+    /// Centre `c_m` in the original state coordinates.
+    pub fn centre(&self, m: usize) -> Vec<f64> {
+        (0..self.dim)
+            .map(|j| self.offset[j] + self.scale[j] * self.centres[m * self.dim + j])
+            .collect()
+    }
+    /// Diagonal of `D` in the original state coordinates (eq. 19).
+    pub fn widths(&self) -> Vec<f64> {
+        self.scale.iter().map(|s| (self.width * s).powi(2)).collect()
+    }
+    /// `w_m(x)` of eq. 19.
+    pub fn weight(&self, m: usize, x: &[f64]) -> f64 {
+        let d2: f64 = (0..self.dim)
+            .map(|j| {
+                let z = (x[j] - self.offset[j]) / self.scale[j];
+                (z - self.centres[m * self.dim + j]).powi(2)
+            })
+            .sum();
+        (-0.5 * d2 / (self.width * self.width)).exp()
+    }
+
+    /// Squared standardised radius beyond which weights are below the cutoff.
+    pub(crate) fn radius2(&self) -> f64 {
+        2.0 * self.width * self.width * (1.0 / self.cutoff).ln()
+    }
+
+    /// Standardises one state into `z` (no allocation).
+    #[inline]
+    pub(crate) fn standardise_into(&self, x: &[f64], z: &mut [f64]) {
+        for j in 0..self.dim {
+            z[j] = (x[j] - self.offset[j]) / self.scale[j];
+        }
+    }
+
+    /// The non-negligible weights (>= cutoff) of every sample of `x` (`N x n`), grouped by
+    /// model.
+    pub fn weights(&self, x: MatRef<'_, f64>) -> Result<WeightTable> {
+        if x.ncols() != self.dim {
+            return Err(Error::DimensionMismatch {
+                what: "states x columns",
+                expected: self.dim,
+                found: x.ncols(),
+            });
+        }
+        let raw = to_row_major("states x", x)?;
+        Ok(self.weights_row_major(&raw))
+    }
+
+    pub(crate) fn weights_row_major(&self, raw: &[f64]) -> WeightTable {
+        let d = self.dim;
+        let k = self.len();
+        let r2 = self.radius2();
+        let inv = -0.5 / (self.width * self.width);
+        let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
+        let mut z = vec![0.0; d];
+        let n = raw.len() / d;
+        let mut max_weight = vec![0.0; n];
+        for (i, x) in raw.chunks_exact(d).enumerate() {
+            self.standardise_into(x, &mut z);
+            self.tree.within(&self.centres, d, &z, r2, |m, v| {
+                let w = (inv * v).exp();
+                if w >= self.cutoff {
+                    pairs.push((m as u32, i as u32, w));
+                    if w > max_weight[i] {
+                        max_weight[i] = w;
+                    }
+                }
+            });
+        }
+        // Counting sort by model keeps samples in increasing order within a model.
+        let mut offsets = vec![0usize; k + 1];
+        for &(m, _, _) in &pairs {
+            offsets[m as usize + 1] += 1;
+        }
+        for m in 0..k {
+            offsets[m + 1] += offsets[m];
+        }
+        let mut fill = offsets.clone();
+        let mut samples = vec![0u32; pairs.len()];
+        let mut weights = vec![0.0; pairs.len()];
+        for &(m, i, w) in &pairs {
+            let at = fill[m as usize];
+            samples[at] = i;
+            weights[at] = w;
+            fill[m as usize] += 1;
+        }
+        WeightTable { offsets, samples, weights, max_weight }
+    }
+
+    /// Checks a deserialised value for consistency.
+    pub(crate) fn validate(&self) -> std::result::Result<(), String> {
+        let d = self.dim;
+        if d == 0 || self.offset.len() != d || self.scale.len() != d {
+            return Err("field dimensions disagree".into());
+        }
+        if self.centres.is_empty() || self.centres.len() % d != 0 {
+            return Err("centre array has the wrong length".into());
+        }
+        if !(self.width > 0.0 && self.width.is_finite() && self.cutoff > 0.0 && self.cutoff < 1.0) {
+            return Err("bad width or cutoff".into());
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.offset)
+            || !finite(&self.centres)
+            || !self.scale.iter().all(|s| *s > 0.0 && s.is_finite())
+        {
+            return Err("non-finite field parameters".into());
+        }
+        self.tree.validate(self.len(), d)
+    }
+}
+
+/// Per-dimension sample mean and standard deviation (1 for a constant dimension).
+fn standardisation(raw: &[f64], d: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = (raw.len() / d) as f64;
+    let mut mean = vec![0.0; d];
+    for row in raw.chunks_exact(d) {
+        for (m, v) in mean.iter_mut().zip(row) {
+            *m += v;
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n);
+    let mut var = vec![0.0; d];
+    for row in raw.chunks_exact(d) {
+        for ((s, v), m) in var.iter_mut().zip(row).zip(&mean) {
+            *s += (v - m) * (v - m);
+        }
+    }
+    let scale = var
+        .iter()
+        .map(|s| {
+            let sd = (s / (n - 1.0).max(1.0)).sqrt();
+            if sd > 1e-12 * (1.0 + mean.iter().map(|m| m.abs()).fold(0.0, f64::max)) {
+                sd
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    (mean, scale)
+}
+
+fn standardise_all(raw: &[f64], d: usize, offset: &[f64], scale: &[f64]) -> Vec<f64> {
+    raw.chunks_exact(d)
+        .flat_map(|row| row.iter().zip(offset).zip(scale).map(|((v, o), s)| (v - o) / s))
+        .collect()
+}
+
+/// Median over centres of the distance to the nearest other centre.
+fn median_spacing(centres: &[f64], d: usize) -> f64 {
+    let k = centres.len() / d;
+    if k < 2 {
+        return 1.0;
+    }
+    let mut nn: Vec<f64> = (0..k)
+        .map(|a| {
+            (0..k)
+                .filter(|&b| b != a)
+                .map(|b| dist2(&centres[a * d..(a + 1) * d], &centres[b * d..(b + 1) * d]))
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        })
+        .collect();
+    nn.sort_by(f64::total_cmp);
+    nn[k / 2]
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+    use rand::{Rng, SeedableRng};
+
+    fn cloud(n: usize, d: usize, seed: u64) -> Mat<f64> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        Mat::from_fn(n, d, |_, j| rng.random::<f64>() * (j + 1) as f64 + 10.0 * j as f64)
+    }
+
+    #[test]
+    fn coverage_rule_gives_every_sample_weight_threshold() {
+        let x = cloud(800, 3, 1);
+        let p = FieldParams {
+            allocation: Allocation::Coverage { samples_per_model: 40.0, threshold: 0.7 },
+            width: WidthRule::Spread(0.2),
+            ..Default::default()
+        };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        assert!(f.report.added_models > 0, "this width needs extra centres");
+        let table = f.weights(x.as_ref()).unwrap();
+        for (i, &w) in table.max_weight().iter().enumerate() {
+            // Cross-check with eq. 19 evaluated directly.
+            let xi: Vec<f64> = (0..3).map(|j| x[(i, j)]).collect();
+            let direct = (0..f.len()).map(|m| f.weight(m, &xi)).fold(0.0, f64::max);
+            assert!((direct - w).abs() < 1e-12);
+            assert!(w >= 0.7 - 1e-12, "sample {i} has max weight {w}");
+        }
+        assert!(f.report.min_max_weight >= 0.7 - 1e-12);
+    }
+
+    #[test]
+    fn fixed_count_and_weight_table_matches_brute_force() {
+        let x = cloud(300, 2, 2);
+        let p = FieldParams {
+            allocation: Allocation::Fixed { models: 17 },
+            width: WidthRule::Spacing(1.0),
+            ..Default::default()
+        };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        assert_eq!(f.len(), 17);
+        let t = f.weights(x.as_ref()).unwrap();
+        let mut count = 0;
+        for m in 0..17 {
+            let (s, w) = t.model(m);
+            for i in 0..300 {
+                let xi = [x[(i, 0)], x[(i, 1)]];
+                let direct = f.weight(m, &xi);
+                match s.iter().position(|&k| k as usize == i) {
+                    Some(at) => assert!((w[at] - direct).abs() < 1e-14),
+                    None => assert!(direct < p.cutoff * (1.0 + 1e-9)),
+                }
+                count += usize::from(direct >= p.cutoff);
+            }
+        }
+        assert_eq!(count, t.pairs());
+        // D in original units: widths scale with each dimension's spread.
+        let w = f.widths();
+        assert!(w[1] > w[0]);
+    }
+
+    #[test]
+    fn bad_parameters_are_typed() {
+        let x = cloud(10, 2, 3);
+        let p = FieldParams { allocation: Allocation::Fixed { models: 11 }, ..Default::default() };
+        assert!(matches!(
+            ReceptiveFields::allocate(x.as_ref(), &p),
+            Err(Error::TooManyModels { models: 11, samples: 10 })
+        ));
+        let p = FieldParams { width: WidthRule::Spread(-1.0), ..Default::default() };
+        assert!(matches!(
+            ReceptiveFields::allocate(x.as_ref(), &p),
+            Err(Error::InvalidParameter { name: "width", .. })
+        ));
+        let p = FieldParams::default();
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        let wrong = Mat::<f64>::zeros(3, 3);
+        assert!(matches!(
+            f.weights(wrong.as_ref()),
+            Err(Error::DimensionMismatch { expected: 2, found: 3, .. })
+        ));
+    }
+}

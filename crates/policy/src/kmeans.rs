@@ -1,0 +1,486 @@
+//! k-means clustering: k-means++ seeding, Hamerly's bounds, several restarts.
+//!
+//! Used to place the centres `c_m` of the receptive fields (Section IV, after [14]).
+//!
+//! # Requirements
+//! At least as many points as clusters; finite coordinates.
+//!
+//! # Algorithm
+//! Each restart seeds with k-means++ (Arthur and Vassilvitskii, 2007) from its own
+//! ChaCha8 stream derived from [`KMeansParams::seed`], then runs Lloyd iterations with
+//! Hamerly's bounds (Hamerly, 2010): every point keeps an upper bound on the distance to
+//! its centre and a lower bound on the distance to any other centre, so that the full scan
+//! over the centres is skipped for most points once the clustering settles. The
+//! assignment step is exact, so the iterates are those of plain Lloyd: the inertia never
+//! increases. The restart with the lowest inertia wins (the earliest on ties).
+//!
+//! With [`KMeansParams::parallel`] the assignment step runs on the rayon pool; every
+//! point is handled independently and the centre sums are taken in index order, so the
+//! result is bit-identical whatever the number of threads.
+//!
+//! # Reference
+//! G. Hamerly, "Making k-means even faster", SDM 2010.
+
+use faer::{Mat, MatRef};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{to_row_major, Error, Result};
+
+/// Parameters of [`kmeans`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KMeansParams {
+    /// Number of clusters `K`.
+    pub clusters: usize,
+    /// Independent restarts (each with its own k-means++ seeding); the best is kept.
+    pub restarts: usize,
+    /// Maximum Lloyd iterations per restart.
+    pub max_iterations: usize,
+    /// Stop when the relative decrease of the inertia falls below this.
+    pub tolerance: f64,
+    /// Master seed; restart `r` uses the stream `derive_seed(seed, r)`.
+    pub seed: u64,
+    /// Run the assignment step on the rayon pool (results do not change).
+    pub parallel: bool,
+}
+
+impl Default for KMeansParams {
+    fn default() -> Self {
+        Self {
+            clusters: 8,
+            restarts: 3,
+            max_iterations: 100,
+            tolerance: 1e-6,
+            seed: 0,
+            parallel: false,
+        }
+    }
+}
+
+impl KMeansParams {
+    /// Validates the parameters against a data set of `samples` points.
+    pub fn check(&self, samples: usize) -> Result<()> {
+        if self.clusters == 0 {
+            return Err(Error::InvalidParameter {
+                name: "clusters",
+                reason: "must be >= 1".into(),
+            });
+        }
+        if self.restarts == 0 {
+            return Err(Error::InvalidParameter {
+                name: "restarts",
+                reason: "must be >= 1".into(),
+            });
+        }
+        if !(self.tolerance >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "tolerance",
+                reason: format!("must be >= 0, got {}", self.tolerance),
+            });
+        }
+        if samples == 0 {
+            return Err(Error::EmptyData { what: "k-means points" });
+        }
+        if self.clusters > samples {
+            return Err(Error::TooManyModels { models: self.clusters, samples });
+        }
+        Ok(())
+    }
+}
+
+/// A fitted clustering.
+#[derive(Debug, Clone)]
+pub struct KMeans {
+    /// Centres, `K x d`, one per row.
+    pub centres: Mat<f64>,
+    /// Cluster of every point.
+    pub labels: Vec<usize>,
+    /// Sum of squared distances of the points to their centres.
+    pub inertia: f64,
+    /// Lloyd iterations of the winning restart.
+    pub iterations: usize,
+    /// Inertia after every iteration of the winning restart (non-increasing).
+    pub inertia_history: Vec<f64>,
+}
+
+/// Clusters the rows of `data` (`N x d`).
+///
+/// ```
+/// use nullspace_policy::kmeans::{kmeans, KMeansParams};
+/// let data = faer::mat![[0.0, 0.0], [0.1, 0.0], [5.0, 5.0], [5.1, 5.0]];
+/// let fit = kmeans(data.as_ref(), &KMeansParams { clusters: 2, ..Default::default() })?;
+/// assert_eq!(fit.labels[0], fit.labels[1]);
+/// assert_ne!(fit.labels[0], fit.labels[2]);
+/// # Ok::<(), nullspace_policy::Error>(())
+/// ```
+pub fn kmeans(data: MatRef<'_, f64>, params: &KMeansParams) -> Result<KMeans> {
+    let d = data.ncols();
+    if d == 0 {
+        return Err(Error::EmptyData { what: "k-means point dimension" });
+    }
+    params.check(data.nrows())?;
+    let points = to_row_major("k-means points", data)?;
+    let run = kmeans_row_major(&points, d, params);
+    Ok(KMeans {
+        centres: Mat::from_fn(params.clusters, d, |i, j| run.centres[i * d + j]),
+        labels: run.labels,
+        inertia: run.inertia,
+        iterations: run.iterations,
+        inertia_history: run.history,
+    })
+}
+
+/// The result of one restart, on row-major storage.
+pub(crate) struct Run {
+    pub centres: Vec<f64>,
+    pub labels: Vec<usize>,
+    pub inertia: f64,
+    pub iterations: usize,
+    pub history: Vec<f64>,
+}
+
+/// k-means on row-major points (already validated).
+pub(crate) fn kmeans_row_major(points: &[f64], d: usize, params: &KMeansParams) -> Run {
+    let mut best: Option<Run> = None;
+    for r in 0..params.restarts {
+        let mut rng = ChaCha8Rng::seed_from_u64(crate::derive_seed(params.seed, r as u64));
+        let run = lloyd_hamerly(points, d, params, &mut rng);
+        if best.as_ref().is_none_or(|b| run.inertia < b.inertia) {
+            best = Some(run);
+        }
+    }
+    // `restarts >= 1` was checked, so `best` is set; fall back defensively anyway.
+    best.unwrap_or_else(|| Run {
+        centres: Vec::new(),
+        labels: Vec::new(),
+        inertia: f64::NAN,
+        iterations: 0,
+        history: Vec::new(),
+    })
+}
+
+#[inline]
+pub(crate) fn dist2(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// k-means++ seeding: each new centre is a point drawn with probability proportional to
+/// its squared distance to the nearest centre chosen so far.
+fn seed_plus_plus(points: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let n = points.len() / d;
+    let mut centres = Vec::with_capacity(k * d);
+    let first = rng.random_range(0..n);
+    centres.extend_from_slice(&points[first * d..(first + 1) * d]);
+    let mut nearest: Vec<f64> = points.chunks_exact(d).map(|p| dist2(p, &centres[0..d])).collect();
+    for c in 1..k {
+        let total: f64 = nearest.iter().sum();
+        let pick = if total > 0.0 {
+            let target = rng.random::<f64>() * total;
+            let mut acc = 0.0;
+            let mut pick = n - 1;
+            for (i, &w) in nearest.iter().enumerate() {
+                acc += w;
+                if acc > target && w > 0.0 {
+                    pick = i;
+                    break;
+                }
+            }
+            pick
+        } else {
+            // All points coincide with chosen centres: any point will do.
+            rng.random_range(0..n)
+        };
+        centres.extend_from_slice(&points[pick * d..(pick + 1) * d]);
+        let cnew = &centres[c * d..(c + 1) * d];
+        for (p, near) in points.chunks_exact(d).zip(nearest.iter_mut()) {
+            let v = dist2(p, cnew);
+            if v < *near {
+                *near = v;
+            }
+        }
+    }
+    centres
+}
+
+#[derive(Clone, Copy)]
+struct PointState {
+    label: usize,
+    upper: f64,
+    lower: f64,
+}
+
+/// Nearest and second-nearest centre of `p`: (index, distance, second distance).
+#[inline]
+fn scan(p: &[f64], centres: &[f64], d: usize) -> (usize, f64, f64) {
+    let (mut best, mut b1, mut b2) = (0, f64::INFINITY, f64::INFINITY);
+    for (c, centre) in centres.chunks_exact(d).enumerate() {
+        let v = dist2(p, centre);
+        if v < b1 {
+            b2 = b1;
+            b1 = v;
+            best = c;
+        } else if v < b2 {
+            b2 = v;
+        }
+    }
+    (best, b1.sqrt(), b2.sqrt())
+}
+
+/// One Hamerly assignment of one point; returns whether its label changed.
+#[inline]
+fn assign(p: &[f64], st: &mut PointState, centres: &[f64], half_sep: &[f64], d: usize) -> bool {
+    let bound = half_sep[st.label].max(st.lower);
+    if st.upper <= bound {
+        return false;
+    }
+    st.upper = dist2(p, &centres[st.label * d..(st.label + 1) * d]).sqrt();
+    if st.upper <= bound {
+        return false;
+    }
+    let (best, b1, b2) = scan(p, centres, d);
+    let changed = best != st.label;
+    *st = PointState { label: best, upper: b1, lower: b2 };
+    changed
+}
+
+fn lloyd_hamerly(points: &[f64], d: usize, params: &KMeansParams, rng: &mut ChaCha8Rng) -> Run {
+    let n = points.len() / d;
+    let k = params.clusters;
+    let mut centres = seed_plus_plus(points, d, k, rng);
+    let mut states: Vec<PointState> = points
+        .chunks_exact(d)
+        .map(|p| {
+            let (label, upper, lower) = scan(p, &centres, d);
+            PointState { label, upper, lower }
+        })
+        .collect();
+    let mut half_sep = vec![0.0; k];
+    let mut sums = vec![0.0; k * d];
+    let mut counts = vec![0usize; k];
+    let mut moved = vec![0.0; k];
+    let mut newc = vec![0.0; d];
+    let mut history = Vec::new();
+    let mut iterations = 0;
+    let mut previous = inertia_of(points, d, &centres, &states);
+    history.push(previous);
+    for _ in 0..params.max_iterations {
+        iterations += 1;
+        // Update step: centre sums in index order (deterministic whatever the threads).
+        sums.iter_mut().for_each(|s| *s = 0.0);
+        counts.iter_mut().for_each(|c| *c = 0);
+        for (p, st) in points.chunks_exact(d).zip(&states) {
+            counts[st.label] += 1;
+            for (s, v) in sums[st.label * d..(st.label + 1) * d].iter_mut().zip(p) {
+                *s += v;
+            }
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                for (v, s) in newc.iter_mut().zip(&sums[c * d..(c + 1) * d]) {
+                    *v = s / counts[c] as f64;
+                }
+            } else {
+                // Empty cluster: move it to the point farthest from its own centre.
+                let far = (0..n)
+                    .max_by(|&a, &b| states[a].upper.total_cmp(&states[b].upper))
+                    .unwrap_or(0);
+                newc.copy_from_slice(&points[far * d..(far + 1) * d]);
+            }
+            moved[c] = dist2(&centres[c * d..(c + 1) * d], &newc).sqrt();
+            centres[c * d..(c + 1) * d].copy_from_slice(&newc);
+        }
+        // Bound maintenance after the move.
+        let (mut m1, mut m1i, mut m2) = (0.0, 0, 0.0);
+        for (c, &m) in moved.iter().enumerate() {
+            if m > m1 {
+                m2 = m1;
+                m1 = m;
+                m1i = c;
+            } else if m > m2 {
+                m2 = m;
+            }
+        }
+        for st in states.iter_mut() {
+            st.upper += moved[st.label];
+            st.lower -= if st.label == m1i { m2 } else { m1 };
+        }
+        // Half the distance from each centre to its nearest other centre.
+        for c in 0..k {
+            let mut best = f64::INFINITY;
+            for o in 0..k {
+                if o != c {
+                    best =
+                        best.min(dist2(&centres[c * d..(c + 1) * d], &centres[o * d..(o + 1) * d]));
+                }
+            }
+            half_sep[c] = 0.5 * best.sqrt();
+        }
+        let changed: usize = if params.parallel {
+            states
+                .par_iter_mut()
+                .zip(points.par_chunks_exact(d))
+                .map(|(st, p)| usize::from(assign(p, st, &centres, &half_sep, d)))
+                .sum()
+        } else {
+            states
+                .iter_mut()
+                .zip(points.chunks_exact(d))
+                .map(|(st, p)| usize::from(assign(p, st, &centres, &half_sep, d)))
+                .sum()
+        };
+        let inertia = inertia_of(points, d, &centres, &states);
+        history.push(inertia);
+        let converged = changed == 0
+            || previous - inertia <= params.tolerance * previous.max(f64::MIN_POSITIVE);
+        previous = inertia;
+        if converged {
+            break;
+        }
+    }
+    let labels = states.iter().map(|s| s.label).collect();
+    Run { centres, labels, inertia: previous, iterations, history }
+}
+
+fn inertia_of(points: &[f64], d: usize, centres: &[f64], states: &[PointState]) -> f64 {
+    points
+        .chunks_exact(d)
+        .zip(states)
+        .map(|(p, st)| dist2(p, &centres[st.label * d..(st.label + 1) * d]))
+        .sum()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn blobs(seed: u64, per: usize, centres: &[[f64; 3]]) -> (Mat<f64>, Vec<usize>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut rows = Vec::new();
+        let mut truth = Vec::new();
+        for (c, centre) in centres.iter().enumerate() {
+            for _ in 0..per {
+                let mut r = [0.0; 3];
+                for (j, v) in r.iter_mut().enumerate() {
+                    let e: f64 = StandardNormal.sample(&mut rng);
+                    *v = centre[j] + 0.05 * e;
+                }
+                rows.push(r);
+                truth.push(c);
+            }
+        }
+        (Mat::from_fn(rows.len(), 3, |i, j| rows[i][j]), truth)
+    }
+
+    #[test]
+    fn recovers_well_separated_clusters() {
+        let cs =
+            [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 3.0], [3.0, 3.0, 3.0]];
+        let (data, truth) = blobs(1, 40, &cs);
+        let fit =
+            kmeans(data.as_ref(), &KMeansParams { clusters: 5, restarts: 4, ..Default::default() })
+                .unwrap();
+        // Same partition up to relabelling: a bijection between true and found labels.
+        let mut map = [usize::MAX; 5];
+        for (t, l) in truth.iter().zip(&fit.labels) {
+            if map[*t] == usize::MAX {
+                map[*t] = *l;
+            }
+            assert_eq!(map[*t], *l);
+        }
+        let mut found = map.to_vec();
+        found.sort_unstable();
+        found.dedup();
+        assert_eq!(found.len(), 5);
+        // Each centre within a few noise widths of a true centre.
+        for c in 0..5 {
+            let best = cs
+                .iter()
+                .map(|t| (0..3).map(|j| (fit.centres[(c, j)] - t[j]).powi(2)).sum::<f64>())
+                .fold(f64::INFINITY, f64::min);
+            assert!(best < 0.01, "centre {c} off by {best}");
+        }
+    }
+
+    #[test]
+    fn inertia_never_increases_and_is_deterministic() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let data = Mat::from_fn(600, 4, |_, _| rng.random::<f64>());
+        let p = KMeansParams {
+            clusters: 30,
+            restarts: 2,
+            max_iterations: 200,
+            tolerance: 0.0,
+            seed: 5,
+            parallel: false,
+        };
+        let a = kmeans(data.as_ref(), &p).unwrap();
+        for w in a.inertia_history.windows(2) {
+            assert!(w[1] <= w[0] * (1.0 + 1e-12), "inertia rose: {w:?}");
+        }
+        let b = kmeans(data.as_ref(), &p).unwrap();
+        assert_eq!(a.labels, b.labels);
+        assert_eq!(a.inertia.to_bits(), b.inertia.to_bits());
+        // Parallel assignment on 1 or 3 threads gives the same bits.
+        let par = KMeansParams { parallel: true, ..p.clone() };
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let c = pool.install(|| kmeans(data.as_ref(), &par)).unwrap();
+            assert_eq!(a.labels, c.labels);
+            assert_eq!(a.centres, c.centres);
+        }
+        // A different seed explores differently (the seed is used).
+        let other = kmeans(data.as_ref(), &KMeansParams { seed: 6, ..p }).unwrap();
+        assert_ne!(a.inertia.to_bits(), other.inertia.to_bits());
+    }
+
+    #[test]
+    fn hamerly_matches_brute_force_assignment() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let data = Mat::from_fn(500, 3, |_, _| rng.random::<f64>());
+        let fit = kmeans(
+            data.as_ref(),
+            &KMeansParams {
+                clusters: 25,
+                max_iterations: 500,
+                tolerance: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        // At convergence every point sits with its nearest centre.
+        for i in 0..500 {
+            let p: Vec<f64> = (0..3).map(|j| data[(i, j)]).collect();
+            let cs: Vec<f64> = (0..25)
+                .flat_map(|c| (0..3).map(move |j| (c, j)))
+                .map(|(c, j)| fit.centres[(c, j)])
+                .collect();
+            let (best, _, _) = scan(&p, &cs, 3);
+            let dl = dist2(&p, &cs[fit.labels[i] * 3..fit.labels[i] * 3 + 3]);
+            let db = dist2(&p, &cs[best * 3..best * 3 + 3]);
+            assert!(dl <= db + 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_input_is_typed() {
+        let data = faer::mat![[0.0, 1.0], [1.0, f64::NAN]];
+        assert!(matches!(
+            kmeans(data.as_ref(), &KMeansParams { clusters: 1, ..Default::default() }),
+            Err(Error::NonFinite { row: 1, col: 1, .. })
+        ));
+        let data = faer::mat![[0.0, 1.0], [1.0, 2.0]];
+        assert!(matches!(
+            kmeans(data.as_ref(), &KMeansParams { clusters: 3, ..Default::default() }),
+            Err(Error::TooManyModels { models: 3, samples: 2 })
+        ));
+        let empty = Mat::<f64>::zeros(0, 2);
+        assert!(matches!(
+            kmeans(empty.as_ref(), &KMeansParams::default()),
+            Err(Error::EmptyData { .. })
+        ));
+    }
+}

@@ -1,0 +1,695 @@
+//! Locally weighted linear null-space policies: fitting (CPL, CCL), prediction, files.
+//!
+//! `pi(x) = sum_m w_m(x) B_m phi_m(x) / sum_m w_m(x)` (eq. 18-19), where each local model
+//! is affine in the state. We write the regressor of model `m` as
+//! `phi_m(x) = [(z - c_m) / h; 1]` (standardised offset from the centre, in units of the
+//! width): the same affine family as eq. 18's `[x; 1]`, reparametrised so that the
+//! normal equations are well scaled and the ridge shrinks each model towards its local
+//! mean rather than towards a zero slope in raw units.
+//!
+//! Each model solves its own weighted least-squares problem (SPEC section 4):
+//! `min_B sum_n w_m(x_n) ||ns_u_n - R_n B phi_n||^2` with `R_n = N̂_n` (CPL, eq. 17) or
+//! `R_n = P_n = û_n û_nᵀ` (CCL, Howard et al. 2009). With `b = vec(B)` row-major the
+//! normal equations are
+//! `sum_n w (R_nᵀR_n ⊗ phi_n phi_nᵀ) b = sum_n w vec(R_nᵀ ns_u_n phi_nᵀ)`.
+//!
+//! # Assembly
+//! Both factors are symmetric, so the `q(n+1)`-square matrix only has
+//! `q(q+1)/2 x (n+1)(n+2)/2` distinct sums (28 x 55 = 1540 for the wiping task, against
+//! 4900 entries). We accumulate exactly those as one matrix product `Yᵀ K` per chunk of
+//! samples, `Y[n, ab] = w_n (R_nᵀR_n)_ab`, `K[n, ij] = phi_i phi_j`, with faer's GEMM, and
+//! expand once per model. Samples whose weight is below the fields' cutoff are skipped.
+//! The system is solved by Cholesky (faer) after adding `ridge x mean(diag)` to the
+//! diagonal.
+
+use std::path::Path;
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch, LltError};
+use faer::linalg::cholesky::llt::solve::solve_in_place;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_finite, to_row_major, Error, Result};
+use crate::fields::ReceptiveFields;
+
+/// Which projection the local models are fitted through.
+#[derive(Debug, Clone, Copy)]
+pub enum Projection<'a> {
+    /// Constrained policy learning (eq. 17): one projector `N̂_n` per sample, row-major
+    /// `q x q` matrices stored one after the other (`len = N rows cols`).
+    Cpl {
+        /// The stacked projectors.
+        projectors: &'a [f64],
+        /// Rows of each projector (must be `q`).
+        rows: usize,
+        /// Columns of each projector (must be `q`).
+        cols: usize,
+    },
+    /// Constraint consistent learning: `P_n = û_n û_nᵀ`, `û_n = ns_u_n / ||ns_u_n||`,
+    /// built here from the targets.
+    Ccl,
+}
+
+/// The method a policy was fitted with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    /// LWCPL.
+    Cpl,
+    /// LWCCL.
+    Ccl,
+}
+
+/// Parameters of [`fit`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitParams {
+    /// Ridge, relative to the mean diagonal of each model's normal matrix.
+    pub ridge: f64,
+    /// Fit the local models on the rayon pool (results do not change).
+    pub parallel: bool,
+}
+
+impl Default for FitParams {
+    fn default() -> Self {
+        Self { ridge: 1e-6, parallel: false }
+    }
+}
+
+/// Per-model fit diagnostics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelReport {
+    /// Samples with non-negligible weight.
+    pub samples: usize,
+    /// Sum of the weights.
+    pub weight_sum: f64,
+    /// Kish effective sample size `(sum w)^2 / sum w^2`.
+    pub effective_samples: f64,
+    /// `(max L_ii / min L_ii)^2` of the Cholesky factor: a lower bound on the condition
+    /// number of the regularised normal matrix (infinite for an empty model).
+    pub condition_estimate: f64,
+}
+
+/// Fit diagnostics and where the time went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// LWCPL or LWCCL.
+    pub method: Method,
+    /// The relative ridge used.
+    pub ridge: f64,
+    /// One entry per local model.
+    pub models: Vec<ModelReport>,
+    /// Stored (sample, model) pairs with non-negligible weight.
+    pub pairs: usize,
+    /// Seconds computing the weights.
+    pub seconds_weights: f64,
+    /// Seconds (summed over models) accumulating the normal equations.
+    pub seconds_normal_equations: f64,
+    /// Seconds (summed over models) in Cholesky and the triangular solves.
+    pub seconds_solves: f64,
+}
+
+/// A fitted locally weighted linear policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Policy {
+    fields: ReceptiveFields,
+    actions: usize,
+    /// `K` blocks of `q x (n+1)` row-major coefficient matrices `B_m`.
+    coefficients: Vec<f64>,
+    report: FitReport,
+}
+
+/// One local model's coefficients, report, and seconds in assembly and in the solve.
+type LocalFit = (Vec<f64>, ModelReport, f64, f64);
+
+/// Samples per GEMM chunk when accumulating the normal equations.
+const CHUNK: usize = 128;
+
+#[inline]
+fn packed(i: usize, j: usize, n: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    i * n - i * (i + 1) / 2 + j
+}
+
+/// Per-thread scratch of the local fits.
+struct Workspace {
+    y: Mat<f64>,
+    k: Mat<f64>,
+    h: Mat<f64>,
+    phi: Mat<f64>,
+    m: Mat<f64>,
+    r: Mat<f64>,
+    a: Mat<f64>,
+    b: Mat<f64>,
+    z: Vec<f64>,
+    mem: MemBuffer,
+}
+
+impl Workspace {
+    fn new(q: usize, p: usize) -> Self {
+        let (pg, pp) = (q * (q + 1) / 2, p * (p + 1) / 2);
+        Self {
+            y: Mat::zeros(CHUNK, pg),
+            k: Mat::zeros(CHUNK, pp),
+            h: Mat::zeros(CHUNK, q),
+            phi: Mat::zeros(CHUNK, p),
+            m: Mat::zeros(pg, pp),
+            r: Mat::zeros(q, p),
+            a: Mat::zeros(q * p, q * p),
+            b: Mat::zeros(q * p, 1),
+            z: vec![0.0; p - 1],
+            mem: MemBuffer::new(cholesky_in_place_scratch::<f64>(
+                q * p,
+                Par::Seq,
+                Default::default(),
+            )),
+        }
+    }
+}
+
+/// Per-sample pieces of the normal equations: packed `R_nᵀR_n` and `R_nᵀ ns_u_n`.
+struct Targets {
+    gram: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
+    let n = ns_u.len() / q;
+    let pg = q * (q + 1) / 2;
+    let mut gram = vec![0.0; n * pg];
+    let mut rhs = vec![0.0; n * q];
+    for s in 0..n {
+        let u = &ns_u[s * q..(s + 1) * q];
+        let g = &mut gram[s * pg..(s + 1) * pg];
+        let h = &mut rhs[s * q..(s + 1) * q];
+        match projection {
+            Projection::Cpl { projectors, .. } => {
+                let r = &projectors[s * q * q..(s + 1) * q * q];
+                for a in 0..q {
+                    for b in a..q {
+                        g[packed(a, b, q)] = (0..q).map(|c| r[c * q + a] * r[c * q + b]).sum();
+                    }
+                    h[a] = (0..q).map(|c| r[c * q + a] * u[c]).sum();
+                }
+            }
+            Projection::Ccl => {
+                let norm2: f64 = u.iter().map(|v| v * v).sum();
+                if norm2 > f64::MIN_POSITIVE {
+                    for a in 0..q {
+                        for b in a..q {
+                            g[packed(a, b, q)] = u[a] * u[b] / norm2;
+                        }
+                    }
+                    // P ns_u = ns_u since û is parallel to ns_u.
+                    h.copy_from_slice(u);
+                }
+            }
+        }
+    }
+    Targets { gram, rhs }
+}
+
+/// Fits a locally weighted policy to the targets `ns_u` (`N x q`) at states `x`
+/// (`N x n`), on the given receptive fields.
+///
+/// # Errors
+/// Empty data, shape mismatches (states, targets, fields, projectors), non-finite values,
+/// invalid parameters, and (only with `ridge = 0`) a singular local model.
+pub fn fit(
+    x: MatRef<'_, f64>,
+    ns_u: MatRef<'_, f64>,
+    projection: Projection<'_>,
+    fields: &ReceptiveFields,
+    params: &FitParams,
+) -> Result<Policy> {
+    let (n, d, q) = (x.nrows(), x.ncols(), ns_u.ncols());
+    if n == 0 {
+        return Err(Error::EmptyData { what: "training samples" });
+    }
+    if q == 0 {
+        return Err(Error::EmptyData { what: "action dimension" });
+    }
+    if ns_u.nrows() != n {
+        return Err(Error::DimensionMismatch {
+            what: "ns_u rows",
+            expected: n,
+            found: ns_u.nrows(),
+        });
+    }
+    if d != fields.dim() {
+        return Err(Error::DimensionMismatch {
+            what: "states x columns",
+            expected: fields.dim(),
+            found: d,
+        });
+    }
+    if !(params.ridge >= 0.0 && params.ridge.is_finite()) {
+        return Err(Error::InvalidParameter {
+            name: "ridge",
+            reason: format!("must be >= 0, got {}", params.ridge),
+        });
+    }
+    let method = match projection {
+        Projection::Cpl { projectors, rows, cols } => {
+            if rows != q || cols != q {
+                return Err(Error::ProjectorShape { sample: 0, expected: q, rows, cols });
+            }
+            if projectors.len() != n * q * q {
+                return Err(Error::DimensionMismatch {
+                    what: "projectors length (N q q)",
+                    expected: n * q * q,
+                    found: projectors.len(),
+                });
+            }
+            check_finite("projectors", projectors, q * q)?;
+            Method::Cpl
+        }
+        Projection::Ccl => Method::Ccl,
+    };
+    let xs = to_row_major("states x", x)?;
+    let us = to_row_major("ns_u", ns_u)?;
+
+    let t0 = Instant::now();
+    let table = fields.weights_row_major(&xs);
+    let seconds_weights = t0.elapsed().as_secs_f64();
+    let tg = targets(&us, q, &projection);
+
+    let p = d + 1;
+    let k = fields.len();
+    let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
+        let (idx, w) = table.model(m);
+        fit_local(ws, fields, m, idx, w, &xs, &tg, q, params.ridge)
+    };
+    let results: Vec<Result<LocalFit>> = if params.parallel {
+        (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
+    } else {
+        let mut ws = Workspace::new(q, p);
+        (0..k).map(|m| fit_one(&mut ws, m)).collect()
+    };
+    let mut coefficients = Vec::with_capacity(k * q * p);
+    let mut models = Vec::with_capacity(k);
+    let (mut t_ne, mut t_sol) = (0.0, 0.0);
+    for r in results {
+        let (c, rep, a, b) = r?;
+        coefficients.extend_from_slice(&c);
+        models.push(rep);
+        t_ne += a;
+        t_sol += b;
+    }
+    Ok(Policy {
+        fields: fields.clone(),
+        actions: q,
+        coefficients,
+        report: FitReport {
+            method,
+            ridge: params.ridge,
+            models,
+            pairs: table.pairs(),
+            seconds_weights,
+            seconds_normal_equations: t_ne,
+            seconds_solves: t_sol,
+        },
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fit_local(
+    ws: &mut Workspace,
+    fields: &ReceptiveFields,
+    m: usize,
+    idx: &[u32],
+    w: &[f64],
+    xs: &[f64],
+    tg: &Targets,
+    q: usize,
+    ridge: f64,
+) -> Result<LocalFit> {
+    let t0 = Instant::now();
+    let d = fields.dim();
+    let p = d + 1;
+    let pg = q * (q + 1) / 2;
+    let centre = &fields.centres[m * d..(m + 1) * d];
+    let inv_h = 1.0 / fields.width;
+    ws.m.fill(0.0);
+    ws.r.fill(0.0);
+    let (mut wsum, mut w2sum) = (0.0, 0.0);
+    for (ci, wc) in idx.chunks(CHUNK).zip(w.chunks(CHUNK)) {
+        let rows = ci.len();
+        for (row, (&s, &wt)) in ci.iter().zip(wc).enumerate() {
+            let s = s as usize;
+            wsum += wt;
+            w2sum += wt * wt;
+            fields.standardise_into(&xs[s * d..(s + 1) * d], &mut ws.z);
+            for i in 0..d {
+                ws.phi[(row, i)] = (ws.z[i] - centre[i]) * inv_h;
+            }
+            ws.phi[(row, d)] = 1.0;
+            for i in 0..p {
+                for j in i..p {
+                    ws.k[(row, packed(i, j, p))] = ws.phi[(row, i)] * ws.phi[(row, j)];
+                }
+            }
+            let g = &tg.gram[s * pg..(s + 1) * pg];
+            for (c, gv) in g.iter().enumerate() {
+                ws.y[(row, c)] = wt * gv;
+            }
+            let h = &tg.rhs[s * q..(s + 1) * q];
+            for (a, hv) in h.iter().enumerate() {
+                ws.h[(row, a)] = wt * hv;
+            }
+        }
+        matmul(
+            ws.m.as_mut(),
+            Accum::Add,
+            ws.y.as_ref().subrows(0, rows).transpose(),
+            ws.k.as_ref().subrows(0, rows),
+            1.0,
+            Par::Seq,
+        );
+        matmul(
+            ws.r.as_mut(),
+            Accum::Add,
+            ws.h.as_ref().subrows(0, rows).transpose(),
+            ws.phi.as_ref().subrows(0, rows),
+            1.0,
+            Par::Seq,
+        );
+    }
+    let dim = q * p;
+    for a in 0..q {
+        for b in 0..q {
+            let ab = packed(a, b, q);
+            for i in 0..p {
+                for j in 0..p {
+                    ws.a[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
+                }
+            }
+        }
+        for i in 0..p {
+            ws.b[(a * p + i, 0)] = ws.r[(a, i)];
+        }
+    }
+    let t1 = Instant::now();
+    let trace: f64 = (0..dim).map(|i| ws.a[(i, i)]).sum();
+    let report_empty = || ModelReport {
+        samples: idx.len(),
+        weight_sum: wsum,
+        effective_samples: if w2sum > 0.0 { wsum * wsum / w2sum } else { 0.0 },
+        condition_estimate: f64::INFINITY,
+    };
+    if !(trace > 0.0) {
+        // No information: the model predicts zero (ridge-only solution).
+        let t2 = Instant::now();
+        return Ok((
+            vec![0.0; dim],
+            report_empty(),
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+        ));
+    }
+    let lambda = ridge * trace / dim as f64;
+    for i in 0..dim {
+        ws.a[(i, i)] += lambda;
+    }
+    let stack = MemStack::new(&mut ws.mem);
+    match cholesky_in_place(ws.a.as_mut(), Default::default(), Par::Seq, stack, Default::default())
+    {
+        Ok(_) => {}
+        Err(LltError::NonPositivePivot { index }) => {
+            return Err(Error::NotPositiveDefinite { model: m, pivot: index });
+        }
+    }
+    let stack = MemStack::new(&mut ws.mem);
+    solve_in_place(ws.a.as_ref(), ws.b.as_mut(), Par::Seq, stack);
+    let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
+    for i in 0..dim {
+        lmax = lmax.max(ws.a[(i, i)]);
+        lmin = lmin.min(ws.a[(i, i)]);
+    }
+    let coeffs: Vec<f64> = (0..dim).map(|i| ws.b[(i, 0)]).collect();
+    let t2 = Instant::now();
+    let mut report = report_empty();
+    report.condition_estimate = (lmax / lmin).powi(2);
+    Ok((coeffs, report, (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64()))
+}
+
+/// Largest state dimension predicted through the spatial index with a stack buffer;
+/// beyond it prediction scans all models (still without allocating).
+const MAX_INDEXED_DIM: usize = 64;
+
+/// File magic of serialised policies.
+const MAGIC: &[u8; 8] = b"NSPOLICY";
+/// Format version of serialised policies.
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 8;
+
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl Policy {
+    /// State dimension `n`.
+    pub fn state_dim(&self) -> usize {
+        self.fields.dim()
+    }
+    /// Action dimension `q`.
+    pub fn action_dim(&self) -> usize {
+        self.actions
+    }
+    /// Number of local models `K`.
+    pub fn models(&self) -> usize {
+        self.fields.len()
+    }
+    /// The receptive fields.
+    pub fn fields(&self) -> &ReceptiveFields {
+        &self.fields
+    }
+    /// Fit diagnostics: per-model sample counts, effective weights, conditioning, timings.
+    pub fn report(&self) -> &FitReport {
+        &self.report
+    }
+    /// `B_m` (`q x (n+1)` row-major), acting on `phi_m(x) = [(z - c_m)/h; 1]`.
+    pub fn coefficients(&self, m: usize) -> &[f64] {
+        let s = self.actions * (self.fields.dim() + 1);
+        &self.coefficients[m * s..(m + 1) * s]
+    }
+
+    /// `pî(x)` (eq. 19) for one state, written into `out` (length `q`); no allocation.
+    ///
+    /// # Errors
+    /// Wrong lengths, non-finite state.
+    pub fn predict_into(&self, x: &[f64], out: &mut [f64]) -> Result<()> {
+        let d = self.fields.dim();
+        let q = self.actions;
+        if x.len() != d {
+            return Err(Error::DimensionMismatch {
+                what: "state length",
+                expected: d,
+                found: x.len(),
+            });
+        }
+        if out.len() != q {
+            return Err(Error::DimensionMismatch {
+                what: "output length",
+                expected: q,
+                found: out.len(),
+            });
+        }
+        check_finite("state", x, d)?;
+        out.iter_mut().for_each(|o| *o = 0.0);
+        let f = &self.fields;
+        let inv2 = -0.5 / (f.width * f.width);
+        let mut wsum = 0.0;
+        if d <= MAX_INDEXED_DIM {
+            let mut zbuf = [0.0f64; MAX_INDEXED_DIM];
+            let z = &mut zbuf[..d];
+            f.standardise_into(x, z);
+            let z = &*z;
+            f.tree.within(&f.centres, d, z, f.radius2(), |m, v| {
+                let w = (inv2 * v).exp();
+                wsum += w;
+                self.accumulate(m, z, w, out);
+            });
+            if wsum > 0.0 {
+                out.iter_mut().for_each(|o| *o /= wsum);
+                return Ok(());
+            }
+        }
+        // Far from every centre (or very high dimension): weights relative to the nearest
+        // model, so that the ratio of eq. 19 stays finite.
+        let dist = |m: usize| -> f64 {
+            (0..d).map(|j| ((x[j] - f.offset[j]) / f.scale[j] - f.centres[m * d + j]).powi(2)).sum()
+        };
+        let dmin = (0..f.len()).map(dist).fold(f64::INFINITY, f64::min);
+        for m in 0..f.len() {
+            let w = (inv2 * (dist(m) - dmin)).exp();
+            if w < 1e-300 {
+                continue;
+            }
+            wsum += w;
+            let b = self.coefficients(m);
+            let p = d + 1;
+            for (a, o) in out.iter_mut().enumerate() {
+                let row = &b[a * p..(a + 1) * p];
+                let mut s = row[d];
+                for j in 0..d {
+                    s += row[j] * ((x[j] - f.offset[j]) / f.scale[j] - f.centres[m * d + j])
+                        / f.width;
+                }
+                *o += w * s;
+            }
+        }
+        out.iter_mut().for_each(|o| *o /= wsum);
+        Ok(())
+    }
+
+    #[inline]
+    fn accumulate(&self, m: usize, z: &[f64], w: f64, out: &mut [f64]) {
+        let d = self.fields.dim();
+        let p = d + 1;
+        let c = &self.fields.centres[m * d..(m + 1) * d];
+        let inv_h = 1.0 / self.fields.width;
+        let b = self.coefficients(m);
+        for (a, o) in out.iter_mut().enumerate() {
+            let row = &b[a * p..(a + 1) * p];
+            let mut s = row[d];
+            for j in 0..d {
+                s += row[j] * (z[j] - c[j]) * inv_h;
+            }
+            *o += w * s;
+        }
+    }
+
+    /// `pî` at every row of `x` (`N x n`), as an `N x q` matrix.
+    pub fn predict(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
+        let d = self.fields.dim();
+        if x.ncols() != d {
+            return Err(Error::DimensionMismatch {
+                what: "states x columns",
+                expected: d,
+                found: x.ncols(),
+            });
+        }
+        let mut out = Mat::zeros(x.nrows(), self.actions);
+        let mut xi = vec![0.0; d];
+        let mut yi = vec![0.0; self.actions];
+        for i in 0..x.nrows() {
+            for j in 0..d {
+                xi[j] = x[(i, j)];
+            }
+            self.predict_into(&xi, &mut yi).map_err(|e| match e {
+                Error::NonFinite { what, col, .. } => Error::NonFinite { what, row: i, col },
+                e => e,
+            })?;
+            for (a, v) in yi.iter().enumerate() {
+                out[(i, a)] = *v;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Serialises the policy: magic, format version, payload length, FNV-1a checksum,
+    /// then the bincode 2 payload.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let payload = bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .map_err(|e| Error::Encode { reason: e.to_string() })?;
+        let mut out = Vec::with_capacity(HEADER + payload.len());
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        Ok(out)
+    }
+
+    /// Reads a policy written by [`Policy::to_bytes`], checking every header field and
+    /// the consistency of the decoded model.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        if bytes.len() < HEADER {
+            if !MAGIC.starts_with(&bytes[..bytes.len().min(8)]) {
+                return Err(Error::BadMagic);
+            }
+            return Err(Error::Truncated { needed: HEADER, found: bytes.len() });
+        }
+        if &bytes[..8] != MAGIC {
+            return Err(Error::BadMagic);
+        }
+        let word = |a: usize, b: usize| -> [u8; 8] {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(&bytes[a..b]);
+            w
+        };
+        let mut v = [0u8; 4];
+        v.copy_from_slice(&bytes[8..12]);
+        let version = u32::from_le_bytes(v);
+        if version != FORMAT_VERSION {
+            return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+        }
+        let len = u64::from_le_bytes(word(12, 20));
+        let sum = u64::from_le_bytes(word(20, 28));
+        let available = (bytes.len() - HEADER) as u64;
+        if len > available {
+            return Err(Error::Truncated {
+                needed: HEADER.saturating_add(usize::try_from(len).unwrap_or(usize::MAX)),
+                found: bytes.len(),
+            });
+        }
+        if len < available {
+            return Err(Error::Corrupt { reason: format!("{} trailing bytes", available - len) });
+        }
+        let payload = &bytes[HEADER..];
+        let found = fnv1a64(payload);
+        if found != sum {
+            return Err(Error::ChecksumMismatch { expected: sum, found });
+        }
+        let (policy, used): (Policy, usize) =
+            bincode::serde::decode_from_slice(payload, bincode::config::standard())
+                .map_err(|e| Error::Corrupt { reason: e.to_string() })?;
+        if used != payload.len() {
+            return Err(Error::Corrupt { reason: "payload longer than the policy".into() });
+        }
+        policy.validate().map_err(|reason| Error::Corrupt { reason })?;
+        Ok(policy)
+    }
+
+    fn validate(&self) -> std::result::Result<(), String> {
+        self.fields.validate()?;
+        let k = self.fields.len();
+        if self.actions == 0 {
+            return Err("zero action dimension".into());
+        }
+        if self.coefficients.len() != k * self.actions * (self.fields.dim() + 1) {
+            return Err("coefficient array has the wrong length".into());
+        }
+        if self.report.models.len() != k {
+            return Err("report has the wrong number of models".into());
+        }
+        if !self.coefficients.iter().all(|c| c.is_finite()) {
+            return Err("non-finite coefficients".into());
+        }
+        Ok(())
+    }
+
+    /// Writes the policy to `path` (atomically: a temporary file, then a rename).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let bytes = self.to_bytes()?;
+        let io = |source| Error::Io { path: path.to_path_buf(), source };
+        let tmp = path.with_extension("tmp-policy");
+        std::fs::write(&tmp, &bytes).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Reads a policy from `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes =
+            std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        Self::from_bytes(&bytes)
+    }
+}
