@@ -1,6 +1,6 @@
 //! k-means clustering: k-means++ seeding, Hamerly's bounds, several restarts.
 //!
-//! Used to place the centres `c_m` of the receptive fields (Section IV, after [14]).
+//! Used to place the centres `c_m` of the receptive fields (Section IV, after the paper's reference 14).
 //!
 //! # Requirements
 //! At least as many points as clusters; finite coordinates.

@@ -6,7 +6,7 @@
 //! policy, `ns_u_n = N(x_n) pi(x_n)`. This crate recovers `pi` as a locally weighted linear
 //! model (eq. 18-19):
 //!
-//! * [`kmeans`]: k-means++ seeded, restarted k-means with Hamerly's bounds, which places
+//! * [`mod@kmeans`]: k-means++ seeded, restarted k-means with Hamerly's bounds, which places
 //!   the centres `c_m` of the receptive fields;
 //! * [`fields`]: Gaussian receptive fields `w_m(x) = exp(-1/2 (x-c_m)ᵀ D⁻¹ (x-c_m))` with a
 //!   diagonal `D` from the data spread and the paper's allocation rule (every training
