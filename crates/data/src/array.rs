@@ -1,0 +1,330 @@
+//! Dense row-major arrays: [`Matrix`] (2-D) and [`Stack`] (a run of equal-shape matrices, 3-D).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Shape};
+
+fn checked_len(what: &str, shape: &[usize]) -> Result<usize, Error> {
+    shape.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).ok_or_else(|| {
+        Error::ShapeOverflow { what: what.to_string(), shape: Shape(shape.to_vec()) }
+    })
+}
+
+fn check_len(what: &str, shape: &[usize], found: usize) -> Result<(), Error> {
+    let expected = checked_len(what, shape)?;
+    if expected == found {
+        Ok(())
+    } else {
+        Err(Error::DataLength {
+            what: what.to_string(),
+            shape: Shape(shape.to_vec()),
+            expected,
+            found,
+        })
+    }
+}
+
+/// A dense `rows x cols` matrix of `f64`, stored row-major (row `i` is
+/// `data[i * cols..(i + 1) * cols]`); in a [`Dataset`](crate::Dataset) rows are samples.
+///
+/// View it with faer as `faer::MatRef::from_row_major_slice(m.as_slice(), m.rows(), m.cols())`.
+/// The length invariant `data.len() == rows * cols` always holds (also after deserializing).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MatrixRepr")]
+pub struct Matrix {
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct MatrixRepr {
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+impl TryFrom<MatrixRepr> for Matrix {
+    type Error = Error;
+    fn try_from(r: MatrixRepr) -> Result<Self, Error> {
+        Matrix::new(r.rows, r.cols, r.data)
+    }
+}
+
+impl Matrix {
+    /// A `rows x cols` matrix from row-major `data`.
+    ///
+    /// # Errors
+    /// [`Error::DataLength`] if `data.len() != rows * cols`, [`Error::ShapeOverflow`] if the
+    /// product overflows.
+    pub fn new(rows: usize, cols: usize, data: Vec<f64>) -> Result<Matrix, Error> {
+        check_len("Matrix", &[rows, cols], data.len())?;
+        Ok(Matrix { rows, cols, data })
+    }
+
+    /// A `rows x cols` matrix of zeros.
+    ///
+    /// # Panics
+    /// If `rows * cols` overflows `usize` (the allocation could not succeed anyway).
+    pub fn zeros(rows: usize, cols: usize) -> Matrix {
+        let len = rows
+            .checked_mul(cols)
+            .unwrap_or_else(|| panic!("Matrix::zeros({rows}, {cols}) overflows"));
+        Matrix { rows, cols, data: vec![0.0; len] }
+    }
+
+    /// A matrix from equal-length rows.
+    ///
+    /// # Errors
+    /// [`Error::DataLength`] if the rows differ in length.
+    pub fn from_rows<R: AsRef<[f64]>>(rows: &[R]) -> Result<Matrix, Error> {
+        let cols = rows.first().map_or(0, |r| r.as_ref().len());
+        let mut data = Vec::with_capacity(rows.len() * cols);
+        for r in rows {
+            let r = r.as_ref();
+            if r.len() != cols {
+                return Err(Error::DataLength {
+                    what: "Matrix::from_rows".into(),
+                    shape: Shape(vec![rows.len(), cols]),
+                    expected: cols,
+                    found: r.len(),
+                });
+            }
+            data.extend_from_slice(r);
+        }
+        Matrix::new(rows.len(), cols, data)
+    }
+
+    /// Number of rows (samples).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// `[rows, cols]`.
+    pub fn shape(&self) -> [usize; 2] {
+        [self.rows, self.cols]
+    }
+
+    /// All values, row-major.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.data
+    }
+
+    /// All values, row-major, mutable.
+    pub fn as_mut_slice(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+
+    /// Row `i`.
+    ///
+    /// # Panics
+    /// If `i >= rows()`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        assert!(i < self.rows, "row {i} out of range for a matrix with {} rows", self.rows);
+        &self.data[i * self.cols..(i + 1) * self.cols]
+    }
+
+    /// Row `i`, mutable.
+    ///
+    /// # Panics
+    /// If `i >= rows()`.
+    pub fn row_mut(&mut self, i: usize) -> &mut [f64] {
+        assert!(i < self.rows, "row {i} out of range for a matrix with {} rows", self.rows);
+        &mut self.data[i * self.cols..(i + 1) * self.cols]
+    }
+
+    /// Element `(i, j)`.
+    ///
+    /// # Panics
+    /// If out of range.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        assert!(j < self.cols, "column {j} out of range for a matrix with {} columns", self.cols);
+        self.row(i)[j]
+    }
+
+    /// The values, row-major, consuming the matrix.
+    pub fn into_vec(self) -> Vec<f64> {
+        self.data
+    }
+
+    /// The matrix made of rows `idx` (in that order; repeats allowed).
+    ///
+    /// # Panics
+    /// If an index is `>= rows()`.
+    pub fn select_rows(&self, idx: &[usize]) -> Matrix {
+        let mut data = Vec::with_capacity(idx.len() * self.cols);
+        for &i in idx {
+            data.extend_from_slice(self.row(i));
+        }
+        Matrix { rows: idx.len(), cols: self.cols, data }
+    }
+}
+
+/// `len` matrices of shape `rows x cols`, each row-major, stored one after the other:
+/// the numpy array of shape `(len, rows, cols)` in C order (e.g. one Jacobian `J(x_n)` per sample).
+///
+/// Matrix `k` is `data[k * rows * cols..(k + 1) * rows * cols]`; view it with faer as
+/// `faer::MatRef::from_row_major_slice(s.matrix(k), s.rows(), s.cols())`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StackRepr")]
+pub struct Stack {
+    len: usize,
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct StackRepr {
+    len: usize,
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+impl TryFrom<StackRepr> for Stack {
+    type Error = Error;
+    fn try_from(r: StackRepr) -> Result<Self, Error> {
+        Stack::new(r.len, r.rows, r.cols, r.data)
+    }
+}
+
+impl Stack {
+    /// `len` matrices `rows x cols` from contiguous row-major `data`.
+    ///
+    /// # Errors
+    /// [`Error::DataLength`] if `data.len() != len * rows * cols`, [`Error::ShapeOverflow`]
+    /// if the product overflows.
+    pub fn new(len: usize, rows: usize, cols: usize, data: Vec<f64>) -> Result<Stack, Error> {
+        check_len("Stack", &[len, rows, cols], data.len())?;
+        Ok(Stack { len, rows, cols, data })
+    }
+
+    /// `len` zero matrices of shape `rows x cols`.
+    ///
+    /// # Panics
+    /// If `len * rows * cols` overflows `usize`.
+    pub fn zeros(len: usize, rows: usize, cols: usize) -> Stack {
+        let n = len
+            .checked_mul(rows)
+            .and_then(|v| v.checked_mul(cols))
+            .unwrap_or_else(|| panic!("Stack::zeros({len}, {rows}, {cols}) overflows"));
+        Stack { len, rows, cols, data: vec![0.0; n] }
+    }
+
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` if the stack holds no matrices.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Rows of each matrix.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns of each matrix.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// `[len, rows, cols]`.
+    pub fn shape(&self) -> [usize; 3] {
+        [self.len, self.rows, self.cols]
+    }
+
+    /// Matrix `k`, row-major (`rows * cols` values).
+    ///
+    /// # Panics
+    /// If `k >= len()`.
+    pub fn matrix(&self, k: usize) -> &[f64] {
+        assert!(k < self.len, "matrix {k} out of range for a stack of {}", self.len);
+        let m = self.rows * self.cols;
+        &self.data[k * m..(k + 1) * m]
+    }
+
+    /// Matrix `k`, row-major, mutable.
+    ///
+    /// # Panics
+    /// If `k >= len()`.
+    pub fn matrix_mut(&mut self, k: usize) -> &mut [f64] {
+        assert!(k < self.len, "matrix {k} out of range for a stack of {}", self.len);
+        let m = self.rows * self.cols;
+        &mut self.data[k * m..(k + 1) * m]
+    }
+
+    /// All values (C order of the `(len, rows, cols)` array).
+    pub fn as_slice(&self) -> &[f64] {
+        &self.data
+    }
+
+    /// All values, mutable.
+    pub fn as_mut_slice(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+
+    /// The values, consuming the stack.
+    pub fn into_vec(self) -> Vec<f64> {
+        self.data
+    }
+
+    /// The stack made of matrices `idx` (in that order; repeats allowed).
+    ///
+    /// # Panics
+    /// If an index is `>= len()`.
+    pub fn select(&self, idx: &[usize]) -> Stack {
+        let mut data = Vec::with_capacity(idx.len() * self.rows * self.cols);
+        for &k in idx {
+            data.extend_from_slice(self.matrix(k));
+        }
+        Stack { len: idx.len(), rows: self.rows, cols: self.cols, data }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matrix_rows_are_row_major() {
+        let m = Matrix::new(2, 3, vec![1., 2., 3., 4., 5., 6.]).unwrap();
+        assert_eq!(m.row(1), &[4., 5., 6.]);
+        assert_eq!(m.get(0, 2), 3.0);
+        assert_eq!(m.select_rows(&[1, 1, 0]).as_slice(), &[4., 5., 6., 4., 5., 6., 1., 2., 3.]);
+        assert_eq!(Matrix::from_rows(&[[1., 2., 3.], [4., 5., 6.]]).unwrap(), m);
+    }
+
+    #[test]
+    fn matrix_rejects_wrong_length_and_overflow() {
+        assert!(matches!(
+            Matrix::new(2, 3, vec![0.0; 5]),
+            Err(Error::DataLength { expected: 6, found: 5, .. })
+        ));
+        assert!(matches!(Matrix::new(usize::MAX, 2, vec![]), Err(Error::ShapeOverflow { .. })));
+        assert!(matches!(
+            Matrix::from_rows(&[vec![1.0, 2.0], vec![1.0]]),
+            Err(Error::DataLength { .. })
+        ));
+    }
+
+    #[test]
+    fn stack_matrices_are_contiguous() {
+        let s = Stack::new(2, 1, 2, vec![1., 2., 3., 4.]).unwrap();
+        assert_eq!(s.matrix(1), &[3., 4.]);
+        assert_eq!(s.select(&[1]).as_slice(), &[3., 4.]);
+        assert!(matches!(Stack::new(2, 2, 2, vec![0.0; 7]), Err(Error::DataLength { .. })));
+        let mut z = Stack::zeros(3, 2, 2);
+        z.matrix_mut(2)[3] = 1.0;
+        assert_eq!(z.as_slice()[11], 1.0);
+    }
+}

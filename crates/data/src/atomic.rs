@@ -1,0 +1,65 @@
+//! Atomic file replacement: write a temporary file in the target's folder, then rename it.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::Error;
+
+/// The folder holding `path` (`.` for a bare file name).
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// Write `path` through `fill`, atomically: readers see the old file or the complete new
+/// one, never a partial file. On any error the temporary file is removed and an existing
+/// file at `path` is left untouched.
+pub(crate) fn write_atomic(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<&mut std::fs::File>) -> Result<(), Error>,
+) -> Result<(), Error> {
+    // Same folder as the target, so the final rename never crosses file systems.
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".nullspace-data-")
+        .suffix(".tmp")
+        .tempfile_in(folder_of(path))?;
+    {
+        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
+        fill(&mut w)?;
+        w.flush()?;
+    }
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| Error::Io { error: e.error })?;
+    Ok(())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bare_names_use_the_current_folder() {
+        assert_eq!(folder_of(Path::new("d.npz")), Path::new("."));
+        assert_eq!(folder_of(Path::new("a/b/d.npz")), Path::new("a/b"));
+    }
+
+    #[test]
+    fn failure_mid_write_keeps_old_file_and_removes_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.bin");
+        std::fs::write(&p, b"old").unwrap();
+        let r = write_atomic(&p, |w| {
+            w.write_all(&[7u8; 100_000])?; // more than the buffer: reaches the temp file
+            Err(Error::Encode { message: "injected".into() })
+        });
+        assert!(matches!(r, Err(Error::Encode { .. })));
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        write_atomic(&p, |w| Ok(w.write_all(b"new")?)).unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"new");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}

@@ -1,0 +1,183 @@
+//! The fast binary form (`.bin`): a fixed header, then the [`Dataset`] encoded with bincode 2.
+//!
+//! Layout (all integers little-endian):
+//!
+//! | offset | size | field |
+//! |---|---|---|
+//! | 0 | 8 | magic `89 4E 53 44 0D 0A 1A 0A` (`\x89NSD\r\n\x1a\n`) |
+//! | 8 | 4 | format version (`u32`, [`FORMAT_VERSION`]) |
+//! | 12 | 4 | CRC-32 (IEEE) of the payload |
+//! | 16 | 8 | payload length in bytes (`u64`) |
+//! | 24 | ... | payload: `bincode::serde` encoding of [`Dataset`], `config::standard()` |
+
+use crate::dataset::{Dataset, FORMAT_VERSION};
+use crate::error::Error;
+
+/// First 8 bytes of every binary data file. Like PNG's, the magic catches text-mode
+/// transfers (`\r\n`, `\x1a`) and is not valid UTF-8 (`\x89`).
+pub const MAGIC: [u8; 8] = *b"\x89NSD\r\n\x1a\n";
+
+/// Bytes before the payload.
+pub const HEADER_LEN: usize = 24;
+
+/// Upper bound the decoder may claim for containers: a corrupt length can never make it
+/// reserve more than this (the payload itself is bounded by the file size).
+const DECODE_LIMIT: usize = 1 << 40;
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<DECODE_LIMIT>()
+}
+
+/// The bytes of the `.bin` file [`write`](fn@crate::write)(fn@crate::write) would write for `d`.
+///
+/// # Errors
+/// [`Dataset::validate`] errors, [`Error::Encode`].
+pub fn to_bin_bytes(d: &Dataset) -> Result<Vec<u8>, Error> {
+    d.validate()?;
+    let payload = bincode::serde::encode_to_vec(d, bincode::config::standard())
+        .map_err(|e| Error::Encode { message: e.to_string() })?;
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
+    Ok(out)
+}
+
+fn le_u32(b: &[u8]) -> u32 {
+    let mut a = [0u8; 4];
+    a.copy_from_slice(&b[..4]);
+    u32::from_le_bytes(a)
+}
+
+fn le_u64(b: &[u8]) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[..8]);
+    u64::from_le_bytes(a)
+}
+
+/// Decode a data set from the bytes of a `.bin` file and [`validate`](Dataset::validate) it.
+///
+/// Checks, in order: magic, version, length, checksum, then decodes.
+///
+/// # Errors
+/// [`Error::BadMagic`], [`Error::UnsupportedVersion`], [`Error::Truncated`],
+/// [`Error::TrailingBytes`], [`Error::Checksum`], [`Error::Decode`], or any error of
+/// [`Dataset::validate`].
+pub fn from_bin_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
+    let head = &bytes[..bytes.len().min(MAGIC.len())];
+    if head != &MAGIC[..head.len()] || bytes.is_empty() {
+        return Err(Error::BadMagic { found: head.to_vec(), expected: MAGIC });
+    }
+    if bytes.len() < 12 {
+        return Err(Error::Truncated { expected: HEADER_LEN as u64, found: bytes.len() as u64 });
+    }
+    let version = le_u32(&bytes[8..12]);
+    if version != FORMAT_VERSION {
+        return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+    }
+    if bytes.len() < HEADER_LEN {
+        return Err(Error::Truncated { expected: HEADER_LEN as u64, found: bytes.len() as u64 });
+    }
+    let crc = le_u32(&bytes[12..16]);
+    let declared = le_u64(&bytes[16..24]);
+    let payload = &bytes[HEADER_LEN..];
+    let found = payload.len() as u64;
+    if found < declared {
+        return Err(Error::Truncated {
+            expected: (HEADER_LEN as u64).saturating_add(declared),
+            found: bytes.len() as u64,
+        });
+    }
+    if found > declared {
+        return Err(Error::TrailingBytes { extra: found - declared });
+    }
+    let actual = crc32fast::hash(payload);
+    if actual != crc {
+        return Err(Error::Checksum { expected: crc, found: actual });
+    }
+    let (d, used): (Dataset, usize) = bincode::serde::decode_from_slice(payload, config())
+        .map_err(|e| Error::Decode { message: e.to_string() })?;
+    if used != payload.len() {
+        return Err(Error::Decode {
+            message: format!("payload has {} bytes left over after decoding", payload.len() - used),
+        });
+    }
+    d.validate()?;
+    Ok(d)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::{Matrix, Stack};
+
+    fn tiny() -> Dataset {
+        Dataset::new(Matrix::zeros(2, 1), Matrix::zeros(2, 1), Stack::zeros(2, 1, 1)).unwrap()
+    }
+
+    /// Re-seal a payload with a correct header, so only the decoder can object.
+    fn seal(payload: &[u8]) -> Vec<u8> {
+        let mut out = MAGIC.to_vec();
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(payload);
+        out
+    }
+
+    #[test]
+    fn header_fields_are_where_the_docs_say() {
+        let b = to_bin_bytes(&tiny()).unwrap();
+        assert_eq!(&b[..8], &MAGIC);
+        assert_eq!(le_u32(&b[8..]), FORMAT_VERSION);
+        assert_eq!(le_u32(&b[12..]), crc32fast::hash(&b[HEADER_LEN..]));
+        assert_eq!(le_u64(&b[16..]) as usize, b.len() - HEADER_LEN);
+        assert_eq!(from_bin_bytes(&b).unwrap(), tiny());
+    }
+
+    #[test]
+    fn each_header_problem_has_its_error() {
+        let good = to_bin_bytes(&tiny()).unwrap();
+        let mut b = good.clone();
+        b[0] = b'P';
+        assert!(matches!(from_bin_bytes(&b), Err(Error::BadMagic { .. })));
+        assert!(matches!(from_bin_bytes(&[]), Err(Error::BadMagic { .. })));
+        let mut b = good.clone();
+        b[8] = 9;
+        assert!(matches!(from_bin_bytes(&b), Err(Error::UnsupportedVersion { found: 9, .. })));
+        assert!(matches!(from_bin_bytes(&good[..5]), Err(Error::Truncated { .. })));
+        assert!(matches!(from_bin_bytes(&good[..20]), Err(Error::Truncated { .. })));
+        assert!(matches!(from_bin_bytes(&good[..good.len() - 1]), Err(Error::Truncated { .. })));
+        let mut b = good.clone();
+        b.push(0);
+        assert!(matches!(from_bin_bytes(&b), Err(Error::TrailingBytes { extra: 1 })));
+        let mut b = good.clone();
+        let last = b.len() - 1;
+        b[last] ^= 1;
+        assert!(matches!(from_bin_bytes(&b), Err(Error::Checksum { .. })));
+    }
+
+    #[test]
+    fn a_huge_length_with_a_valid_checksum_is_an_error_not_an_allocation() {
+        // Matrix { rows: 2^40, cols: 2^40, data: <len 2^62> }: varint u64 is 0xFD + 8 bytes.
+        let mut p = vec![0xFD];
+        p.extend_from_slice(&(1u64 << 40).to_le_bytes());
+        p.push(0xFD);
+        p.extend_from_slice(&(1u64 << 40).to_le_bytes());
+        p.push(0xFD);
+        p.extend_from_slice(&(1u64 << 62).to_le_bytes());
+        p.extend_from_slice(&[0u8; 64]);
+        assert!(matches!(from_bin_bytes(&seal(&p)), Err(Error::Decode { .. })));
+    }
+
+    #[test]
+    fn inconsistent_matrix_in_a_valid_container_is_rejected() {
+        // rows 2, cols 2, but 3 values.
+        let mut p = vec![2u8, 2, 3];
+        p.extend_from_slice(&[0u8; 24]);
+        assert!(matches!(from_bin_bytes(&seal(&p)), Err(Error::Decode { .. })));
+    }
+}

@@ -1,0 +1,370 @@
+//! The [`Dataset`] type: the arrays of SPEC section 7 and their consistency rules.
+
+use serde::{Deserialize, Serialize};
+
+use crate::array::{Matrix, Stack};
+use crate::error::{Error, Shape};
+
+/// Version of the data layout written into [`Metadata::version`] and into the binary header.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Provenance of a data set: who made it, from which seed and configuration.
+///
+/// Stored in `.npz` files as the array `meta`, a `uint8` array holding this struct as UTF-8
+/// JSON (decode in numpy with `json.loads(bytes(f["meta"]))`). Unknown JSON keys are ignored
+/// and missing keys take their [`Default`] values, so files written by other tools load.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Metadata {
+    /// Data layout version ([`FORMAT_VERSION`] for files written by this crate).
+    pub version: u32,
+    /// Program that produced the data (e.g. `"nullspace-sim 0.1.0"`), empty if unknown.
+    pub generator: String,
+    /// Master seed of the generator, if any.
+    pub seed: Option<u64>,
+    /// The generator's configuration, as a JSON document.
+    pub config: Option<String>,
+}
+
+impl Default for Metadata {
+    fn default() -> Self {
+        Metadata { version: FORMAT_VERSION, generator: String::new(), seed: None, config: None }
+    }
+}
+
+impl Metadata {
+    /// Metadata naming `generator`, current version, no seed or config.
+    pub fn new(generator: impl Into<String>) -> Metadata {
+        Metadata { generator: generator.into(), ..Metadata::default() }
+    }
+}
+
+/// N samples of the model `u(x) = A(x)^+ b(x) + N(x) pi(x)`, `A(x) = Lambda J(x)`
+/// (paper eq. 1, 2, 9); the arrays and shapes of SPEC section 7. Row `n` of every
+/// per-sample array belongs to sample `n`.
+///
+/// Fields are public so data can be built directly; [`Dataset::validate`] checks that
+/// they agree (it runs on every [`read`](crate::read) and [`write`](fn@crate::write)(fn@crate::write)).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Dataset {
+    /// `(N, n)` states `x_n`.
+    pub x: Matrix,
+    /// `(N, q)` actions used for learning (for constraint learning: the null-space
+    /// component `N(x_n) pi(x_n)`, possibly noisy).
+    pub u: Matrix,
+    /// `(N, t, q)` known `J(x_n)` (eq. 9).
+    pub jacobian: Stack,
+    /// `(N,)` constraint set of each sample, 0-based; `None` means one set (group 0).
+    pub group: Option<Vec<i64>>,
+    /// `(N, q)` ground truth unconstrained policy `pi(x_n)`.
+    pub pi: Option<Matrix>,
+    /// `(N, q)` ground truth noise-free null-space component `N(x_n) pi(x_n)`.
+    pub ns_u: Option<Matrix>,
+    /// `(G, s, t)` ground truth `Lambda` of each set, indexed by group id.
+    pub lambda: Option<Stack>,
+    /// `(N, q)` raw observed action `u = A^+ b + N pi` (eq. 1).
+    pub u_obs: Option<Matrix>,
+    /// `(N, q)` task part `A^+ b`.
+    pub ts_u: Option<Matrix>,
+    /// `(N, q)` predicted policy `pi_hat(x_n)` (written by `nullspace predict`).
+    pub pi_hat: Option<Matrix>,
+    /// Provenance.
+    pub meta: Metadata,
+}
+
+fn shape_err(array: &str, expected: String, found: &[usize]) -> Error {
+    Error::ArrayShape { array: array.to_string(), expected, found: Shape(found.to_vec()) }
+}
+
+pub(crate) fn check_finite(array: &str, values: &[f64]) -> Result<(), Error> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => {
+            Err(Error::NonFinite { array: array.to_string(), index, value: values[index] })
+        }
+    }
+}
+
+impl Dataset {
+    /// A data set of the required arrays only, with default metadata.
+    ///
+    /// # Errors
+    /// As [`Dataset::validate`].
+    pub fn new(x: Matrix, u: Matrix, jacobian: Stack) -> Result<Dataset, Error> {
+        let d = Dataset {
+            x,
+            u,
+            jacobian,
+            group: None,
+            pi: None,
+            ns_u: None,
+            lambda: None,
+            u_obs: None,
+            ts_u: None,
+            pi_hat: None,
+            meta: Metadata::default(),
+        };
+        d.validate()?;
+        Ok(d)
+    }
+
+    /// Number of samples N (rows of `x`).
+    pub fn len(&self) -> usize {
+        self.x.rows()
+    }
+
+    /// `true` if there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Dimension `n` of the state.
+    pub fn state_dim(&self) -> usize {
+        self.x.cols()
+    }
+
+    /// Dimension `q` of the action.
+    pub fn action_dim(&self) -> usize {
+        self.u.cols()
+    }
+
+    /// Rows `t` of the known Jacobian `J(x)`.
+    pub fn jacobian_rows(&self) -> usize {
+        self.jacobian.rows()
+    }
+
+    /// Group (constraint set) of sample `i`: `group[i]`, or 0 when `group` is `None`.
+    ///
+    /// # Panics
+    /// If `group` is present and `i` is out of range.
+    pub fn group_of(&self, i: usize) -> i64 {
+        self.group.as_ref().map_or(0, |g| g[i])
+    }
+
+    /// Distinct group ids present in the samples, sorted ascending (`[0]` when `group` is
+    /// `None`, empty for an empty data set).
+    pub fn groups(&self) -> Vec<i64> {
+        match &self.group {
+            None if self.is_empty() => Vec::new(),
+            None => vec![0],
+            Some(g) => {
+                let mut v = g.clone();
+                v.sort_unstable();
+                v.dedup();
+                v
+            }
+        }
+    }
+
+    /// Indices of the samples in group `g`, ascending.
+    pub fn indices_of_group(&self, g: i64) -> Vec<usize> {
+        match &self.group {
+            None if g == 0 => (0..self.len()).collect(),
+            None => Vec::new(),
+            Some(groups) => {
+                groups.iter().enumerate().filter(|&(_, &v)| v == g).map(|(i, _)| i).collect()
+            }
+        }
+    }
+
+    /// The data set of samples `idx` (in that order; repeats allowed). `lambda` and `meta`
+    /// are kept whole, so group ids keep their meaning.
+    ///
+    /// # Panics
+    /// If an index is `>= len()`; see [`Dataset::try_subset`] for a checked form.
+    pub fn subset(&self, idx: &[usize]) -> Dataset {
+        let opt = |m: &Option<Matrix>| m.as_ref().map(|m| m.select_rows(idx));
+        Dataset {
+            x: self.x.select_rows(idx),
+            u: self.u.select_rows(idx),
+            jacobian: self.jacobian.select(idx),
+            group: self.group.as_ref().map(|g| idx.iter().map(|&i| g[i]).collect()),
+            pi: opt(&self.pi),
+            ns_u: opt(&self.ns_u),
+            lambda: self.lambda.clone(),
+            u_obs: opt(&self.u_obs),
+            ts_u: opt(&self.ts_u),
+            pi_hat: opt(&self.pi_hat),
+            meta: self.meta.clone(),
+        }
+    }
+
+    /// [`Dataset::subset`] that reports an out-of-range index instead of panicking.
+    ///
+    /// # Errors
+    /// [`Error::IndexOutOfRange`] naming the first bad index.
+    pub fn try_subset(&self, idx: &[usize]) -> Result<Dataset, Error> {
+        let len = self.len();
+        if let Some(&index) = idx.iter().find(|&&i| i >= len) {
+            return Err(Error::IndexOutOfRange { index, len });
+        }
+        Ok(self.subset(idx))
+    }
+
+    /// Check that the arrays agree with each other and hold only finite values.
+    ///
+    /// With `N = x.rows()`, `q = u.cols()`, `t = jacobian.rows()`: `u` is `(N, q)`,
+    /// `jacobian` `(N, t, q)`, `group` `(N,)` with values `>= 0`; `pi`, `ns_u`, `u_obs`,
+    /// `ts_u`, `pi_hat` are `(N, q)`; `lambda` is `(G, s, t)` with `G > max(group)`.
+    ///
+    /// # Errors
+    /// [`Error::ArrayShape`], [`Error::InvalidGroup`] or [`Error::NonFinite`], naming the array.
+    pub fn validate(&self) -> Result<(), Error> {
+        let n = self.len();
+        let q = self.u.cols();
+        let t = self.jacobian.rows();
+        if self.u.rows() != n {
+            return Err(shape_err(
+                "u",
+                format!("(N, q) with N = {n} (rows of `x`)"),
+                &self.u.shape(),
+            ));
+        }
+        if self.jacobian.len() != n || self.jacobian.cols() != q {
+            return Err(shape_err(
+                "jacobian",
+                format!("(N, t, q) with N = {n} (rows of `x`), q = {q} (columns of `u`)"),
+                &self.jacobian.shape(),
+            ));
+        }
+        for (name, m) in self.optional_matrices() {
+            if let Some(m) = m {
+                if m.shape() != [n, q] {
+                    return Err(shape_err(name, format!("(N, q) = ({n}, {q})"), &m.shape()));
+                }
+            }
+        }
+        let mut max_group = 0;
+        if let Some(g) = &self.group {
+            if g.len() != n {
+                return Err(shape_err("group", format!("(N,) = ({n},)"), &[g.len()]));
+            }
+            for (index, &v) in g.iter().enumerate() {
+                if v < 0 {
+                    return Err(Error::InvalidGroup {
+                        index,
+                        value: v as f64,
+                        reason: "group ids are 0-based and must not be negative",
+                    });
+                }
+                max_group = max_group.max(v);
+            }
+        }
+        if let Some(l) = &self.lambda {
+            if l.cols() != t {
+                return Err(shape_err(
+                    "lambda",
+                    format!("(G, s, t) with t = {t} (rows of `jacobian`)"),
+                    &l.shape(),
+                ));
+            }
+            if n > 0 && (l.len() as u64) <= max_group as u64 {
+                let index =
+                    self.group.as_ref().and_then(|g| g.iter().position(|&v| v == max_group));
+                return Err(Error::InvalidGroup {
+                    index: index.unwrap_or(0),
+                    value: max_group as f64,
+                    reason: "no `lambda` entry for this group (lambda has too few matrices)",
+                });
+            }
+            check_finite("lambda", l.as_slice())?;
+        }
+        check_finite("x", self.x.as_slice())?;
+        check_finite("u", self.u.as_slice())?;
+        check_finite("jacobian", self.jacobian.as_slice())?;
+        for (name, m) in self.optional_matrices() {
+            if let Some(m) = m {
+                check_finite(name, m.as_slice())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The optional `(N, q)` arrays with their file names.
+    pub(crate) fn optional_matrices(&self) -> [(&'static str, Option<&Matrix>); 5] {
+        [
+            ("pi", self.pi.as_ref()),
+            ("ns_u", self.ns_u.as_ref()),
+            ("u_obs", self.u_obs.as_ref()),
+            ("ts_u", self.ts_u.as_ref()),
+            ("pi_hat", self.pi_hat.as_ref()),
+        ]
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn small() -> Dataset {
+        let mut d = Dataset::new(
+            Matrix::new(3, 2, vec![0., 1., 2., 3., 4., 5.]).unwrap(),
+            Matrix::new(3, 1, vec![1., 2., 3.]).unwrap(),
+            Stack::new(3, 2, 1, vec![1., 0., 0., 1., 1., 1.]).unwrap(),
+        )
+        .unwrap();
+        d.group = Some(vec![1, 0, 1]);
+        d
+    }
+
+    #[test]
+    fn groups_are_distinct_and_sorted() {
+        let d = small();
+        assert_eq!(d.groups(), vec![0, 1]);
+        assert_eq!(d.indices_of_group(1), vec![0, 2]);
+        assert_eq!(d.indices_of_group(7), Vec::<usize>::new());
+        let mut one = d.clone();
+        one.group = None;
+        assert_eq!(one.groups(), vec![0]);
+        assert_eq!(one.indices_of_group(0), vec![0, 1, 2]);
+        assert_eq!(one.group_of(2), 0);
+        assert_eq!(d.group_of(2), 1);
+    }
+
+    #[test]
+    fn subset_takes_rows_in_order() {
+        let d = small();
+        let s = d.subset(&[2, 0]);
+        assert_eq!(s.len(), 2);
+        assert_eq!(s.x.row(0), &[4., 5.]);
+        assert_eq!(s.jacobian.matrix(1), &[1., 0.]);
+        assert_eq!(s.group, Some(vec![1, 1]));
+        s.validate().unwrap();
+        assert!(matches!(d.try_subset(&[0, 3]), Err(Error::IndexOutOfRange { index: 3, len: 3 })));
+    }
+
+    #[test]
+    fn validate_names_the_bad_array() {
+        let mut d = small();
+        d.pi = Some(Matrix::zeros(3, 2));
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "pi"));
+        let mut d = small();
+        d.jacobian = Stack::zeros(2, 2, 1);
+        assert!(
+            matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "jacobian")
+        );
+        let mut d = small();
+        d.u.as_mut_slice()[1] = f64::NAN;
+        assert!(
+            matches!(d.validate(), Err(Error::NonFinite { array, index: 1, .. }) if array == "u")
+        );
+        let mut d = small();
+        d.group = Some(vec![0, -1, 0]);
+        assert!(matches!(d.validate(), Err(Error::InvalidGroup { index: 1, .. })));
+        let mut d = small();
+        d.group = Some(vec![0, 1]);
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "group"));
+    }
+
+    #[test]
+    fn validate_checks_lambda_against_groups_and_jacobian() {
+        let mut d = small();
+        d.lambda = Some(Stack::zeros(2, 1, 2));
+        d.validate().unwrap();
+        d.lambda = Some(Stack::zeros(1, 1, 2));
+        assert!(matches!(d.validate(), Err(Error::InvalidGroup { index: 0, .. })));
+        d.lambda = Some(Stack::zeros(2, 1, 3));
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "lambda"));
+    }
+}

@@ -1,0 +1,412 @@
+//! `.npz` files (numpy's `np.savez` format: a zip archive of `.npy` arrays).
+
+use std::io::{self, Read, Seek, Write};
+
+use npyz::npz::{NpzArchive, NpzWriter};
+use npyz::zip::result::ZipError;
+use npyz::zip::write::FileOptions;
+use npyz::zip::{CompressionMethod, DateTime};
+use npyz::{DType, NpyFile, NpyHeader, Order, TypeChar, WriterBuilder};
+
+use crate::array::{Matrix, Stack};
+use crate::dataset::{Dataset, Metadata};
+use crate::error::{Error, Shape};
+
+/// Values of one array converted to the widest type of its kind.
+enum Values {
+    Float(Vec<f64>),
+    Int(Vec<i64>),
+    Bytes(Vec<u8>),
+}
+
+struct RawArray {
+    shape: Vec<usize>,
+    values: Values,
+}
+
+fn npz_err(array: &str, message: impl std::fmt::Display) -> Error {
+    Error::Npz { array: Some(array.to_string()), message: message.to_string() }
+}
+
+/// The shape stated in an `.npy` header, parsed here (before npyz sees it) so that a
+/// corrupt shape whose product overflows `u64` becomes an error, not an arithmetic panic.
+fn precheck_header(array: &str, bytes: &[u8]) -> Result<(), Error> {
+    const MAGIC: &[u8] = b"\x93NUMPY";
+    if bytes.len() < 10 || &bytes[..6] != MAGIC {
+        return Err(npz_err(array, "member is not an .npy array (bad magic)"));
+    }
+    let (len, start) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10usize),
+        2 | 3 if bytes.len() >= 12 => {
+            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+        }
+        v => return Err(npz_err(array, format!("unsupported .npy format version {v}"))),
+    };
+    let text = bytes
+        .get(start..start.saturating_add(len))
+        .ok_or_else(|| npz_err(array, "truncated .npy header"))?;
+    let text = std::str::from_utf8(text).map_err(|_| npz_err(array, "header is not UTF-8"))?;
+    let Some(at) = text.find("'shape'") else {
+        return Err(npz_err(array, "header has no 'shape'"));
+    };
+    let rest = &text[at..];
+    let (Some(open), Some(close)) = (rest.find('('), rest.find(')')) else {
+        return Err(npz_err(array, "header shape is not a tuple"));
+    };
+    if close < open {
+        return Err(npz_err(array, "header shape is not a tuple"));
+    }
+    let mut product: u64 = 1;
+    for token in rest[open + 1..close].split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let d: u64 = token.trim_end_matches('L').parse().map_err(|_| {
+            npz_err(array, format!("header shape entry {token:?} is not an integer"))
+        })?;
+        product =
+            product.checked_mul(d).ok_or_else(|| npz_err(array, "header shape is too large"))?;
+    }
+    Ok(())
+}
+
+/// numpy's descr of a dtype, for messages.
+fn descr(dtype: &DType) -> String {
+    dtype.descr().trim_matches('\'').to_string()
+}
+
+fn read_member<R: Read + Seek>(
+    archive: &mut NpzArchive<R>,
+    array: &str,
+) -> Result<Option<RawArray>, Error> {
+    let mut bytes = Vec::new();
+    match archive.zip_archive().by_name(&npyz::npz::file_name_from_array_name(array)) {
+        Ok(mut file) => {
+            file.read_to_end(&mut bytes).map_err(|e| npz_err(array, e))?;
+        }
+        Err(ZipError::FileNotFound) => return Ok(None),
+        Err(e) => return Err(npz_err(array, e)),
+    }
+    precheck_header(array, &bytes)?;
+    let mut data: &[u8] = &bytes;
+    let header = NpyHeader::from_reader(&mut data).map_err(|e| npz_err(array, e))?;
+    let dtype = header.dtype();
+    let kind = match &dtype {
+        DType::Plain(ts) if !header.uses_pickled_array() => {
+            (ts.type_char(), ts.num_bytes().unwrap_or(0))
+        }
+        _ => (TypeChar::Object, 0),
+    };
+    let mut shape = Vec::with_capacity(header.shape().len());
+    for &d in header.shape() {
+        shape.push(usize::try_from(d).map_err(|_| npz_err(array, "shape does not fit in memory"))?);
+    }
+    let count = header.len();
+    // Check the payload length before npyz preallocates `count` elements.
+    let needed = count.checked_mul(kind.1 as u64);
+    if needed != Some(data.len() as u64) {
+        return Err(npz_err(
+            array,
+            format!(
+                "holds {} data bytes, but shape {} of dtype {} needs {}",
+                data.len(),
+                Shape(shape.clone()),
+                descr(&dtype),
+                needed.map_or("more than 2^64".to_string(), |n| n.to_string()),
+            ),
+        ));
+    }
+    let order = header.order();
+    let file = NpyFile::with_header(header, data);
+    let io = |e: io::Error| npz_err(array, e);
+    let values = match kind {
+        (TypeChar::Float, 8) => Values::Float(file.into_vec::<f64>().map_err(io)?),
+        (TypeChar::Float, 4) => {
+            Values::Float(file.into_vec::<f32>().map_err(io)?.into_iter().map(f64::from).collect())
+        }
+        (TypeChar::Int, 8) => Values::Int(file.into_vec::<i64>().map_err(io)?),
+        (TypeChar::Int, 4) => Values::Int(widen(file.into_vec::<i32>().map_err(io)?)),
+        (TypeChar::Int, 2) => Values::Int(widen(file.into_vec::<i16>().map_err(io)?)),
+        (TypeChar::Int, 1) => Values::Int(widen(file.into_vec::<i8>().map_err(io)?)),
+        (TypeChar::Uint, 1) => Values::Bytes(file.into_vec::<u8>().map_err(io)?),
+        (TypeChar::Uint, 2) => Values::Int(widen(file.into_vec::<u16>().map_err(io)?)),
+        (TypeChar::Uint, 4) => Values::Int(widen(file.into_vec::<u32>().map_err(io)?)),
+        (TypeChar::Uint, 8) => {
+            let v = file.into_vec::<u64>().map_err(io)?;
+            let mut out = Vec::with_capacity(v.len());
+            for x in v {
+                out.push(
+                    i64::try_from(x).map_err(|_| npz_err(array, "uint64 value exceeds int64"))?,
+                );
+            }
+            Values::Int(out)
+        }
+        _ => {
+            return Err(Error::UnsupportedDtype {
+                array: array.to_string(),
+                dtype: descr(&dtype),
+                expected: "float64 or float32 (integers for `group`, uint8 for `meta`)",
+            })
+        }
+    };
+    let values = if order == Order::Fortran && shape.len() > 1 {
+        match values {
+            Values::Float(v) => Values::Float(fortran_to_c(&v, &shape)),
+            Values::Int(v) => Values::Int(fortran_to_c(&v, &shape)),
+            Values::Bytes(v) => Values::Bytes(fortran_to_c(&v, &shape)),
+        }
+    } else {
+        values
+    };
+    Ok(Some(RawArray { shape, values }))
+}
+
+fn widen<T: Into<i64>>(v: Vec<T>) -> Vec<i64> {
+    v.into_iter().map(Into::into).collect()
+}
+
+/// Reorder a column-major (Fortran) array of `shape` into row-major (C) order.
+fn fortran_to_c<T: Copy>(v: &[T], shape: &[usize]) -> Vec<T> {
+    let k = shape.len();
+    // Fortran strides: axis 0 is contiguous.
+    let mut strides = vec![1usize; k];
+    for a in 1..k {
+        strides[a] = strides[a - 1] * shape[a - 1];
+    }
+    let mut out = Vec::with_capacity(v.len());
+    let mut idx = vec![0usize; k];
+    for _ in 0..v.len() {
+        let off: usize = idx.iter().zip(&strides).map(|(i, s)| i * s).sum();
+        out.push(v[off]);
+        // Advance the C-order multi-index (last axis fastest).
+        for a in (0..k).rev() {
+            idx[a] += 1;
+            if idx[a] < shape[a] {
+                break;
+            }
+            idx[a] = 0;
+        }
+    }
+    out
+}
+
+fn float_values(array: &str, raw: RawArray) -> Result<(Vec<usize>, Vec<f64>), Error> {
+    match raw.values {
+        Values::Float(v) => Ok((raw.shape, v)),
+        // Integer arrays are data too (e.g. a state saved as int); convert exactly when possible.
+        Values::Int(v) => Ok((raw.shape, v.into_iter().map(|x| x as f64).collect())),
+        Values::Bytes(v) => Ok((raw.shape, v.into_iter().map(f64::from).collect())),
+    }
+    .and_then(|(shape, v)| {
+        crate::dataset::check_finite(array, &v)?;
+        Ok((shape, v))
+    })
+}
+
+fn to_matrix(array: &'static str, raw: RawArray, expected: &str) -> Result<Matrix, Error> {
+    let (shape, v) = float_values(array, raw)?;
+    if shape.len() != 2 {
+        return Err(Error::ArrayShape {
+            array: array.into(),
+            expected: expected.into(),
+            found: Shape(shape),
+        });
+    }
+    Matrix::new(shape[0], shape[1], v)
+}
+
+fn to_stack(array: &'static str, raw: RawArray, expected: &str) -> Result<Stack, Error> {
+    let (shape, v) = float_values(array, raw)?;
+    if shape.len() != 3 {
+        return Err(Error::ArrayShape {
+            array: array.into(),
+            expected: expected.into(),
+            found: Shape(shape),
+        });
+    }
+    Stack::new(shape[0], shape[1], shape[2], v)
+}
+
+fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
+    if raw.shape.len() != 1 {
+        return Err(Error::ArrayShape {
+            array: "group".into(),
+            expected: "(N,)".into(),
+            found: Shape(raw.shape),
+        });
+    }
+    match raw.values {
+        Values::Int(v) => Ok(v),
+        Values::Bytes(v) => Ok(v.into_iter().map(i64::from).collect()),
+        // MATLAB and some numpy code store labels as floats: accept exact integers.
+        Values::Float(v) => v
+            .iter()
+            .enumerate()
+            .map(|(index, &x)| {
+                if x.fract() == 0.0 && x.abs() < 9.0e15 {
+                    Ok(x as i64)
+                } else {
+                    Err(Error::InvalidGroup {
+                        index,
+                        value: x,
+                        reason: "group ids must be integers",
+                    })
+                }
+            })
+            .collect(),
+    }
+}
+
+/// Decode a data set from the bytes of an `.npz` file and [`validate`](Dataset::validate) it.
+///
+/// Arrays other than those of [`Dataset`] and `meta` are ignored. A missing `meta` gives
+/// [`Metadata::default`].
+///
+/// # Errors
+/// [`Error::Npz`] for a malformed archive or member, [`Error::MissingArray`],
+/// [`Error::ArrayShape`], [`Error::UnsupportedDtype`], [`Error::NonFinite`],
+/// [`Error::Meta`], or any error of [`Dataset::validate`].
+pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
+    let mut archive = NpzArchive::new(io::Cursor::new(bytes)).map_err(|e| Error::Npz {
+        array: None,
+        message: format!("not a readable zip archive: {e}"),
+    })?;
+    let mut required = |name: &'static str| -> Result<RawArray, Error> {
+        read_member(&mut archive, name)?.ok_or(Error::MissingArray { array: name.into() })
+    };
+    let x = to_matrix("x", required("x")?, "(N, n)")?;
+    let u = to_matrix("u", required("u")?, "(N, q)")?;
+    let jacobian = to_stack("jacobian", required("jacobian")?, "(N, t, q)")?;
+    let mut optional_matrix = |name: &'static str| -> Result<Option<Matrix>, Error> {
+        read_member(&mut archive, name)?.map(|raw| to_matrix(name, raw, "(N, q)")).transpose()
+    };
+    let pi = optional_matrix("pi")?;
+    let ns_u = optional_matrix("ns_u")?;
+    let u_obs = optional_matrix("u_obs")?;
+    let ts_u = optional_matrix("ts_u")?;
+    let pi_hat = optional_matrix("pi_hat")?;
+    let group = read_member(&mut archive, "group")?.map(to_group).transpose()?;
+    let lambda = read_member(&mut archive, "lambda")?
+        .map(|r| to_stack("lambda", r, "(G, s, t)"))
+        .transpose()?;
+    let meta = match read_member(&mut archive, "meta")? {
+        None => Metadata::default(),
+        Some(RawArray { values: Values::Bytes(b), shape }) if shape.len() == 1 => {
+            serde_json::from_slice(&b).map_err(|e| Error::Meta { message: e.to_string() })?
+        }
+        Some(raw) => {
+            return Err(Error::ArrayShape {
+                array: "meta".into(),
+                expected: "(bytes,) of dtype uint8 holding UTF-8 JSON".into(),
+                found: Shape(raw.shape),
+            })
+        }
+    };
+    let d = Dataset { x, u, jacobian, group, pi, ns_u, lambda, u_obs, ts_u, pi_hat, meta };
+    d.validate()?;
+    Ok(d)
+}
+
+fn write_f64<W: Write + Seek>(
+    npz: &mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+    values: &[f64],
+) -> Result<(), Error> {
+    write_array(npz, name, shape, values)
+}
+
+fn write_array<W: Write + Seek, T: npyz::AutoSerialize + Copy>(
+    npz: &mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+    values: &[T],
+) -> Result<(), Error> {
+    let bytes = values.len() as u64 * std::mem::size_of::<T>() as u64;
+    let options = FileOptions::default()
+        .compression_method(CompressionMethod::Stored)
+        // A fixed timestamp keeps files byte-identical for identical data.
+        .last_modified_time(DateTime::default())
+        .large_file(bytes > u64::from(u32::MAX) - 65536);
+    let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+    let mut w = npz.array::<T>(name, options)?.default_dtype().shape(&shape).begin_nd()?;
+    w.extend(values.iter().copied())?;
+    w.finish()?;
+    Ok(())
+}
+
+/// Write `d` as an `.npz` archive to `w` (arrays uncompressed, C order, little-endian).
+///
+/// Absent optional arrays are not written. `meta` is a `uint8` array of UTF-8 JSON.
+///
+/// # Errors
+/// [`Dataset::validate`] errors, [`Error::Io`].
+pub fn write_npz_to<W: Write + Seek>(w: W, d: &Dataset) -> Result<W, Error> {
+    d.validate()?;
+    let mut npz = NpzWriter::new(w);
+    write_f64(&mut npz, "x", &d.x.shape(), d.x.as_slice())?;
+    write_f64(&mut npz, "u", &d.u.shape(), d.u.as_slice())?;
+    write_f64(&mut npz, "jacobian", &d.jacobian.shape(), d.jacobian.as_slice())?;
+    if let Some(g) = &d.group {
+        write_array::<_, i64>(&mut npz, "group", &[g.len()], g)?;
+    }
+    for (name, m) in d.optional_matrices() {
+        if let Some(m) = m {
+            write_f64(&mut npz, name, &m.shape(), m.as_slice())?;
+        }
+    }
+    if let Some(l) = &d.lambda {
+        write_f64(&mut npz, "lambda", &l.shape(), l.as_slice())?;
+    }
+    let meta = serde_json::to_vec(&d.meta).map_err(|e| Error::Encode { message: e.to_string() })?;
+    write_array::<_, u8>(&mut npz, "meta", &[meta.len()], &meta)?;
+    npz.zip_writer().finish().map_err(|e| match e {
+        ZipError::Io(error) => Error::Io { error },
+        e => Error::Encode { message: e.to_string() },
+    })
+}
+
+/// The bytes of the `.npz` file [`write`](fn@crate::write)(fn@crate::write) would write for `d`.
+///
+/// # Errors
+/// As [`write_npz_to`].
+pub fn to_npz_bytes(d: &Dataset) -> Result<Vec<u8>, Error> {
+    Ok(write_npz_to(io::Cursor::new(Vec::new()), d)?.into_inner())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fortran_order_is_transposed_to_c() {
+        // 2 x 3 matrix [[1,2,3],[4,5,6]] stored column-major.
+        let f = [1, 4, 2, 5, 3, 6];
+        assert_eq!(fortran_to_c(&f, &[2, 3]), vec![1, 2, 3, 4, 5, 6]);
+        // (2, 2, 2): element (i, j, k) at i + 2 j + 4 k in Fortran order.
+        let f: Vec<usize> = (0..8).collect();
+        let c = fortran_to_c(&f, &[2, 2, 2]);
+        let mut expect = Vec::new();
+        for i in 0..2 {
+            for j in 0..2 {
+                for k in 0..2 {
+                    expect.push(i + 2 * j + 4 * k);
+                }
+            }
+        }
+        assert_eq!(c, expect);
+    }
+
+    #[test]
+    fn header_precheck_rejects_overflowing_shape() {
+        let text =
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296, 2), }";
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(text.len() as u16).to_le_bytes());
+        b.extend_from_slice(text.as_bytes());
+        assert!(matches!(precheck_header("x", &b), Err(Error::Npz { .. })));
+        let ok = "{'descr': '<f8', 'fortran_order': False, 'shape': (3, 2), }";
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(ok.len() as u16).to_le_bytes());
+        b.extend_from_slice(ok.as_bytes());
+        precheck_header("x", &b).unwrap();
+    }
+}
