@@ -1,13 +1,252 @@
-//! `nullspace learn-policy` and `nullspace predict` (owner: policy).
+//! `nullspace learn-policy` and `nullspace predict`: locally weighted CPL / CCL on a data
+//! file (SPEC section 7).
+//!
+//! CPL needs each sample's learned projector `N̂_n = I - A^+ A`, `A = Lambda_g J_n`, built
+//! from the learned constraint file of `learn-constraint` (one `Lambda` per group) and the
+//! file's `jacobian`. CCL only needs the observations.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, ensure, Context};
+use faer::{Mat, MatMut, MatRef};
+use nullspace_constraints::{ConstraintModel, ProjectorWorkspace};
+use nullspace_data::{Dataset, Matrix};
+use nullspace_policy::{
+    fit, Allocation, FieldParams, FitParams, Policy, Projection, ReceptiveFields, WidthRule,
+};
+
+/// The two policy learners.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyMethod {
+    /// Constrained policy learning (learned constraints; LWCPL).
+    Cpl,
+    /// Constraint consistent learning (LWCCL).
+    Ccl,
+}
+
 /// Arguments of `nullspace learn-policy`.
 #[derive(Debug, clap::Args)]
-pub struct LearnArgs {}
+pub struct LearnArgs {
+    /// Data file (.npz or .bin) with `x`, `u` (the null-space component), `jacobian`
+    /// and optionally `group`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// cpl (needs --constraints) or ccl.
+    #[arg(long, value_enum)]
+    pub method: PolicyMethod,
+    /// Learned constraints (JSON written by `learn-constraint`); required for cpl.
+    #[arg(long)]
+    pub constraints: Option<PathBuf>,
+    /// Fixed number of local models (default: the coverage rule of Section V-B).
+    #[arg(long)]
+    pub models: Option<usize>,
+    /// Training samples per k-means centre before the coverage pass.
+    #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL)]
+    pub samples_per_model: f64,
+    /// Receptive-field width h, in standard deviations of each state dimension.
+    #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_WIDTH)]
+    pub width: f64,
+    /// Ridge, relative to the mean diagonal of each local normal matrix.
+    #[arg(long, default_value_t = nullspace_policy::policy::DEFAULT_RIDGE)]
+    pub ridge: f64,
+    /// Seed of k-means.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output policy file (.bin).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// Arguments of `nullspace predict`.
 #[derive(Debug, clap::Args)]
-pub struct PredictArgs {}
-pub fn learn(_args: LearnArgs) -> anyhow::Result<()> {
-    anyhow::bail!("learn-policy: not built yet")
+pub struct PredictArgs {
+    /// Policy file written by `learn-policy`.
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// Data file with the states `x` (and optionally ground truth to score against).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output data file: the input with `pi_hat` added.
+    #[arg(long)]
+    pub out: PathBuf,
 }
-pub fn predict(_args: PredictArgs) -> anyhow::Result<()> {
-    anyhow::bail!("predict: not built yet")
+
+fn view(m: &Matrix) -> MatRef<'_, f64> {
+    MatRef::from_row_major_slice(m.as_slice(), m.rows(), m.cols())
+}
+
+/// Reads the learned constraint file: group id -> `Lambda`.
+fn read_constraints(path: &Path) -> anyhow::Result<Vec<(i64, ConstraintModel)>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {} as JSON", path.display()))?;
+    let groups = json
+        .get("groups")
+        .and_then(|g| g.as_array())
+        .with_context(|| format!("{}: no \"groups\" array", path.display()))?;
+    let mut out = Vec::new();
+    for (k, g) in groups.iter().enumerate() {
+        let id = g
+            .get("group")
+            .and_then(|v| v.as_i64())
+            .with_context(|| format!("{}: groups[{k}] has no integer \"group\"", path.display()))?;
+        let rows: Vec<Vec<f64>> = serde_json::from_value(
+            g.get("lambda")
+                .cloned()
+                .with_context(|| format!("{}: group {id} has no \"lambda\"", path.display()))?,
+        )
+        .with_context(|| {
+            format!("{}: lambda of group {id} is not a matrix of numbers", path.display())
+        })?;
+        ensure!(!rows.is_empty(), "{}: lambda of group {id} is empty", path.display());
+        let t = rows[0].len();
+        ensure!(
+            rows.iter().all(|r| r.len() == t),
+            "{}: lambda of group {id} is ragged",
+            path.display()
+        );
+        let lambda = Mat::from_fn(rows.len(), t, |i, j| rows[i][j]);
+        let model = ConstraintModel::new(lambda)
+            .with_context(|| format!("{}: lambda of group {id}", path.display()))?;
+        out.push((id, model));
+    }
+    Ok(out)
+}
+
+/// `N̂_n` of every sample (stacked row-major `q x q`) from its group's model.
+pub(crate) fn projectors(
+    data: &Dataset,
+    models: &[(i64, ConstraintModel)],
+) -> anyhow::Result<Vec<f64>> {
+    let (n, q) = (data.len(), data.action_dim());
+    let t = data.jacobian.rows();
+    let mut out = vec![0.0; n * q * q];
+    let mut ws = ProjectorWorkspace::new();
+    for (i, chunk) in out.chunks_exact_mut(q * q).enumerate() {
+        let g = data.group_of(i);
+        let model = models
+            .iter()
+            .find(|(id, _)| *id == g)
+            .map(|(_, m)| m)
+            .with_context(|| format!("sample {i}: group {g} has no learned constraints"))?;
+        let jac = MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q);
+        model
+            .null_space_projector_into(jac, MatMut::from_row_major_slice_mut(chunk, q, q), &mut ws)
+            .with_context(|| format!("projector of sample {i} (group {g})"))?;
+    }
+    Ok(out)
+}
+
+/// `nullspace learn-policy`.
+pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
+    let data = nullspace_data::read(&args.data)
+        .with_context(|| format!("reading {}", args.data.display()))?;
+    let allocation = match args.models {
+        Some(models) => Allocation::Fixed { models },
+        None => Allocation::Coverage { samples_per_model: args.samples_per_model, threshold: 0.7 },
+    };
+    let field_params = FieldParams {
+        allocation,
+        width: WidthRule::Spread(args.width),
+        kmeans: nullspace_policy::KMeansParams { seed: args.seed, ..FieldParams::default().kmeans },
+        ..Default::default()
+    };
+    let fields = ReceptiveFields::allocate(view(&data.x), &field_params)
+        .context("placing the receptive fields")?;
+    let fit_params = FitParams { ridge: args.ridge, parallel: true };
+    let q = data.action_dim();
+    let policy = match args.method {
+        PolicyMethod::Cpl => {
+            let Some(path) = &args.constraints else {
+                bail!("--method cpl needs --constraints MODEL.json (from `nullspace learn-constraint`)");
+            };
+            let models = read_constraints(path)?;
+            let proj = projectors(&data, &models)?;
+            fit(view(&data.x), view(&data.u), Projection::Cpl { projectors: &proj, rows: q, cols: q }, &fields, &fit_params)
+        }
+        PolicyMethod::Ccl => fit(view(&data.x), view(&data.u), Projection::Ccl, &fields, &fit_params),
+    }
+    .context("fitting the local models")?;
+    policy.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    let r = policy.report();
+    let fr = policy.fields().report();
+    println!(
+        "{} local models ({} from k-means, {} added for coverage; min max-weight {:.3}), {} weighted pairs",
+        policy.models(),
+        fr.kmeans_models,
+        fr.added_models,
+        fr.min_max_weight,
+        r.pairs
+    );
+    let worst = r.models.iter().map(|m| m.condition_estimate).fold(0.0, f64::max);
+    println!("worst local condition estimate {worst:.3e}; wrote {}", args.out.display());
+    Ok(())
+}
+
+/// `nullspace predict`.
+pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
+    let policy =
+        Policy::load(&args.policy).with_context(|| format!("reading {}", args.policy.display()))?;
+    let mut data = nullspace_data::read(&args.data)
+        .with_context(|| format!("reading {}", args.data.display()))?;
+    ensure!(
+        data.action_dim() == policy.action_dim(),
+        "{}: actions have {} columns, the policy predicts {}",
+        args.data.display(),
+        data.action_dim(),
+        policy.action_dim()
+    );
+    let pred = policy.predict(view(&data.x)).context("predicting")?;
+    let (n, q) = (pred.nrows(), pred.ncols());
+    let flat: Vec<f64> =
+        (0..n).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| pred[(i, j)]).collect();
+    data.pi_hat = Some(Matrix::new(n, q, flat).context("building pi_hat")?);
+    for line in score(&data)? {
+        println!("{line}");
+    }
+    nullspace_data::write(&args.out, &data)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    println!("wrote {} ({n} predictions)", args.out.display());
+    Ok(())
+}
+
+/// nUPE / nCPE / nCCE lines for whatever ground truth the file has.
+pub(crate) fn score(data: &Dataset) -> anyhow::Result<Vec<String>> {
+    let mut lines = Vec::new();
+    let Some(pi_hat) = &data.pi_hat else { return Ok(lines) };
+    let Some(pi) = &data.pi else { return Ok(lines) };
+    let (n, q) = (data.len(), data.action_dim());
+    lines.push(format!("nUPE {:.6e}", nullspace_eval::nupe(view(pi), view(pi_hat))?));
+    let ns_u = data.ns_u.as_ref().unwrap_or(&data.u);
+    if let Some(lambda) = &data.lambda {
+        // True N_n from the ground-truth Lambda of the sample's group.
+        let mut models = Vec::new();
+        for g in 0..lambda.len() {
+            let l = MatRef::from_row_major_slice(lambda.matrix(g), lambda.rows(), lambda.cols())
+                .to_owned();
+            models.push((
+                g as i64,
+                ConstraintModel::new(l).with_context(|| format!("ground-truth lambda {g}"))?,
+            ));
+        }
+        let proj = projectors(data, &models).context("true projectors from the file's lambda")?;
+        let mut npi = vec![0.0; n * q];
+        for i in 0..n {
+            let p = &proj[i * q * q..(i + 1) * q * q];
+            let h = pi_hat.row(i);
+            for a in 0..q {
+                npi[i * q + a] = (0..q).map(|b| p[a * q + b] * h[b]).sum();
+            }
+        }
+        let npi = MatRef::from_row_major_slice(&npi, n, q);
+        lines.push(format!("nCPE {:.6e}", nullspace_eval::ncpe(view(ns_u), npi, view(pi))?));
+    }
+    let mut ppi = vec![0.0; n * q];
+    for i in 0..n {
+        nullspace_eval::ccl_project(ns_u.row(i), pi_hat.row(i), &mut ppi[i * q..(i + 1) * q]);
+    }
+    let ppi = MatRef::from_row_major_slice(&ppi, n, q);
+    lines.push(format!("nCCE {:.6e}", nullspace_eval::ncce(view(ns_u), ppi, view(pi))?));
+    Ok(lines)
 }

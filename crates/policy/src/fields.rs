@@ -67,11 +67,19 @@ pub struct FieldParams {
     pub cutoff: f64,
 }
 
+/// Default training samples per k-means centre of [`Allocation::Coverage`].
+pub const DEFAULT_SAMPLES_PER_MODEL: f64 = 30.0;
+/// Default width `h` of [`WidthRule::Spread`] (standard deviations).
+pub const DEFAULT_WIDTH: f64 = 0.25;
+
 impl Default for FieldParams {
     fn default() -> Self {
         Self {
-            allocation: Allocation::Coverage { samples_per_model: 30.0, threshold: 0.7 },
-            width: WidthRule::Spread(0.25),
+            allocation: Allocation::Coverage {
+                samples_per_model: DEFAULT_SAMPLES_PER_MODEL,
+                threshold: 0.7,
+            },
+            width: WidthRule::Spread(DEFAULT_WIDTH),
             kmeans: KMeansParams {
                 restarts: 1,
                 max_iterations: 30,

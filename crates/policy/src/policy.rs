@@ -72,9 +72,12 @@ pub struct FitParams {
     pub parallel: bool,
 }
 
+/// Default relative ridge of [`FitParams`].
+pub const DEFAULT_RIDGE: f64 = 1e-6;
+
 impl Default for FitParams {
     fn default() -> Self {
-        Self { ridge: 1e-6, parallel: false }
+        Self { ridge: DEFAULT_RIDGE, parallel: false }
     }
 }
 

@@ -1,0 +1,180 @@
+//! `learn-policy` and `predict` on a 3-D toy problem: a point robot (`jacobian` = I)
+//! moving under a smooth policy, observed on four planes (one constraint row each).
+
+use std::path::Path;
+use std::process::Command;
+
+use nullspace_data::{Dataset, Matrix, Stack};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nullspace"))
+}
+
+const NORMALS: [[f64; 3]; 4] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.6, 0.8, 0.0]];
+
+fn policy(x: &[f64]) -> [f64; 3] {
+    [-x[1] + 0.3 * x[0], x[0] + 0.2 * x[2], 0.5 - x[2] + 0.4 * x[0] * x[1]]
+}
+
+/// Samples on a deterministic grid-like pseudo-random sequence; group g uses NORMALS[g].
+fn toy(n_per_group: usize, offset: usize) -> Dataset {
+    let groups = NORMALS.len();
+    let n = n_per_group * groups;
+    let (mut x, mut u, mut pi, mut grp) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for g in 0..groups {
+        for k in 0..n_per_group {
+            let i = (offset + g * n_per_group + k) as f64;
+            let p = [
+                (i * 0.754_877).fract() * 2.0 - 1.0,
+                (i * 0.569_840).fract() * 2.0 - 1.0,
+                (i * 0.362_437).fract() * 2.0 - 1.0,
+            ];
+            let a = NORMALS[g];
+            let v = policy(&p);
+            let dot: f64 = (0..3).map(|j| a[j] * v[j]).sum();
+            x.extend_from_slice(&p);
+            pi.extend_from_slice(&v);
+            u.extend((0..3).map(|j| v[j] - dot * a[j]));
+            grp.push(g as i64);
+        }
+    }
+    let eye: Vec<f64> =
+        (0..n).flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).collect();
+    let mut d = Dataset::new(
+        Matrix::new(n, 3, x).unwrap(),
+        Matrix::new(n, 3, u.clone()).unwrap(),
+        Stack::new(n, 3, 3, eye).unwrap(),
+    )
+    .unwrap();
+    d.group = Some(grp);
+    d.pi = Some(Matrix::new(n, 3, pi).unwrap());
+    d.ns_u = Some(Matrix::new(n, 3, u).unwrap());
+    d.lambda = Some(Stack::new(groups, 1, 3, NORMALS.iter().flatten().copied().collect()).unwrap());
+    d
+}
+
+fn write_constraints(path: &Path) {
+    let groups: Vec<serde_json::Value> = NORMALS
+        .iter()
+        .enumerate()
+        .map(|(g, a)| serde_json::json!({"group": g, "lambda": [a], "report": {}}))
+        .collect();
+    let json = serde_json::json!({"method": "al-newton", "groups": groups});
+    std::fs::write(path, serde_json::to_string(&json).unwrap()).unwrap();
+}
+
+fn metric(stdout: &str, name: &str) -> f64 {
+    stdout
+        .lines()
+        .find_map(|l| l.strip_prefix(name).map(|v| v.trim().parse::<f64>().unwrap()))
+        .unwrap_or_else(|| panic!("no {name} in {stdout}"))
+}
+
+fn run(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn cpl_learns_the_toy_policy_and_beats_ccl() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    let test = dir.path().join("test.npz");
+    let model = dir.path().join("model.json");
+    nullspace_data::write(&train, &toy(300, 0)).unwrap();
+    nullspace_data::write(&test, &toy(25, 10_000)).unwrap();
+    write_constraints(&model);
+    let mut scores = Vec::new();
+    for method in ["cpl", "ccl"] {
+        let pol = dir.path().join(format!("{method}.bin"));
+        let pred = dir.path().join(format!("{method}.npz"));
+        let mut learn = bin();
+        learn.args(["learn-policy", "--method", method, "--models", "20", "--width", "0.5"]);
+        learn.arg("--data").arg(&train).arg("--out").arg(&pol);
+        if method == "cpl" {
+            learn.arg("--constraints").arg(&model);
+        }
+        run(&mut learn);
+        let stdout = run(bin()
+            .arg("predict")
+            .arg("--policy")
+            .arg(&pol)
+            .arg("--data")
+            .arg(&test)
+            .arg("--out")
+            .arg(&pred));
+        let back = nullspace_data::read(&pred).unwrap();
+        assert_eq!(back.pi_hat.as_ref().unwrap().shape(), [100, 3]);
+        scores.push((metric(&stdout, "nUPE"), metric(&stdout, "nCPE"), metric(&stdout, "nCCE")));
+    }
+    let (cpl, ccl) = (scores[0], scores[1]);
+    // Metric ordering of SPEC section 2, and CPL's accuracy on a smooth policy.
+    assert!(cpl.0 >= cpl.1 && cpl.1 >= cpl.2 - 1e-12, "{cpl:?}");
+    assert!(cpl.0 < 0.05 && cpl.1 < 0.02, "cpl {cpl:?}");
+    // CCL sees one equation per sample, CPL two: CCL is worse on nUPE and nCPE (1.9x and
+    // 1.8x on this deterministic data set).
+    assert!(ccl.0 > 1.5 * cpl.0 && ccl.1 > 1.5 * cpl.1, "cpl {cpl:?} ccl {ccl:?}");
+}
+
+#[test]
+fn learn_policy_errors_are_clear() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(20, 0)).unwrap();
+    let pol = dir.path().join("p.bin");
+    // CPL without constraints.
+    let out = bin()
+        .args(["learn-policy", "--method", "cpl"])
+        .arg("--data")
+        .arg(&train)
+        .arg("--out")
+        .arg(&pol)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--constraints"));
+    // A group without learned constraints.
+    let model = dir.path().join("m.json");
+    std::fs::write(
+        &model,
+        r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#,
+    )
+    .unwrap();
+    let out = bin()
+        .args(["learn-policy", "--method", "cpl"])
+        .arg("--data")
+        .arg(&train)
+        .arg("--constraints")
+        .arg(&model)
+        .arg("--out")
+        .arg(&pol)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("group 1 has no learned constraints"));
+    // More models than samples.
+    let out = bin()
+        .args(["learn-policy", "--method", "ccl", "--models", "1000"])
+        .arg("--data")
+        .arg(&train)
+        .arg("--out")
+        .arg(&pol)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("local models requested"));
+    // A corrupt policy file.
+    std::fs::write(&pol, b"NSPOLICY but not really").unwrap();
+    let out = bin()
+        .arg("predict")
+        .arg("--policy")
+        .arg(&pol)
+        .arg("--data")
+        .arg(&train)
+        .arg("--out")
+        .arg(dir.path().join("o.npz"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+}
