@@ -114,7 +114,7 @@ fn advance(frame: &mut Rigid, step: &Step, q: f64) {
     match step.motion {
         Motion::Rotation => {
             // R Rz(q): columns x' = c x + s y, y' = c y - s x.
-            let (s, c) = q.sin_cos();
+            let (s, c) = math::sin_cos(q);
             for row in r.iter_mut() {
                 let (x, y) = (row[0], row[1]);
                 row[0] = c * x + s * y;

@@ -127,6 +127,68 @@ pub(crate) fn frame_with_z_along(axis: &Vec3) -> Mat3 {
     [[x[0], y[0], axis[0]], [x[1], y[1], axis[1]], [x[2], y[2], axis[2]]]
 }
 
+/// `(sin x, cos x)` to within about one ulp, several times faster than `f64::sin_cos`.
+///
+/// Seven joint angles per evaluation made the libm calls the largest cost of the whole
+/// forward pass. This is the classic fdlibm scheme: reduce by `n pi/2` with a two-part
+/// Cody-Waite constant, then the fdlibm minimax kernels on `[-pi/4, pi/4]` (absolute
+/// error below 2^-58 before rounding). Arguments beyond `1e5` (never a joint angle in
+/// practice) and non-finite ones go to the standard library.
+#[inline]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    // pi/2 = PIO2_1 + PIO2_1T; PIO2_1 has 33 significant bits, so n * PIO2_1 is exact
+    // for |n| < 2^20.
+    const PIO2_1: f64 = 1.5707963267341256;
+    const PIO2_1T: f64 = 6.077100506506192e-11;
+    if x.is_nan() || x.abs() > 1e5 {
+        return x.sin_cos();
+    }
+    let k = x * std::f64::consts::FRAC_2_PI;
+    // Round half away from zero with a truncating conversion (no SSE4.1 `round` needed).
+    let n = (k + 0.5f64.copysign(k)) as i64;
+    let nf = n as f64;
+    let r = (x - nf * PIO2_1) - nf * PIO2_1T;
+    let (s, c) = (kernel_sin(r), kernel_cos(r));
+    match n & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// fdlibm `__kernel_sin` for `|x| <= pi/4` (tail `y = 0`).
+#[inline(always)]
+fn kernel_sin(x: f64) -> f64 {
+    const S1: f64 = -0.16666666666666632;
+    const S2: f64 = 0.00833333333332249;
+    const S3: f64 = -0.0001984126982985795;
+    const S4: f64 = 2.7557313707070068e-06;
+    const S5: f64 = -2.5050760253406863e-08;
+    const S6: f64 = 1.58969099521155e-10;
+    let z = x * x;
+    let w = z * z;
+    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    x + z * x * (S1 + z * r)
+}
+
+/// fdlibm `__kernel_cos` for `|x| <= pi/4` (tail `y = 0`).
+#[inline(always)]
+fn kernel_cos(x: f64) -> f64 {
+    const C1: f64 = 0.0416666666666666;
+    const C2: f64 = -0.001388888888887411;
+    const C3: f64 = 2.480158728947673e-05;
+    const C4: f64 = -2.7557314351390663e-07;
+    const C5: f64 = 2.087572321298175e-09;
+    const C6: f64 = -1.1359647557788195e-11;
+    let z = x * x;
+    let w = z * z;
+    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    w + (((1.0 - w) - hz) + z * r)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,5 +241,33 @@ mod tests {
         // Coordinate axes give exact signed permutations.
         let c = frame_with_z_along(&[1.0, 0.0, 0.0]);
         assert!(c.iter().flatten().all(|v| *v == 0.0 || v.abs() == 1.0));
+    }
+
+    #[test]
+    fn fast_sin_cos_agrees_with_libm() {
+        let mut worst = 0.0f64;
+        let mut check = |x: f64| {
+            let (s, c) = sin_cos(x);
+            let (s0, c0) = x.sin_cos();
+            worst = worst.max((s - s0).abs()).max((c - c0).abs());
+        };
+        // A dense grid over several turns, the quadrant boundaries and their neighbours.
+        for i in -200_000..=200_000 {
+            check(f64::from(i) * 1e-4);
+        }
+        for k in -64..=64 {
+            let b = f64::from(k) * std::f64::consts::FRAC_PI_4;
+            let (up, down) =
+                (f64::from_bits(b.to_bits() + 1), f64::from_bits(b.to_bits().max(1) - 1));
+            for x in [b, up, down, b + 1e-9, b - 1e-9] {
+                check(x);
+            }
+        }
+        for x in [0.0, -0.0, 1e-300, 123.456, -9999.5, 1e5, 1e5 + 1.0, 3e7] {
+            check(x);
+        }
+        assert!(worst <= 3.4e-16, "worst deviation from libm {worst:e}");
+        let (s, c) = sin_cos(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
     }
 }

@@ -1,5 +1,7 @@
 //! Integration tests of `nullspace-kinematics`.
 #![allow(clippy::unwrap_used)]
+// Index loops mirror the matrix formulas they check.
+#![allow(clippy::needless_range_loop)]
 
 mod chains;
 mod errors;
