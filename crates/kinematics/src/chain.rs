@@ -124,7 +124,7 @@ impl Chain {
     ) -> Result<Chain, Error> {
         let path = path.as_ref();
         let xml = std::fs::read_to_string(path)
-            .map_err(|source| Error::Io { path: path.to_owned(), source })?;
+            .map_err(|cause| Error::Io { path: path.to_owned(), cause })?;
         Chain::from_urdf_str_between(&xml, base, tip)
     }
 

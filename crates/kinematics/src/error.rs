@@ -11,17 +11,17 @@ use crate::JointKind;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The URDF file could not be read.
-    #[error("cannot read URDF file {}: {source}", path.display())]
+    #[error("cannot read URDF file {}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying I/O error.
-        source: std::io::Error,
+        /// The underlying I/O error (already part of the message, so not a `source`).
+        cause: std::io::Error,
     },
     /// The text is not a well-formed URDF document (XML syntax, missing required
     /// attributes, numbers that do not parse).
     #[error("malformed URDF: {0}")]
-    Urdf(#[from] urdf_rs::UrdfError),
+    Urdf(urdf_rs::UrdfError),
     /// The robot has no links.
     #[error("the robot has no links")]
     NoLinks,
@@ -171,4 +171,12 @@ pub enum Error {
         /// The buffer's.
         found: usize,
     },
+}
+
+// By hand rather than `#[from]`, which would also make the parser's error the `source`
+// and print its message twice in a `{:#}` chain.
+impl From<urdf_rs::UrdfError> for Error {
+    fn from(err: urdf_rs::UrdfError) -> Error {
+        Error::Urdf(err)
+    }
 }

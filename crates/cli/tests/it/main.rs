@@ -1,1 +1,5 @@
 //! Integration tests of the `nullspace` command.
+#![allow(clippy::unwrap_used)]
+
+mod fk;
+mod policy;
