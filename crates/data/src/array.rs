@@ -4,6 +4,68 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Shape};
 
+/// Serde for `Vec<f64>`: a plain sequence for human-readable formats (JSON), one block of
+/// little-endian bytes for binary ones (bincode), which encodes and decodes several times
+/// faster than one varint-framed element at a time.
+mod f64_le {
+    use serde::de::{Error as _, SeqAccess, Visitor};
+    use serde::{Deserializer, Serialize, Serializer};
+
+    pub(super) fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            return v.serialize(s);
+        }
+        let mut bytes = Vec::with_capacity(v.len() * 8);
+        for x in v {
+            bytes.extend_from_slice(&x.to_le_bytes());
+        }
+        s.serialize_bytes(&bytes)
+    }
+
+    struct F64s;
+
+    impl<'de> Visitor<'de> for F64s {
+        type Value = Vec<f64>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("float64 values as a sequence or as little-endian bytes")
+        }
+
+        fn visit_bytes<E: serde::de::Error>(self, b: &[u8]) -> Result<Vec<f64>, E> {
+            if b.len() % 8 != 0 {
+                return Err(E::custom(format!(
+                    "{} bytes is not a whole number of float64",
+                    b.len()
+                )));
+            }
+            let mut out = Vec::with_capacity(b.len() / 8);
+            for c in b.chunks_exact(8) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(c);
+                out.push(f64::from_le_bytes(a));
+            }
+            Ok(out)
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
+            // Cap the preallocation: a corrupt length hint must not reserve memory.
+            let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+            while let Some(x) = seq.next_element()? {
+                out.push(x);
+            }
+            Ok(out)
+        }
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        if d.is_human_readable() {
+            d.deserialize_seq(F64s)
+        } else {
+            d.deserialize_bytes(F64s).map_err(D::Error::custom)
+        }
+    }
+}
+
 fn checked_len(what: &str, shape: &[usize]) -> Result<usize, Error> {
     shape.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).ok_or_else(|| {
         Error::ShapeOverflow { what: what.to_string(), shape: Shape(shape.to_vec()) }
@@ -34,6 +96,7 @@ fn check_len(what: &str, shape: &[usize], found: usize) -> Result<(), Error> {
 pub struct Matrix {
     rows: usize,
     cols: usize,
+    #[serde(serialize_with = "f64_le::serialize")]
     data: Vec<f64>,
 }
 
@@ -41,6 +104,7 @@ pub struct Matrix {
 struct MatrixRepr {
     rows: usize,
     cols: usize,
+    #[serde(deserialize_with = "f64_le::deserialize")]
     data: Vec<f64>,
 }
 
@@ -176,6 +240,7 @@ pub struct Stack {
     len: usize,
     rows: usize,
     cols: usize,
+    #[serde(serialize_with = "f64_le::serialize")]
     data: Vec<f64>,
 }
 
@@ -184,6 +249,7 @@ struct StackRepr {
     len: usize,
     rows: usize,
     cols: usize,
+    #[serde(deserialize_with = "f64_le::deserialize")]
     data: Vec<f64>,
 }
 
@@ -315,6 +381,37 @@ mod tests {
             Matrix::from_rows(&[vec![1.0, 2.0], vec![1.0]]),
             Err(Error::DataLength { .. })
         ));
+    }
+
+    #[test]
+    fn json_keeps_numbers_readable_and_round_trips() {
+        let m = Matrix::new(1, 2, vec![0.5, -2.0]).unwrap();
+        let j = serde_json::to_string(&m).unwrap();
+        assert_eq!(j, r#"{"rows":1,"cols":2,"data":[0.5,-2.0]}"#);
+        assert_eq!(serde_json::from_str::<Matrix>(&j).unwrap(), m);
+        // The length invariant holds for deserialized values too.
+        assert!(serde_json::from_str::<Matrix>(r#"{"rows":2,"cols":2,"data":[1.0]}"#).is_err());
+    }
+
+    #[test]
+    fn bincode_stores_values_as_one_little_endian_block() {
+        let m = Matrix::new(1, 2, vec![0.5, -2.0]).unwrap();
+        let b = bincode::serde::encode_to_vec(&m, bincode::config::standard()).unwrap();
+        // rows, cols, byte length (varints), then the raw values.
+        let mut expect = vec![1u8, 2, 16];
+        expect.extend_from_slice(&0.5f64.to_le_bytes());
+        expect.extend_from_slice(&(-2.0f64).to_le_bytes());
+        assert_eq!(b, expect);
+        let (back, _): (Matrix, usize) =
+            bincode::serde::borrow_decode_from_slice(&b, bincode::config::standard()).unwrap();
+        assert_eq!(back, m);
+        // A byte count that is not a multiple of 8 is refused.
+        let bad = [1u8, 1, 7, 0, 0, 0, 0, 0, 0, 0];
+        assert!(bincode::serde::borrow_decode_from_slice::<Matrix, _>(
+            &bad,
+            bincode::config::standard()
+        )
+        .is_err());
     }
 
     #[test]

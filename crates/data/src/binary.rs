@@ -9,6 +9,9 @@
 //! | 12 | 4 | CRC-32 (IEEE) of the payload |
 //! | 16 | 8 | payload length in bytes (`u64`) |
 //! | 24 | ... | payload: `bincode::serde` encoding of [`Dataset`], `config::standard()` |
+//!
+//! In the payload every float array is one length-prefixed block of little-endian `f64`
+//! bytes (not a sequence of varint-framed elements), so encoding is a copy.
 
 use crate::dataset::{Dataset, FORMAT_VERSION};
 use crate::error::Error;
@@ -34,14 +37,28 @@ fn config() -> impl bincode::config::Config {
 /// [`Dataset::validate`] errors, [`Error::Encode`].
 pub fn to_bin_bytes(d: &Dataset) -> Result<Vec<u8>, Error> {
     d.validate()?;
-    let payload = bincode::serde::encode_to_vec(d, bincode::config::standard())
+    // Encode straight after a placeholder header into a buffer of about the right size.
+    let floats = d.x.as_slice().len()
+        + d.u.as_slice().len()
+        + d.jacobian.as_slice().len()
+        + d.optional_matrices()
+            .iter()
+            .filter_map(|(_, m)| *m)
+            .map(|m| m.as_slice().len())
+            .sum::<usize>()
+        + d.lambda.as_ref().map_or(0, |l| l.as_slice().len());
+    let groups = d.group.as_ref().map_or(0, Vec::len);
+    let mut out = Vec::with_capacity(HEADER_LEN + 8 * floats + 9 * groups + 1024);
+    out.extend_from_slice(&[0u8; HEADER_LEN]);
+    bincode::serde::encode_into_std_write(d, &mut out, bincode::config::standard())
         .map_err(|e| Error::Encode { message: e.to_string() })?;
-    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&payload);
+    let payload = &out[HEADER_LEN..];
+    let crc = crc32fast::hash(payload);
+    let len = payload.len() as u64;
+    out[..8].copy_from_slice(&MAGIC);
+    out[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out[12..16].copy_from_slice(&crc.to_le_bytes());
+    out[16..24].copy_from_slice(&len.to_le_bytes());
     Ok(out)
 }
 
@@ -97,7 +114,7 @@ pub fn from_bin_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
     if actual != crc {
         return Err(Error::Checksum { expected: crc, found: actual });
     }
-    let (d, used): (Dataset, usize) = bincode::serde::decode_from_slice(payload, config())
+    let (d, used): (Dataset, usize) = bincode::serde::borrow_decode_from_slice(payload, config())
         .map_err(|e| Error::Decode { message: e.to_string() })?;
     if used != payload.len() {
         return Err(Error::Decode {
@@ -162,7 +179,7 @@ mod tests {
 
     #[test]
     fn a_huge_length_with_a_valid_checksum_is_an_error_not_an_allocation() {
-        // Matrix { rows: 2^40, cols: 2^40, data: <len 2^62> }: varint u64 is 0xFD + 8 bytes.
+        // Matrix { rows: 2^40, cols: 2^40, data: <2^62 bytes> }: varint u64 is 0xFD + 8 bytes.
         let mut p = vec![0xFD];
         p.extend_from_slice(&(1u64 << 40).to_le_bytes());
         p.push(0xFD);
@@ -175,8 +192,8 @@ mod tests {
 
     #[test]
     fn inconsistent_matrix_in_a_valid_container_is_rejected() {
-        // rows 2, cols 2, but 3 values.
-        let mut p = vec![2u8, 2, 3];
+        // rows 2, cols 2, but 3 values (24 bytes).
+        let mut p = vec![2u8, 2, 24];
         p.extend_from_slice(&[0u8; 24]);
         assert!(matches!(from_bin_bytes(&seal(&p)), Err(Error::Decode { .. })));
     }

@@ -326,10 +326,24 @@ fn write_array<W: Write + Seek, T: npyz::AutoSerialize + Copy>(
         .last_modified_time(DateTime::default())
         .large_file(bytes > u64::from(u32::MAX) - 65536);
     let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
-    let mut w = npz.array::<T>(name, options)?.default_dtype().shape(&shape).begin_nd()?;
+    let zip = npz.zip_writer();
+    zip.start_file(npyz::npz::file_name_from_array_name(name), options).map_err(zip_err)?;
+    // npyz writes one element at a time; buffering hands the zip writer (and its CRC) big
+    // blocks instead, several times faster.
+    let mut buf = io::BufWriter::with_capacity(1 << 16, zip);
+    let mut w =
+        npyz::WriteOptions::new().default_dtype().shape(&shape).writer(&mut buf).begin_nd()?;
     w.extend(values.iter().copied())?;
     w.finish()?;
+    buf.flush()?;
     Ok(())
+}
+
+fn zip_err(e: ZipError) -> Error {
+    match e {
+        ZipError::Io(error) => Error::Io { error },
+        e => Error::Encode { message: e.to_string() },
+    }
 }
 
 /// Write `d` as an `.npz` archive to `w` (arrays uncompressed, C order, little-endian).
@@ -357,10 +371,7 @@ pub fn write_npz_to<W: Write + Seek>(w: W, d: &Dataset) -> Result<W, Error> {
     }
     let meta = serde_json::to_vec(&d.meta).map_err(|e| Error::Encode { message: e.to_string() })?;
     write_array::<_, u8>(&mut npz, "meta", &[meta.len()], &meta)?;
-    npz.zip_writer().finish().map_err(|e| match e {
-        ZipError::Io(error) => Error::Io { error },
-        e => Error::Encode { message: e.to_string() },
-    })
+    npz.zip_writer().finish().map_err(zip_err)
 }
 
 /// The bytes of the `.npz` file [`write`](fn@crate::write)(fn@crate::write) would write for `d`.
