@@ -1,0 +1,77 @@
+//! The error type of the crate.
+
+/// Everything that can go wrong when building a problem, validating parameters, fitting
+/// or applying a constraint model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An input has the wrong size.
+    #[error("{what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// Which input (and which of its dimensions).
+        what: &'static str,
+        /// The size the call needs.
+        expected: usize,
+        /// The size it was given.
+        found: usize,
+    },
+    /// An input holds NaN or an infinity.
+    #[error("{what}: non-finite value at sample {sample}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Index of the offending sample (or row).
+        sample: usize,
+    },
+    /// The number of constraint rows `s` must satisfy `1 <= s < t`.
+    #[error("constraint rows s = {rows} must satisfy 1 <= s < t = {t}")]
+    InvalidRows {
+        /// Requested rows `s`.
+        rows: usize,
+        /// Dimension `t` of the task space.
+        t: usize,
+    },
+    /// Every action maps to `v = J u = 0`: the data say nothing about the constraint.
+    #[error("all {samples} actions give v = J u = 0: nothing to learn from")]
+    AllZeroActions {
+        /// Number of samples seen.
+        samples: usize,
+    },
+    /// Fewer samples than needed to pin down the constraint subspace.
+    #[error("too few samples: {found}, need at least {needed}")]
+    TooFewSamples {
+        /// Minimum number of samples.
+        needed: usize,
+        /// Samples given.
+        found: usize,
+    },
+    /// A fitting parameter is out of range.
+    #[error("invalid parameter {name}: {reason}")]
+    InvalidParameter {
+        /// Field name in [`crate::FitParams`].
+        name: &'static str,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// The method needs the individual samples `v_n`, but the problem kept only `M`.
+    #[error("method {method} needs the samples v_n: build the problem with Problem::with_samples")]
+    SamplesRequired {
+        /// The method that was requested.
+        method: &'static str,
+    },
+    /// Two partial problems with different dimensions or storage were merged.
+    #[error("cannot merge problems: {reason}")]
+    IncompatibleMerge {
+        /// What differs.
+        reason: &'static str,
+    },
+    /// A dense decomposition did not converge.
+    #[error("{what} failed to converge")]
+    Decomposition {
+        /// Which decomposition.
+        what: &'static str,
+    },
+}
+
+/// Result alias of the crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

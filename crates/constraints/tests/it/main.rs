@@ -1,0 +1,6 @@
+//! Integration tests of the constraint learners.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+mod learners;
+mod properties;

@@ -1,0 +1,75 @@
+//! Property tests: AL-Newton reaches a KKT point of the paper's program and the same
+//! subspace (and N̂) as the closed form, on random problems.
+
+use faer::Mat;
+use nullspace_constraints::{fit, FitParams, Method, Problem};
+use proptest::prelude::*;
+
+use crate::common::row_projector;
+
+fn random_problem(t: usize, q: usize, n: usize, planted: usize, seed: u64) -> Problem {
+    // v_n = J_n u_n with J_n random and u_n chosen so that v_n avoids `planted` fixed
+    // directions (plus generic spectrum elsewhere).
+    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut next = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let hidden = Mat::from_fn(planted, t, |_, _| next());
+    let mut p = Problem::new(t).unwrap();
+    for _ in 0..n {
+        let j = Mat::from_fn(t, q, |_, _| next());
+        let u0 = Mat::from_fn(q, 1, |_, _| next());
+        let u = if planted > 0 {
+            let a = &hidden * &j;
+            crate::common::null_projector(&a) * u0
+        } else {
+            u0
+        };
+        let uv: Vec<f64> = (0..q).map(|i| u[(i, 0)]).collect();
+        p.push(j.as_ref(), &uv).unwrap();
+    }
+    p
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn al_newton_equals_closed_form(t in 3usize..9, s_frac in 0.0f64..1.0, planted in 0usize..2, n_extra in 0usize..20, seed in any::<u64>(), init in any::<u64>()) {
+        let s = 1 + ((t - 2) as f64 * s_frac) as usize; // 1..t-1
+        let q = t + 1;
+        let planted = planted * s; // either none or exactly s hidden rows
+        let problem = random_problem(t, q, t + n_extra, planted, seed);
+        let base = FitParams { rows: Some(s), seed: init, ..Default::default() };
+        let a = fit(&problem, &FitParams { method: Method::AlNewton, ..base }).unwrap();
+        let e = fit(&problem, &FitParams { method: Method::Eigen, ..base }).unwrap();
+        prop_assert!(a.report.max_constraint_violation < 1e-13, "c = {}", a.report.max_constraint_violation);
+        prop_assert!(a.report.kkt_residual < 1e-11, "kkt = {}", a.report.kkt_residual);
+        prop_assert!(a.report.optimality_gap < 1e-10, "gap = {}", a.report.optimality_gap);
+        let gap = a.report.identifiability.relative_gap.max(1e-300);
+        let diff = (row_projector(a.model.lambda()) - row_projector(e.model.lambda())).norm_max();
+        prop_assert!(diff < 1e-10 / gap, "subspace diff {diff}, gap {gap}");
+        // same N̂ for a new Jacobian
+        let j = Mat::from_fn(t, q, |i, k| ((i * q + k) as f64 * 0.77).sin());
+        let na = a.model.null_space_projector(j.as_ref()).unwrap();
+        let ne = e.model.null_space_projector(j.as_ref()).unwrap();
+        prop_assert!((&na - &ne).norm_max() < 1e-9 / gap);
+    }
+
+    #[test]
+    fn projector_laws(t in 2usize..8, q in 2usize..8, seed in any::<u64>()) {
+        let mut state = seed | 1;
+        let mut next = || { state ^= state << 13; state ^= state >> 7; state ^= state << 17; (state % 2000) as f64 / 1000.0 - 1.0 };
+        let s = 1 + (seed as usize % t.min(q));
+        let s = s.min(t);
+        let lam = Mat::from_fn(s, t, |_, _| next());
+        let j = Mat::from_fn(t, q, |_, _| next());
+        let model = nullspace_constraints::ConstraintModel::new(lam.clone()).unwrap();
+        let n = model.null_space_projector(j.as_ref()).unwrap();
+        let a = &lam * &j;
+        prop_assert!((&a * &n).norm_max() < 1e-10 * (1.0 + a.norm_max()));
+        prop_assert!((&n * &n - &n).norm_max() < 1e-12);
+        prop_assert!((&n - n.transpose()).norm_max() < 1e-14);
+    }
+}
