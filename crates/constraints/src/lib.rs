@@ -13,7 +13,7 @@
 //!   structure of `D` (module docs of `al_newton` in the source, and `docs/constraints.md`).
 //! - [`Method::Eigen`]: the closed form, the `s` eigenvectors of `M` with the smallest
 //!   eigenvalues (Ky Fan), used to verify AL-Newton and as the fast path.
-//! - [`Method::SphericalLm`]: the literature baseline [18] as the CCL toolbox implements
+//! - [`Method::SphericalLm`]: the literature baseline \[18\] as the CCL toolbox implements
 //!   it (rows in spherical coordinates, Levenberg-Marquardt).
 //!
 //! Every fit returns a [`FitReport`] (iterations, constraint violation, KKT residual,

@@ -14,7 +14,7 @@ pub enum Method {
     AlNewton,
     /// Closed form: the `s` eigenvectors of `M` with the smallest eigenvalues (`eigen`).
     Eigen,
-    /// The literature baseline [18]: rows one at a time in spherical coordinates,
+    /// The literature baseline \[18\]: rows one at a time in spherical coordinates,
     /// Levenberg-Marquardt (`spherical-lm`).
     SphericalLm,
 }

@@ -1,4 +1,4 @@
-//! The literature baseline [18] (Lin, Howard and Vijayakumar, ICRA 2015), as the CCL
+//! The literature baseline \[18\] (Lin, Howard and Vijayakumar, ICRA 2015), as the CCL
 //! toolbox learns a state-independent `Lambda`:
 //!
 //! - rows are found one at a time; row `k` is a unit vector `alpha(theta)` written in
