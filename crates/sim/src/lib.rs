@@ -1,0 +1,57 @@
+//! Kinematic simulation of a KUKA LBR iiwa 7 R800 wiping planar surfaces, the data
+//! generator of Armesto et al., *Efficient Learning of Constraints and Generic Null Space
+//! Policies* (ICRA 2017), Section V-A.
+//!
+//! - The unconstrained policy [`WipingPolicy`] is eq. 20 (a circle of radius `r` at rate
+//!   `w` around the wiping centre, expressed in the end-effector x-y plane) plus the
+//!   joint-limit terms of eq. 21-23. It is a function of the state `x = [q; p_ts]` only.
+//! - The surface constraint [`Surface`] is eq. 24-29: `A(x) = Lambda(n) J(x)`,
+//!   `Lambda(n) = blkdiag(n^T, n^T, n^T)`, `b = -K te`.
+//! - [`generate`] runs episodes (start, settle onto the surface, `P` Euler steps of
+//!   `u = A^+ b + N pi_noisy`) in parallel and returns a [`nullspace_data::Dataset`] with
+//!   `u = N(x) pi_noisy(x)` (the observed null-space component), `ns_u = N(x) pi(x)`
+//!   (noise-free), `pi`, `u_obs = A^+ b + u`, `ts_u = A^+ b`, the frame Jacobian
+//!   `J(x)` (9 x 7) as `jacobian`, one `Lambda(n_g)` per constraint set and the groups.
+//!
+//! The constants and their reasons are in [`WipingConfig`] and `docs/simulator.md`.
+//!
+//! # Example
+//! ```
+//! use nullspace_sim::{generate, WipingConfig};
+//!
+//! let config = WipingConfig { points: 30, ..WipingConfig::default() };
+//! // 2 start configurations under each of 2 surface orientations.
+//! let sim = generate(&config, 2, 2, 7)?;
+//! assert_eq!(sim.dataset.len(), 2 * 2 * 30);
+//! assert_eq!(sim.dataset.x.cols(), 9);
+//! assert!(sim.report.acceptance_rate > 0.0);
+//! // The observed action lies in the null space of A(x) = Lambda(n) J(x) (eq. 27).
+//! let lambda = sim.dataset.lambda.as_ref().map(|l| l.matrix(0).to_vec()).unwrap_or_default();
+//! let (j, u) = (sim.dataset.jacobian.matrix(0), sim.dataset.u.row(0));
+//! for row in lambda.chunks(9) {
+//!     let au: f64 = (0..7).map(|k| (0..9).map(|t| row[t] * j[t * 7 + k]).sum::<f64>() * u[k]).sum();
+//!     assert!(au.abs() < 1e-12);
+//! }
+//! # Ok::<(), nullspace_sim::Error>(())
+//! ```
+#![warn(missing_docs)]
+
+mod config;
+mod episode;
+mod error;
+mod frame;
+mod generate;
+mod linalg;
+mod policy;
+mod rng;
+mod surface;
+
+pub use config::{JointTerms, WipingConfig};
+pub use episode::{Episode, EpisodeStats, Rejection};
+pub use error::Error;
+pub use frame::EeFrame;
+pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
+pub use linalg::{surface_basis, DOF};
+pub use policy::{WipingPolicy, STATE_DIM};
+pub use rng::derive_seed;
+pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};

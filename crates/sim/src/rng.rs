@@ -1,0 +1,60 @@
+//! Seed streams: every episode, configuration and constraint set draws from its own
+//! ChaCha8 stream derived from the master seed, so results do not depend on the order in
+//! which threads run the episodes.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Seed of sub-stream `index` of `seed` (SplitMix64 finaliser), the formula the whole
+/// workspace uses (`xtask/src/common.rs`).
+pub fn derive_seed(seed: u64, index: u64) -> u64 {
+    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// What a stream is used for; the domain separates streams with equal indices.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Domain {
+    /// Normal of constraint set `g`.
+    Normal = 0,
+    /// Shared start configuration `c` (and its centre direction).
+    Configuration = 1,
+    /// Episode `(g, c)`: redraws and noise.
+    Episode = 2,
+}
+
+pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {
+    let s = derive_seed(derive_seed(derive_seed(seed, domain as u64), a), b);
+    ChaCha8Rng::seed_from_u64(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn streams_are_distinct_and_reproducible() {
+        let mut seen = std::collections::BTreeSet::new();
+        for d in [Domain::Normal, Domain::Configuration, Domain::Episode] {
+            for a in 0..10 {
+                for b in 0..10 {
+                    let x: u64 = stream(7, d, a, b).random();
+                    assert!(seen.insert(x));
+                    assert_eq!(x, stream(7, d, a, b).random::<u64>());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn matches_the_workspace_formula() {
+        // Value of xtask's derive_seed(1, 0), computed by hand from the same constants.
+        let mut z: u64 = 1 ^ 0x9E37_79B9_7F4A_7C15;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        assert_eq!(derive_seed(1, 0), z ^ (z >> 31));
+    }
+}
