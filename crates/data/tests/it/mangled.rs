@@ -106,3 +106,54 @@ fn independent_crc_matches_the_header() {
     assert_eq!(stored, crc32fast_hash(&b[24..]));
     assert_eq!(crc32fast_hash(b"123456789"), 0xCBF4_3926); // the standard check value
 }
+
+/// A small data set with every array present, to mangle exhaustively.
+fn small() -> nullspace_data::Dataset {
+    let mut d = crate::common::fixture();
+    d.meta.config = None;
+    d.subset(&[1, 2])
+}
+
+#[test]
+fn every_truncation_of_small_files_is_an_error() {
+    let d = small();
+    let bin = to_bin_bytes(&d).unwrap();
+    for n in 0..bin.len() {
+        assert!(from_bin_bytes(&bin[..n]).is_err(), ".bin truncated to {n} accepted");
+    }
+    let npz = to_npz_bytes(&d).unwrap();
+    for n in 0..npz.len() {
+        assert!(from_npz_bytes(&npz[..n]).is_err(), ".npz truncated to {n} accepted");
+    }
+}
+
+#[test]
+fn bit_flips_of_small_files_are_caught_or_harmless() {
+    let d = small();
+    let bin = to_bin_bytes(&d).unwrap();
+    for i in 0..bin.len() {
+        for bit in 0..8 {
+            let mut m = bin.clone();
+            m[i] ^= 1 << bit;
+            assert!(from_bin_bytes(&m).is_err(), ".bin flip at {i}.{bit} accepted");
+        }
+    }
+    // npz parsing is slow in debug builds: one bit per byte (rotating) of a file with
+    // only the required arrays, `group` and `meta`.
+    let mut d = small();
+    (d.pi, d.ns_u, d.u_obs, d.ts_u, d.pi_hat, d.lambda) = (None, None, None, None, None, None);
+    let d = d.subset(&[0]);
+    let npz = to_npz_bytes(&d).unwrap();
+    let mut harmless = 0;
+    for i in 0..npz.len() {
+        let bit = i % 8;
+        let mut m = npz.clone();
+        m[i] ^= 1 << bit;
+        if let Ok(got) = from_npz_bytes(&m) {
+            assert!(equal_or_lost_optional(&d, &got), ".npz flip at {i}.{bit} changed the data");
+            harmless += 1;
+        }
+    }
+    // Only zip bookkeeping no reader checks may flip unnoticed: well under a third.
+    assert!(harmless * 3 < npz.len(), "{harmless} of {} flips unnoticed", npz.len());
+}
