@@ -19,6 +19,10 @@ pub struct Problem {
     q: Option<usize>,
     /// Lower triangle of M, row-major t x t.
     m: Vec<f64>,
+    /// Kahan compensation of `m`: naive summation of 15,000 outer products loses
+    /// `~ eps sqrt(N)` relative accuracy in M, which the null-space eigenvectors amplify by
+    /// `e_max / e_min+`; compensated sums keep M accurate to a few ulps.
+    m_comp: Vec<f64>,
     /// Lower triangle of G, row-major t x t.
     g: Vec<f64>,
     len: usize,
@@ -53,6 +57,7 @@ impl Problem {
             t,
             q: None,
             m: vec![0.0; t * t],
+            m_comp: vec![0.0; t * t],
             g: vec![0.0; t * t],
             len: 0,
             u_sum: Vec::new(),
@@ -195,8 +200,13 @@ impl Problem {
             let va = v[a];
             let ra = &jn[a * q..a * q + q];
             let m_row = &mut self.m[a * t..a * t + a + 1];
-            for (mb, vb) in m_row.iter_mut().zip(v.iter()) {
-                *mb += va * vb;
+            let c_row = &mut self.m_comp[a * t..a * t + a + 1];
+            for ((mb, cb), vb) in m_row.iter_mut().zip(c_row.iter_mut()).zip(v.iter()) {
+                // Kahan: y = term - c; s' = s + y; c = (s' - s) - y
+                let y = va * vb - *cb;
+                let sum = *mb + y;
+                *cb = (sum - *mb) - y;
+                *mb = sum;
             }
             let g_row = &mut self.g[a * t..a * t + a + 1];
             for (b, gb) in g_row.iter_mut().enumerate() {
@@ -235,8 +245,11 @@ impl Problem {
                 *a += b;
             }
         }
-        for (a, b) in self.m.iter_mut().zip(&other.m) {
-            *a += b;
+        for (((a, ca), b), cb) in self.m.iter_mut().zip(self.m_comp.iter_mut()).zip(&other.m).zip(&other.m_comp) {
+            let y = b - cb - *ca;
+            let sum = *a + y;
+            *ca = (sum - *a) - y;
+            *a = sum;
         }
         for (a, b) in self.g.iter_mut().zip(&other.g) {
             *a += b;
@@ -275,7 +288,8 @@ impl Problem {
 
     /// `M = sum_n v_n v_n^T` (`t x t`, symmetric).
     pub fn m(&self) -> Mat<f64> {
-        self.full(&self.m)
+        let corrected: Vec<f64> = self.m.iter().zip(&self.m_comp).map(|(s, c)| s - c).collect();
+        self.full(&corrected)
     }
 
     /// `G = sum_n J_n J_n^T` (`t x t`, symmetric): its range is what the Jacobians reach.
