@@ -3,3 +3,4 @@
 
 mod fk;
 mod policy;
+mod simulate;
