@@ -90,15 +90,33 @@ pub(crate) fn errors(
     let mut nns = vec![0.0; set.n * q];
     for k in 0..set.n {
         let j = MatRef::from_row_major_slice(&set.jacobians[k * t * q..(k + 1) * t * q], t, q);
-        model.project_into(j, &set.pi[k * q..(k + 1) * q], &mut npi[k * q..(k + 1) * q], &mut ws)?;
-        model.project_into(j, &set.ns_u[k * q..(k + 1) * q], &mut nns[k * q..(k + 1) * q], &mut ws)?;
+        model.project_into(
+            j,
+            &set.pi[k * q..(k + 1) * q],
+            &mut npi[k * q..(k + 1) * q],
+            &mut ws,
+        )?;
+        model.project_into(
+            j,
+            &set.ns_u[k * q..(k + 1) * q],
+            &mut nns[k * q..(k + 1) * q],
+            &mut ws,
+        )?;
     }
     fn view(x: &[f64], n: usize, q: usize) -> MatRef<'_, f64> {
         MatRef::from_row_major_slice(x, n, q)
     }
     // noise-free data: ns_u = N pi, the true projected policy
-    let nppe = nullspace_eval::nppe(view(set.ns_u, set.n, q), view(&npi, set.n, q), view(set.u, set.n, q))?;
-    let npoe = nullspace_eval::npoe(view(set.ns_u, set.n, q), view(&nns, set.n, q), view(set.u, set.n, q))?;
+    let nppe = nullspace_eval::nppe(
+        view(set.ns_u, set.n, q),
+        view(&npi, set.n, q),
+        view(set.u, set.n, q),
+    )?;
+    let npoe = nullspace_eval::npoe(
+        view(set.ns_u, set.n, q),
+        view(&nns, set.n, q),
+        view(set.u, set.n, q),
+    )?;
     Ok((nppe, npoe))
 }
 
@@ -125,7 +143,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let (configs, inits) = if o.quick { (10, 3) } else { (100, 20) };
     let constraints = 4;
     let config = nullspace_sim::WipingConfig::default();
-    let sim = nullspace_sim::generate(&config, configs, constraints, o.seed).context("simulating the wiping data")?;
+    let sim = nullspace_sim::generate(&config, configs, constraints, o.seed)
+        .context("simulating the wiping data")?;
     let gen_s = wall.elapsed().as_secs_f64();
     let ds = &sim.dataset;
     let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
@@ -142,7 +161,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             let seed = derive_seed(o.seed, (g * 1000 + i) as u64);
             let params = FitParams { method, rows: Some(3), seed, ..Default::default() };
             let start = Instant::now();
-            let problem = Problem::from_row_major(t, q, set.jacobians, set.u, method == Method::SphericalLm)?;
+            let problem =
+                Problem::from_row_major(t, q, set.jacobians, set.u, method == Method::SphericalLm)?;
             let build_s = start.elapsed().as_secs_f64();
             let fitted = fit(&problem, &params)?;
             let total_s = start.elapsed().as_secs_f64();
@@ -204,8 +224,16 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     for (r, d) in rows.iter().zip(&details) {
         md.push_str(&format!(
             "| {} | {:.3e} ± {:.1e} | {:.3e} ± {:.1e} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} |\n",
-            r.method, r.time_s.mean, r.time_s.std, d.solver_time_s.mean, d.solver_time_s.std, r.log10_nppe.mean, r.log10_nppe.std,
-            r.log10_npoe.mean, r.log10_npoe.std, d.worst_log10_nppe
+            r.method,
+            r.time_s.mean,
+            r.time_s.std,
+            d.solver_time_s.mean,
+            d.solver_time_s.std,
+            r.log10_nppe.mean,
+            r.log10_nppe.std,
+            r.log10_npoe.mean,
+            r.log10_npoe.std,
+            d.worst_log10_nppe
         ));
     }
     md.push_str("| paper: literature [18] (MATLAB, i7 2.3 GHz) | 470.89 ± 152.34 | | -12.86 ± 0.83 | -13.52 ± 0.54 | |\n");

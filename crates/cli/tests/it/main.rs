@@ -2,5 +2,6 @@
 #![allow(clippy::unwrap_used)]
 
 mod fk;
+mod learn_constraint;
 mod policy;
 mod simulate;

@@ -1,0 +1,105 @@
+//! `nullspace learn-constraint`.
+
+use std::process::Command;
+
+fn nullspace() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nullspace"))
+}
+
+fn simulate(dir: &std::path::Path) -> std::path::PathBuf {
+    let data = dir.join("w.npz");
+    let out = nullspace()
+        .args([
+            "simulate",
+            "wiping",
+            "--configs",
+            "3",
+            "--constraints",
+            "2",
+            "--points",
+            "40",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    data
+}
+
+#[test]
+fn learns_one_lambda_per_group_with_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = simulate(dir.path());
+    for method in ["al-newton", "eigen", "spherical-lm"] {
+        let model = dir.path().join(format!("{method}.json"));
+        let out = nullspace()
+            .args(["learn-constraint", "--data"])
+            .arg(&data)
+            .args(["--rows", "3", "--method", method, "--seed", "1", "--out"])
+            .arg(&model)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{method}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("nPPE") && stdout.contains("identifiability"), "{stdout}");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+        assert_eq!(json["method"], method);
+        let groups = json["groups"].as_array().unwrap();
+        assert_eq!(groups.len(), 2);
+        for (g, group) in groups.iter().enumerate() {
+            assert_eq!(group["group"], g as i64);
+            let lam = group["lambda"].as_array().unwrap();
+            assert_eq!(lam.len(), 3);
+            assert_eq!(lam[0].as_array().unwrap().len(), 9);
+            assert!(group["report"]["max_constraint_violation"].as_f64().unwrap() < 1e-12);
+            let nppe = group["nppe"].as_f64().unwrap();
+            assert!(nppe < if method == "spherical-lm" { 1e-6 } else { 1e-20 }, "{method}: {nppe}");
+            let npoe = group["npoe"].as_f64().unwrap();
+            assert!(npoe <= nppe * (1.0 + 1e-9), "nPOE {npoe} must not exceed nPPE {nppe}");
+        }
+    }
+}
+
+#[test]
+fn automatic_rows_and_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = simulate(dir.path());
+    let model = dir.path().join("m.json");
+    let out = nullspace()
+        .args(["learn-constraint", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 rows (chosen"));
+    let bad = nullspace()
+        .args(["learn-constraint", "--data"])
+        .arg(&data)
+        .args(["--method", "newton", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let missing = nullspace()
+        .args(["learn-constraint", "--data", "/nonexistent.npz", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent.npz"));
+    let too_many = nullspace()
+        .args(["learn-constraint", "--data"])
+        .arg(&data)
+        .args(["--rows", "9", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(!too_many.status.success());
+    assert!(String::from_utf8_lossy(&too_many.stderr).contains("s = 9"));
+}
