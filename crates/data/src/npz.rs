@@ -88,11 +88,12 @@ fn read_member<R: Read + Seek>(
     let mut data: &[u8] = &bytes;
     let header = NpyHeader::from_reader(&mut data).map_err(|e| npz_err(array, e))?;
     let dtype = header.dtype();
-    let kind = match &dtype {
-        DType::Plain(ts) if !header.uses_pickled_array() => {
-            (ts.type_char(), ts.num_bytes().unwrap_or(0))
-        }
-        _ => (TypeChar::Object, 0),
+    let (kind, big_endian) = match &dtype {
+        DType::Plain(ts) if !header.uses_pickled_array() => (
+            (ts.type_char(), ts.num_bytes().unwrap_or(0)),
+            ts.endianness() == npyz::Endianness::Big,
+        ),
+        _ => ((TypeChar::Object, 0), false),
     };
     let mut shape = Vec::with_capacity(header.shape().len());
     for &d in header.shape() {
@@ -117,7 +118,8 @@ fn read_member<R: Read + Seek>(
     let file = NpyFile::with_header(header, data);
     let io = |e: io::Error| npz_err(array, e);
     let values = match kind {
-        (TypeChar::Float, 8) => Values::Float(file.into_vec::<f64>().map_err(io)?),
+        // The common case, decoded straight from the bytes (npyz reads element by element).
+        (TypeChar::Float, 8) => Values::Float(decode_f64(file.into_inner(), big_endian)),
         (TypeChar::Float, 4) => {
             Values::Float(file.into_vec::<f32>().map_err(io)?.into_iter().map(f64::from).collect())
         }
@@ -156,6 +158,17 @@ fn read_member<R: Read + Seek>(
         values
     };
     Ok(Some(RawArray { shape, values }))
+}
+
+/// float64 values from their bytes (length already checked to be a multiple of 8).
+fn decode_f64(bytes: &[u8], big_endian: bool) -> Vec<f64> {
+    let mut out = Vec::with_capacity(bytes.len() / 8);
+    for c in bytes.chunks_exact(8) {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(c);
+        out.push(if big_endian { f64::from_be_bytes(a) } else { f64::from_le_bytes(a) });
+    }
+    out
 }
 
 fn widen<T: Into<i64>>(v: Vec<T>) -> Vec<i64> {
@@ -304,13 +317,40 @@ pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
     Ok(d)
 }
 
+fn member_options(bytes: u64) -> FileOptions {
+    FileOptions::default()
+        .compression_method(CompressionMethod::Stored)
+        // A fixed timestamp keeps files byte-identical for identical data.
+        .last_modified_time(DateTime::default())
+        .large_file(bytes > u64::from(u32::MAX) - 65536)
+}
+
 fn write_f64<W: Write + Seek>(
     npz: &mut NpzWriter<W>,
     name: &str,
     shape: &[usize],
     values: &[f64],
 ) -> Result<(), Error> {
-    write_array(npz, name, shape, values)
+    let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+    let zip = npz.zip_writer();
+    zip.start_file(
+        npyz::npz::file_name_from_array_name(name),
+        member_options(values.len() as u64 * 8),
+    )
+    .map_err(zip_err)?;
+    // npyz writes one element at a time through the zip writer and its CRC; a buffered
+    // block of little-endian bytes is several times faster and the same file.
+    let mut buf = io::BufWriter::with_capacity(1 << 16, zip);
+    npyz::WriteOptions::<f64>::new()
+        .default_dtype()
+        .shape(&shape)
+        .writer(&mut buf)
+        .write_header_only()?;
+    for x in values {
+        buf.write_all(&x.to_le_bytes())?;
+    }
+    buf.flush()?;
+    Ok(())
 }
 
 fn write_array<W: Write + Seek, T: npyz::AutoSerialize + Copy>(
@@ -319,17 +359,10 @@ fn write_array<W: Write + Seek, T: npyz::AutoSerialize + Copy>(
     shape: &[usize],
     values: &[T],
 ) -> Result<(), Error> {
-    let bytes = values.len() as u64 * std::mem::size_of::<T>() as u64;
-    let options = FileOptions::default()
-        .compression_method(CompressionMethod::Stored)
-        // A fixed timestamp keeps files byte-identical for identical data.
-        .last_modified_time(DateTime::default())
-        .large_file(bytes > u64::from(u32::MAX) - 65536);
+    let options = member_options(values.len() as u64 * std::mem::size_of::<T>() as u64);
     let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
     let zip = npz.zip_writer();
     zip.start_file(npyz::npz::file_name_from_array_name(name), options).map_err(zip_err)?;
-    // npyz writes one element at a time; buffering hands the zip writer (and its CRC) big
-    // blocks instead, several times faster.
     let mut buf = io::BufWriter::with_capacity(1 << 16, zip);
     let mut w =
         npyz::WriteOptions::new().default_dtype().shape(&shape).writer(&mut buf).begin_nd()?;
