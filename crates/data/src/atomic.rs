@@ -21,10 +21,19 @@ pub(crate) fn write_atomic(
     fill: impl FnOnce(&mut std::io::BufWriter<&mut std::fs::File>) -> Result<(), Error>,
 ) -> Result<(), Error> {
     // Same folder as the target, so the final rename never crosses file systems.
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".nullspace-data-")
-        .suffix(".tmp")
-        .tempfile_in(folder_of(path))?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".nullspace-data-").suffix(".tmp");
+    // Temporary files are private (0600); the data file should get the permissions
+    // `File::create` would give (0666 less the umask), or keep those of the file it replaces.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut tmp = builder.tempfile_in(folder_of(path))?;
+    if let Ok(old) = std::fs::metadata(path) {
+        tmp.as_file().set_permissions(old.permissions())?;
+    }
     {
         let mut w = std::io::BufWriter::new(tmp.as_file_mut());
         fill(&mut w)?;
@@ -61,5 +70,22 @@ mod tests {
         write_atomic(&p, |w| Ok(w.write_all(b"new")?)).unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"new");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn new_files_are_not_private_and_replaced_files_keep_their_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.bin");
+        write_atomic(&p, |w| Ok(w.write_all(b"a")?)).unwrap();
+        // Like File::create: 0666 less the umask; group/other read survive any usual umask.
+        let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+        let plain = dir.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        assert_eq!(mode, std::fs::metadata(&plain).unwrap().permissions().mode() & 0o777);
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o640)).unwrap();
+        write_atomic(&p, |w| Ok(w.write_all(b"b")?)).unwrap();
+        assert_eq!(std::fs::metadata(&p).unwrap().permissions().mode() & 0o777, 0o640);
     }
 }

@@ -74,11 +74,14 @@ fn descr(dtype: &DType) -> String {
 
 fn read_member<R: Read + Seek>(
     archive: &mut NpzArchive<R>,
+    archive_len: usize,
     array: &str,
 ) -> Result<Option<RawArray>, Error> {
     let mut bytes = Vec::new();
     match archive.zip_archive().by_name(&npyz::npz::file_name_from_array_name(array)) {
         Ok(mut file) => {
+            // The declared size may be corrupt: never reserve more than the archive holds.
+            bytes.reserve(usize::try_from(file.size()).unwrap_or(0).min(archive_len));
             file.read_to_end(&mut bytes).map_err(|e| npz_err(array, e))?;
         }
         Err(ZipError::FileNotFound) => return Ok(None),
@@ -282,24 +285,27 @@ pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
         message: format!("not a readable zip archive: {e}"),
     })?;
     let mut required = |name: &'static str| -> Result<RawArray, Error> {
-        read_member(&mut archive, name)?.ok_or(Error::MissingArray { array: name.into() })
+        read_member(&mut archive, bytes.len(), name)?
+            .ok_or(Error::MissingArray { array: name.into() })
     };
     let x = to_matrix("x", required("x")?, "(N, n)")?;
     let u = to_matrix("u", required("u")?, "(N, q)")?;
     let jacobian = to_stack("jacobian", required("jacobian")?, "(N, t, q)")?;
     let mut optional_matrix = |name: &'static str| -> Result<Option<Matrix>, Error> {
-        read_member(&mut archive, name)?.map(|raw| to_matrix(name, raw, "(N, q)")).transpose()
+        read_member(&mut archive, bytes.len(), name)?
+            .map(|raw| to_matrix(name, raw, "(N, q)"))
+            .transpose()
     };
     let pi = optional_matrix("pi")?;
     let ns_u = optional_matrix("ns_u")?;
     let u_obs = optional_matrix("u_obs")?;
     let ts_u = optional_matrix("ts_u")?;
     let pi_hat = optional_matrix("pi_hat")?;
-    let group = read_member(&mut archive, "group")?.map(to_group).transpose()?;
-    let lambda = read_member(&mut archive, "lambda")?
+    let group = read_member(&mut archive, bytes.len(), "group")?.map(to_group).transpose()?;
+    let lambda = read_member(&mut archive, bytes.len(), "lambda")?
         .map(|r| to_stack("lambda", r, "(G, s, t)"))
         .transpose()?;
-    let meta = match read_member(&mut archive, "meta")? {
+    let meta = match read_member(&mut archive, bytes.len(), "meta")? {
         None => Metadata::default(),
         Some(RawArray { values: Values::Bytes(b), shape }) if shape.len() == 1 => {
             serde_json::from_slice(&b).map_err(|e| Error::Meta { message: e.to_string() })?
