@@ -189,6 +189,22 @@ impl Dataset {
         }
     }
 
+    /// The samples of the groups `groups` (in sample order), e.g. the training
+    /// orientations of a split by constraint set. `lambda` and `meta` are kept whole.
+    pub fn subset_groups(&self, groups: &[i64]) -> Dataset {
+        let idx: Vec<usize> =
+            (0..self.len()).filter(|&i| groups.contains(&self.group_of(i))).collect();
+        self.subset(&idx)
+    }
+
+    /// Ground truth `Lambda` of group `g` (`s x t`, row-major), if `lambda` is present and
+    /// has an entry for `g`.
+    pub fn lambda_of(&self, g: i64) -> Option<&[f64]> {
+        let l = self.lambda.as_ref()?;
+        let k = usize::try_from(g).ok().filter(|&k| k < l.len())?;
+        Some(l.matrix(k))
+    }
+
     /// [`Dataset::subset`] that reports an out-of-range index instead of panicking.
     ///
     /// # Errors
@@ -332,6 +348,26 @@ mod tests {
         assert_eq!(s.group, Some(vec![1, 1]));
         s.validate().unwrap();
         assert!(matches!(d.try_subset(&[0, 3]), Err(Error::IndexOutOfRange { index: 3, len: 3 })));
+    }
+
+    #[test]
+    fn group_helpers_select_samples_and_lambda() {
+        let mut d = small();
+        d.lambda = Some(Stack::new(2, 1, 2, vec![1., 0., 0., 1.]).unwrap());
+        let s = d.subset_groups(&[1]);
+        assert_eq!(s.group, Some(vec![1, 1]));
+        assert_eq!(s.x.as_slice(), &[0., 1., 4., 5.]);
+        assert_eq!(d.subset_groups(&[0, 1]), d);
+        assert_eq!(d.lambda_of(1), Some(&[0., 1.][..]));
+        assert_eq!(d.lambda_of(2), None);
+        assert_eq!(d.lambda_of(-1), None);
+    }
+
+    #[test]
+    fn types_can_cross_threads() {
+        fn check<T: Send + Sync + 'static>() {}
+        check::<Dataset>();
+        check::<Error>();
     }
 
     #[test]
