@@ -46,8 +46,9 @@ fn precheck_header(array: &str, bytes: &[u8]) -> Result<(), Error> {
         .get(start..start.saturating_add(len))
         .ok_or_else(|| npz_err(array, "truncated .npy header"))?;
     let text = std::str::from_utf8(text).map_err(|_| npz_err(array, "header is not UTF-8"))?;
-    let Some(at) = text.find("'shape'") else {
-        return Err(npz_err(array, "header has no 'shape'"));
+    let Some(at) = text.find("'shape'").or_else(|| text.find("\"shape\"")) else {
+        // Let npyz report the malformed header in its own words.
+        return Ok(());
     };
     let rest = &text[at..];
     let (Some(open), Some(close)) = (rest.find('('), rest.find(')')) else {
@@ -458,5 +459,12 @@ mod tests {
         b.extend_from_slice(&(ok.len() as u16).to_le_bytes());
         b.extend_from_slice(ok.as_bytes());
         precheck_header("x", &b).unwrap();
+        // Double-quoted keys (other writers) are checked too.
+        let dq =
+            r#"{"descr": "<f8", "fortran_order": False, "shape": (18446744073709551615, 2), }"#;
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(dq.len() as u16).to_le_bytes());
+        b.extend_from_slice(dq.as_bytes());
+        assert!(matches!(precheck_header("x", &b), Err(Error::Npz { .. })));
     }
 }
