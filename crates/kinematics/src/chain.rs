@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::math::{self, Mat3, Rigid, Vec3};
+use crate::math::{self, Fixed, Mat3, Rigid, Vec3};
 use crate::Error;
 
 /// How a joint moves.
@@ -75,7 +75,7 @@ pub(crate) enum Motion {
 pub(crate) struct Step {
     /// Everything fixed between the previous joint's (z-aligned) frame and this one's:
     /// the previous alignment undone, fixed joints, this joint's origin, this alignment.
-    pub(crate) fixed: Rigid,
+    pub(crate) fixed: Fixed,
     pub(crate) motion: Motion,
     /// `C` with `C e_z = axis`: the z-aligned frame is the URDF child frame times `C`.
     pub(crate) align: Mat3,
@@ -99,7 +99,7 @@ pub struct Chain {
     pub(crate) steps: Vec<Step>,
     /// From the last joint's z-aligned frame (or the base, for a chain with no moving
     /// joint) to the tip link frame.
-    pub(crate) tip_fixed: Rigid,
+    pub(crate) tip_fixed: Fixed,
 }
 
 impl Chain {
@@ -223,7 +223,7 @@ impl Chain {
             let axis = unit_axis(joint)?;
             let align = math::frame_with_z_along(&axis);
             let fixed = acc.compose(&Rigid { rotation: align, translation: [0.0; 3] });
-            steps.push(Step { fixed, motion, align });
+            steps.push(Step { fixed: Fixed::new(&fixed), motion, align });
             // The moving frame is the URDF child frame times `align`; undo it next.
             acc = Rigid { rotation: math::transpose(&align), translation: [0.0; 3] };
             joints.push(Joint { name: joint.name.clone(), kind, limits: limits_of(joint, kind) });
@@ -238,7 +238,7 @@ impl Chain {
             links,
             axes,
             steps,
-            tip_fixed: acc,
+            tip_fixed: Fixed::new(&acc),
         })
     }
 

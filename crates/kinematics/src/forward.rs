@@ -1,7 +1,7 @@
 //! Forward kinematics and the geometric and frame Jacobians.
 
 use crate::chain::{Chain, Motion, Step};
-use crate::math::{self, Mat3, Rigid, Vec3};
+use crate::math::{self, Frame, Rigid, Vec3};
 use crate::Error;
 
 /// A rigid pose of a frame in the base frame.
@@ -53,6 +53,8 @@ pub struct Jacobians {
     pose: Pose,
     geometric: Vec<f64>,
     frame: Vec<f64>,
+    /// Per joint, column-wise scratch of [`Chain::jacobians_into`].
+    columns: Vec<[[f64; 3]; 4]>,
 }
 
 impl Jacobians {
@@ -63,6 +65,7 @@ impl Jacobians {
             pose: Pose::IDENTITY,
             geometric: vec![0.0; 6 * dof],
             frame: vec![0.0; 9 * dof],
+            columns: vec![[[0.0; 3]; 4]; dof],
         }
     }
 
@@ -106,26 +109,14 @@ impl Jacobians {
     }
 }
 
-/// Applies one joint: `frame * step.fixed * Rz(q)` (or `* Tz(q)`), in place.
+/// Applies one joint: `frame * step.fixed * Rz(q)` (or `* Tz(q)`), in place, given
+/// `(sin q, cos q)`.
 #[inline(always)]
-fn advance(frame: &mut Rigid, step: &Step, q: f64) {
-    *frame = frame.compose(&step.fixed);
-    let r = &mut frame.rotation;
+fn advance(frame: &mut Frame, step: &Step, q: f64, (s, c): (f64, f64)) {
+    frame.then(&step.fixed);
     match step.motion {
-        Motion::Rotation => {
-            // R Rz(q): columns x' = c x + s y, y' = c y - s x.
-            let (s, c) = math::sin_cos(q);
-            for row in r.iter_mut() {
-                let (x, y) = (row[0], row[1]);
-                row[0] = c * x + s * y;
-                row[1] = c * y - s * x;
-            }
-        }
-        Motion::Translation => {
-            for (t, row) in frame.translation.iter_mut().zip(r.iter()) {
-                *t += q * row[2];
-            }
-        }
+        Motion::Rotation => frame.rotate_z(s, c),
+        Motion::Translation => frame.translate_z(q),
     }
 }
 
@@ -137,11 +128,12 @@ impl Chain {
     /// [`Error::NonFiniteConfiguration`] if an entry is NaN or infinite.
     pub fn forward(&self, q: &[f64]) -> Result<Pose, Error> {
         self.check_configuration(q)?;
-        let mut frame = Rigid::IDENTITY;
-        for (step, &qi) in self.steps.iter().zip(q) {
-            advance(&mut frame, step, qi);
-        }
-        Ok(frame.compose(&self.tip_fixed).into())
+        let frame = match q.len() {
+            6 => self.sweep_fixed::<6>(q, |_, _| ()),
+            7 => self.sweep_fixed::<7>(q, |_, _| ()),
+            _ => self.sweep(q, |_, qi| math::sin_cos(qi), |_, _| ()),
+        };
+        Ok(frame.to_rigid().into())
     }
 
     /// The pose of every moving joint's child link frame (the URDF joint frame after its
@@ -152,13 +144,18 @@ impl Chain {
     pub fn joint_frames(&self, q: &[f64]) -> Result<Vec<Pose>, Error> {
         self.check_configuration(q)?;
         let mut poses = Vec::with_capacity(q.len() + 1);
-        let mut frame = Rigid::IDENTITY;
-        for (step, &qi) in self.steps.iter().zip(q) {
-            advance(&mut frame, step, qi);
-            let undo = Rigid { rotation: math::transpose(&step.align), translation: [0.0; 3] };
-            poses.push(frame.compose(&undo).into());
-        }
-        poses.push(frame.compose(&self.tip_fixed).into());
+        let tip = self.sweep(
+            q,
+            |_, qi| math::sin_cos(qi),
+            |i, frame| {
+                let undo = Rigid {
+                    rotation: math::transpose(&self.steps[i].align),
+                    translation: [0.0; 3],
+                };
+                poses.push(frame.to_rigid().compose(&undo).into());
+            },
+        );
+        poses.push(tip.to_rigid().into());
         Ok(poses)
     }
 
@@ -178,41 +175,86 @@ impl Chain {
         if out.dof != n {
             return Err(Error::BufferSize { expected: n, found: out.dof });
         }
-        // First pass: the joint origins o_i and axes z_i, parked in the frame buffer's
-        // rows 0-2 and 3-5 (overwritten in the second pass) so no scratch is needed.
-        let mut frame = Rigid::IDENTITY;
-        let f = &mut out.frame;
-        for (i, (step, &qi)) in self.steps.iter().zip(q).enumerate() {
-            advance(&mut frame, step, qi);
-            for k in 0..3 {
-                f[k * n + i] = frame.translation[k];
-                f[(3 + k) * n + i] = frame.rotation[k][2];
+        // The common arm sizes get code with the size known at compile time: loops
+        // unroll and row accesses need no bounds checks (half the time of the generic
+        // path for seven joints).
+        let frame = match n {
+            6 => self.jacobians_fixed::<6>(q, out),
+            7 => self.jacobians_fixed::<7>(q, out),
+            _ => {
+                let columns = &mut out.columns;
+                let frame = self.sweep(
+                    q,
+                    |_, qi| math::sin_cos(qi),
+                    |i, frame| {
+                        columns[i][0] = frame.origin;
+                        columns[i][1] = frame.axes[2];
+                    },
+                );
+                self.jacobian_columns(&frame, columns);
+                scatter(columns, &mut out.geometric, &mut out.frame);
+                frame
             }
+        };
+        out.pose = frame.to_rigid().into();
+        Ok(())
+    }
+
+    /// [`Chain::jacobians_into`] for `N` joints.
+    #[inline(always)]
+    fn jacobians_fixed<const N: usize>(&self, q: &[f64], out: &mut Jacobians) -> Frame {
+        let mut columns = [[[0.0; 3]; 4]; N];
+        let frame = self.sweep_fixed::<N>(q, |i, frame| {
+            columns[i][0] = frame.origin;
+            columns[i][1] = frame.axes[2];
+        });
+        self.jacobian_columns(&frame, &mut columns);
+        scatter_fixed(&columns, &mut out.geometric, &mut out.frame);
+        frame
+    }
+
+    /// The forward sweep: `visit(i, frame)` sees joint `i`'s frame after its motion;
+    /// returns the tip frame. `sin_cos(i, q_i)` supplies the joint's sine and cosine.
+    #[inline(always)]
+    fn sweep(
+        &self,
+        q: &[f64],
+        mut sin_cos: impl FnMut(usize, f64) -> (f64, f64),
+        mut visit: impl FnMut(usize, &Frame),
+    ) -> Frame {
+        let mut frame = Frame::IDENTITY;
+        for (i, (step, &qi)) in self.steps.iter().zip(q).enumerate() {
+            advance(&mut frame, step, qi, sin_cos(i, qi));
+            visit(i, &frame);
         }
-        let tip = frame.compose(&self.tip_fixed);
-        let p = tip.translation;
-        let x_axis = column(&tip.rotation, 0);
-        let y_axis = column(&tip.rotation, 1);
-        let g = &mut out.geometric;
-        for (i, step) in self.steps.iter().enumerate() {
-            let o = [f[i], f[n + i], f[2 * n + i]];
-            let z = [f[3 * n + i], f[4 * n + i], f[5 * n + i]];
+        frame.then(&self.tip_fixed);
+        frame
+    }
+
+    /// [`Chain::sweep`] for `N == q.len()` joints, with all sines and cosines computed
+    /// up front in one loop the compiler vectorises.
+    #[inline(always)]
+    fn sweep_fixed<const N: usize>(&self, q: &[f64], visit: impl FnMut(usize, &Frame)) -> Frame {
+        let mut angles = [0.0; N];
+        angles.copy_from_slice(&q[..N]);
+        let (s, c) = math::sin_cos_array(&angles);
+        self.sweep(q, |i, _| (s[i], c[i]), visit)
+    }
+
+    /// Pass 2 of [`Chain::jacobians_into`]: turns each column's `[o_i, z_i, ..]` into
+    /// `[J_pos; J_rot; J_rot x x_axis; J_rot x y_axis]`, given the tip frame.
+    #[inline(always)]
+    fn jacobian_columns(&self, tip: &Frame, columns: &mut [[Vec3; 4]]) {
+        let p = tip.origin;
+        let [x_axis, y_axis, _] = tip.axes;
+        for (step, column) in self.steps.iter().zip(columns.iter_mut()) {
+            let [o, z, _, _] = *column;
             let (v, w) = match step.motion {
                 Motion::Rotation => (math::cross(&z, &math::sub(&p, &o)), z),
                 Motion::Translation => (z, [0.0; 3]),
             };
-            let dx = math::cross(&w, &x_axis);
-            let dy = math::cross(&w, &y_axis);
-            for k in 0..3 {
-                g[k * n + i] = v[k];
-                g[(3 + k) * n + i] = w[k];
-                f[k * n + i] = v[k];
-                f[(3 + k) * n + i] = dx[k];
-                f[(6 + k) * n + i] = dy[k];
-            }
+            *column = [v, w, math::cross(&w, &x_axis), math::cross(&w, &y_axis)];
         }
-        out.pose = tip.into();
-        Ok(())
     }
 
     /// [`Chain::jacobians_into`] into fresh buffers.
@@ -226,6 +268,39 @@ impl Chain {
     }
 }
 
-fn column(r: &Mat3, j: usize) -> Vec3 {
-    [r[0][j], r[1][j], r[2][j]]
+/// Row `r` of block `b` of the outputs: geometric blocks are parts 0, 1 of each column
+/// (J_pos, J_rot), frame blocks are parts 0, 2, 3 (J_pos, dx, dy).
+const GEOMETRIC_PARTS: [usize; 2] = [0, 1];
+const FRAME_PARTS: [usize; 3] = [0, 2, 3];
+
+/// Writes columns into the row-major 6 x n and 9 x n outputs, any n.
+fn scatter(columns: &[[Vec3; 4]], geometric: &mut [f64], frame: &mut [f64]) {
+    let n = columns.len();
+    for (parts, buffer) in [(&GEOMETRIC_PARTS[..], geometric), (&FRAME_PARTS[..], frame)] {
+        for (r, row) in buffer.chunks_exact_mut(n.max(1)).enumerate() {
+            let (part, k) = (parts[r / 3], r % 3);
+            for (entry, column) in row.iter_mut().zip(columns) {
+                *entry = column[part][k];
+            }
+        }
+    }
+}
+
+/// [`scatter`] for `N` columns.
+#[inline(always)]
+fn scatter_fixed<const N: usize>(
+    columns: &[[Vec3; 4]; N],
+    geometric: &mut [f64],
+    frame: &mut [f64],
+) {
+    for (parts, buffer) in [(&GEOMETRIC_PARTS[..], geometric), (&FRAME_PARTS[..], frame)] {
+        for (r, row) in buffer.chunks_exact_mut(N).enumerate() {
+            let (part, k) = (parts[r / 3], r % 3);
+            if let Ok(row) = <&mut [f64; N]>::try_from(row) {
+                for i in 0..N {
+                    row[i] = columns[i][part][k];
+                }
+            }
+        }
+    }
 }

@@ -3,6 +3,9 @@
 //! Seven joints need a few hundred flops; a general matrix library would only add
 //! indirection, so the hot path uses plain arrays the compiler keeps in registers.
 
+// Index loops over 0..3 state the matrix formulas directly; the compiler unrolls them.
+#![allow(clippy::needless_range_loop)]
+
 /// A 3 x 3 matrix, row-major: `m[row][col]`.
 pub(crate) type Mat3 = [[f64; 3]; 3];
 /// A 3-vector.
@@ -127,6 +130,149 @@ pub(crate) fn frame_with_z_along(axis: &Vec3) -> Mat3 {
     [[x[0], y[0], axis[0]], [x[1], y[1], axis[1]], [x[2], y[2], axis[2]]]
 }
 
+/// A frame in column form: its axes x, y, z and its origin, in base coordinates.
+///
+/// Columns, because every operation of the hot path moves whole axes: an elementary
+/// rotation mixes two of them and a permutation only reorders them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Frame {
+    pub(crate) axes: [Vec3; 3],
+    pub(crate) origin: Vec3,
+}
+
+impl Frame {
+    pub(crate) const IDENTITY: Frame =
+        Frame { axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], origin: [0.0; 3] };
+
+    /// `self = self * fixed`.
+    #[inline(always)]
+    pub(crate) fn then(&mut self, fixed: &Fixed) {
+        let a = self.axes;
+        if let Some(t) = fixed.translation {
+            for k in 0..3 {
+                self.origin[k] += a[0][k] * t[0] + a[1][k] * t[1] + a[2][k] * t[2];
+            }
+        }
+        match fixed.rotation {
+            FixedRotation::Identity => {}
+            FixedRotation::QuarterTurnX { sign } => {
+                let [_, y, z] = a;
+                self.axes[1] = z.map(|v| v * sign);
+                self.axes[2] = y.map(|v| -v * sign);
+            }
+            FixedRotation::Permutation { source, sign } => {
+                for j in 0..3 {
+                    self.axes[j] = a[source[j]].map(|v| v * sign[j]);
+                }
+            }
+            FixedRotation::General(m) => {
+                for j in 0..3 {
+                    for k in 0..3 {
+                        self.axes[j][k] = a[0][k] * m[0][j] + a[1][k] * m[1][j] + a[2][k] * m[2][j];
+                    }
+                }
+            }
+        }
+    }
+
+    /// `self = self * Rz(q)` given `(sin q, cos q)`: `x' = c x + s y`, `y' = c y - s x`.
+    #[inline(always)]
+    pub(crate) fn rotate_z(&mut self, s: f64, c: f64) {
+        let [x, y, _] = self.axes;
+        for k in 0..3 {
+            self.axes[0][k] = c * x[k] + s * y[k];
+            self.axes[1][k] = c * y[k] - s * x[k];
+        }
+    }
+
+    /// `self = self * Tz(q)`.
+    #[inline(always)]
+    pub(crate) fn translate_z(&mut self, q: f64) {
+        for k in 0..3 {
+            self.origin[k] += q * self.axes[2][k];
+        }
+    }
+
+    pub(crate) fn to_rigid(self) -> Rigid {
+        let [x, y, z] = self.axes;
+        Rigid {
+            rotation: [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]],
+            translation: self.origin,
+        }
+    }
+}
+
+/// A constant rigid transform, prepared for right-multiplying a [`Frame`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Fixed {
+    rotation: FixedRotation,
+    /// `None` for a zero translation, so the product skips it.
+    translation: Option<Vec3>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum FixedRotation {
+    Identity,
+    /// `Rx(sign * pi/2)`, the twist of almost every DH-style joint: `y' = sign z`,
+    /// `z' = -sign y`. Its own variant so the axes stay in registers.
+    QuarterTurnX {
+        sign: f64,
+    },
+    /// Column `j` of the product is `sign[j]` times column `source[j]` of the frame.
+    Permutation {
+        source: [usize; 3],
+        sign: [f64; 3],
+    },
+    General(Mat3),
+}
+
+/// Entries this close to 0 or +-1 in a fixed rotation are taken as exact.
+///
+/// `rpy="1.5707963267948966 0 0"` means a quarter turn, but `cos` of that double is
+/// 6.1e-17, not 0. Reading such matrices as the signed permutations they were meant to
+/// be changes the model by less than 1e-15 and turns a 27-multiplication product into
+/// a reordering of axes, which is most of the speed on DH-style models.
+const SNAP: f64 = 1e-15;
+
+impl Fixed {
+    pub(crate) fn new(t: &Rigid) -> Fixed {
+        let translation = (t.translation != [0.0; 3]).then_some(t.translation);
+        Fixed {
+            rotation: Self::permutation(&t.rotation).unwrap_or(FixedRotation::General(t.rotation)),
+            translation,
+        }
+    }
+
+    /// The signed permutation `m` is within [`SNAP`] of, if any.
+    fn permutation(m: &Mat3) -> Option<FixedRotation> {
+        let mut source = [usize::MAX; 3];
+        let mut sign = [0.0; 3];
+        for j in 0..3 {
+            for k in 0..3 {
+                let v = m[k][j];
+                if (v.abs() - 1.0).abs() <= SNAP {
+                    if source[j] != usize::MAX {
+                        return None;
+                    }
+                    source[j] = k;
+                    sign[j] = v.signum();
+                } else if v.abs() > SNAP {
+                    return None;
+                }
+            }
+        }
+        let distinct = source[0] != source[1] && source[1] != source[2] && source[0] != source[2];
+        if !(source.iter().all(|&k| k < 3) && distinct) {
+            return None;
+        }
+        Some(match (source, sign) {
+            ([0, 1, 2], [1.0, 1.0, 1.0]) => FixedRotation::Identity,
+            ([0, 2, 1], [1.0, s, t]) if s == -t => FixedRotation::QuarterTurnX { sign: s },
+            _ => FixedRotation::Permutation { source, sign },
+        })
+    }
+}
+
 /// `(sin x, cos x)` to within about one ulp, several times faster than `f64::sin_cos`.
 ///
 /// Seven joint angles per evaluation made the libm calls the largest cost of the whole
@@ -136,57 +282,89 @@ pub(crate) fn frame_with_z_along(axis: &Vec3) -> Mat3 {
 /// practice) and non-finite ones go to the standard library.
 #[inline]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    // pi/2 = PIO2_1 + PIO2_1T; PIO2_1 has 33 significant bits, so n * PIO2_1 is exact
-    // for |n| < 2^20.
-    const PIO2_1: f64 = 1.5707963267341256;
-    const PIO2_1T: f64 = 6.077100506506192e-11;
-    if x.is_nan() || x.abs() > 1e5 {
+    if x.is_nan() || x.abs() > REDUCTION_LIMIT {
         return x.sin_cos();
     }
-    let k = x * std::f64::consts::FRAC_2_PI;
-    // Round half away from zero with a truncating conversion (no SSE4.1 `round` needed).
-    let n = (k + 0.5f64.copysign(k)) as i64;
-    let nf = n as f64;
-    let r = (x - nf * PIO2_1) - nf * PIO2_1T;
-    let (s, c) = (kernel_sin(r), kernel_cos(r));
-    match n & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
+    reduced_sin_cos(x)
+}
+
+/// [`sin_cos`] of every entry, in a branch-free loop the compiler can vectorise.
+#[inline(always)]
+pub(crate) fn sin_cos_array<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    if x.iter().all(|v| v.abs() <= REDUCTION_LIMIT) {
+        for i in 0..N {
+            (s[i], c[i]) = reduced_sin_cos(x[i]);
+        }
+    } else {
+        for i in 0..N {
+            (s[i], c[i]) = x[i].sin_cos();
+        }
     }
+    (s, c)
 }
 
-/// fdlibm `__kernel_sin` for `|x| <= pi/4` (tail `y = 0`).
+/// Largest argument of the fast path: `n pi/2` below is exact for `|n| < 2^20`.
+const REDUCTION_LIMIT: f64 = 1e5;
+
+/// The fast path of [`sin_cos`], for `|x| <= REDUCTION_LIMIT`.
 #[inline(always)]
-fn kernel_sin(x: f64) -> f64 {
-    const S1: f64 = -0.16666666666666632;
-    const S2: f64 = 0.00833333333332249;
-    const S3: f64 = -0.0001984126982985795;
-    const S4: f64 = 2.7557313707070068e-06;
-    const S5: f64 = -2.5050760253406863e-08;
-    const S6: f64 = 1.58969099521155e-10;
-    let z = x * x;
-    let w = z * z;
-    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
-    x + z * x * (S1 + z * r)
+fn reduced_sin_cos(x: f64) -> (f64, f64) {
+    // pi/2 = PIO2_1 + PIO2_1T; PIO2_1 has 33 significant bits, so n * PIO2_1 is exact.
+    const PIO2_1: f64 = 1.5707963267341256;
+    const PIO2_1T: f64 = 6.077100506506192e-11;
+    // Adding 1.5 * 2^52 rounds to an integer held in the low mantissa bits: no
+    // float-to-int conversion, which SSE2 has no packed form of.
+    const ROUND: f64 = 6755399441055744.0;
+    let t = x * std::f64::consts::FRAC_2_PI + ROUND;
+    let n = t.to_bits();
+    let nf = t - ROUND;
+    let r = (x - nf * PIO2_1) - nf * PIO2_1T;
+    let (s, c) = kernel_sin_cos(r);
+    // Quadrant n mod 4 gives (s, c), (c, -s), (-s, -c), (-c, s); selected with bit
+    // operations because joint angles change quadrant unpredictably.
+    let swap = (n & 1).wrapping_neg();
+    let (sb, cb) = (s.to_bits(), c.to_bits());
+    let a = (sb & !swap) | (cb & swap);
+    let b = (cb & !swap) | (sb & swap);
+    let flip_sin = ((n >> 1) & 1) << 63;
+    let flip_cos = ((n.wrapping_add(1) >> 1) & 1) << 63;
+    (f64::from_bits(a ^ flip_sin), f64::from_bits(b ^ flip_cos))
 }
 
-/// fdlibm `__kernel_cos` for `|x| <= pi/4` (tail `y = 0`).
+/// fdlibm's `__kernel_sin` and `__kernel_cos` minimax polynomials for `|x| <= pi/4`,
+/// evaluated side by side (Horner, one lane each) so the compiler can pair the
+/// multiplications in SIMD registers.
 #[inline(always)]
-fn kernel_cos(x: f64) -> f64 {
-    const C1: f64 = 0.0416666666666666;
-    const C2: f64 = -0.001388888888887411;
-    const C3: f64 = 2.480158728947673e-05;
-    const C4: f64 = -2.7557314351390663e-07;
-    const C5: f64 = 2.087572321298175e-09;
-    const C6: f64 = -1.1359647557788195e-11;
+fn kernel_sin_cos(x: f64) -> (f64, f64) {
+    const S: [f64; 6] = [
+        -0.16666666666666632,
+        0.00833333333332249,
+        -0.0001984126982985795,
+        2.7557313707070068e-06,
+        -2.5050760253406863e-08,
+        1.58969099521155e-10,
+    ];
+    const C: [f64; 6] = [
+        0.0416666666666666,
+        -0.001388888888887411,
+        2.480158728947673e-05,
+        -2.7557314351390663e-07,
+        2.087572321298175e-09,
+        -1.1359647557788195e-11,
+    ];
     let z = x * x;
-    let w = z * z;
-    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    let mut p = [S[5], C[5]];
+    for k in (0..5).rev() {
+        p = [p[0] * z + S[k], p[1] * z + C[k]];
+    }
+    let sin = x + z * x * p[0];
+    // cos = 1 - z/2 + z^2 p, with the rounding error of 1 - z/2 added back (fdlibm).
     let hz = 0.5 * z;
     let w = 1.0 - hz;
-    w + (((1.0 - w) - hz) + z * r)
+    let cos = w + (((1.0 - w) - hz) + z * z * p[1]);
+    (sin, cos)
 }
 
 #[cfg(test)]
@@ -269,5 +447,43 @@ mod tests {
         assert!(worst <= 3.4e-16, "worst deviation from libm {worst:e}");
         let (s, c) = sin_cos(f64::NAN);
         assert!(s.is_nan() && c.is_nan());
+    }
+
+    #[test]
+    fn fixed_transforms_act_like_the_matrices_they_stand_for() {
+        let frame = Frame {
+            axes: [[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]],
+            origin: [0.1, -0.2, 0.3],
+        };
+        let rigid = frame.to_rigid();
+        let cases = [
+            rpy_to_matrix([std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
+            rpy_to_matrix([-std::f64::consts::FRAC_PI_2, std::f64::consts::PI, 0.0]),
+            rpy_to_matrix([0.3, -1.1, 2.0]),
+            IDENTITY,
+        ];
+        for (i, m) in cases.iter().enumerate() {
+            let t = Rigid { rotation: *m, translation: [0.0, 0.5 * i as f64, 0.126] };
+            let fixed = Fixed::new(&t);
+            let kind = match fixed.rotation {
+                FixedRotation::Identity => 3,
+                FixedRotation::QuarterTurnX { .. } => 0,
+                FixedRotation::Permutation { .. } => 1,
+                FixedRotation::General(_) => 2,
+            };
+            assert_eq!(kind, i, "case {i}: {:?}", fixed.rotation);
+            let mut f = frame;
+            f.then(&fixed);
+            let want = rigid.compose(&t);
+            let got = f.to_rigid();
+            assert_close(&got.rotation, &want.rotation, 1e-15);
+            for k in 0..3 {
+                assert!((got.translation[k] - want.translation[k]).abs() < 1e-15);
+            }
+        }
+        // Near a permutation but not within SNAP: general.
+        let m = rpy_to_matrix([std::f64::consts::FRAC_PI_2 + 1e-9, 0.0, 0.0]);
+        let fixed = Fixed::new(&Rigid { rotation: m, translation: [0.0; 3] });
+        assert!(matches!(fixed.rotation, FixedRotation::General(_)));
     }
 }
