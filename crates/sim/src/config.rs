@@ -233,7 +233,8 @@ mod tests {
 
     #[test]
     fn bad_values_name_their_field() {
-        let cases: Vec<(&str, Box<dyn Fn(&mut WipingConfig)>)> = vec![
+        type Mutation = Box<dyn Fn(&mut WipingConfig)>;
+        let cases: Vec<(&str, Mutation)> = vec![
             ("dt", Box::new(|c| c.dt = 0.0)),
             ("dt", Box::new(|c| c.dt = f64::NAN)),
             ("task_gain", Box::new(|c| c.task_gain = 40.0)),

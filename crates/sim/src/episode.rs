@@ -369,9 +369,8 @@ fn attempt_episode(
     for _ in 0..cfg.points {
         ctx.chain.jacobians_into(&q, &mut ws.jac)?;
         let f = EeFrame::from_jacobians(&ws.jac)?;
-        for i in 0..DOF {
-            let d = (q[i] - lim.lower[i]).min(lim.upper[i] - q[i]);
-            stats.min_limit_distance = stats.min_limit_distance.min(d);
+        for ((qi, lo), hi) in q.iter().zip(&lim.lower).zip(&lim.upper) {
+            stats.min_limit_distance = stats.min_limit_distance.min((qi - lo).min(hi - qi));
         }
         if stats.min_limit_distance < 0.0 {
             return Ok(Err(Rejection::JointLimit));

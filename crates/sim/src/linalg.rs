@@ -8,6 +8,9 @@
 //! (`sigma_min([A; J_xy]) < min_singular_value`) are rejected, which bounds
 //! `cond(M M^T)` by a few hundred.
 
+// Triangular factor and solve loops read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self, ComputeEigenvectors};
 use faer::{Mat, Par};
@@ -77,7 +80,7 @@ fn gram_solve<const R: usize>(
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
-        if !(d > tiny) {
+        if d.is_nan() || d <= tiny {
             return Err(Error::Singular { what, pivot: d });
         }
         let ljj = d.sqrt();
