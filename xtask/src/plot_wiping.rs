@@ -10,6 +10,9 @@ use plotters::prelude::*;
 
 use crate::common::{write_atomic, Options};
 
+/// One panel: its title and the tip paths (mm) of its episodes.
+type Panel = (String, Vec<Vec<(f64, f64)>>);
+
 /// Tip paths relative to each episode's wiping centre, in surface coordinates (mm).
 fn paths(noise: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Vec<(f64, f64)>>> {
     let config = WipingConfig { noise, ..WipingConfig::default() };
@@ -33,11 +36,7 @@ fn paths(noise: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Vec<(f64, 
         .collect())
 }
 
-fn plot(
-    svg: &mut String,
-    panels: &[(String, Vec<Vec<(f64, f64)>>)],
-    radius_mm: f64,
-) -> anyhow::Result<()> {
+fn plot(svg: &mut String, panels: &[Panel], radius_mm: f64) -> anyhow::Result<()> {
     let root = SVGBackend::with_string(svg, (1000, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let areas = root.split_evenly((1, panels.len()));
