@@ -446,6 +446,32 @@ mod tests {
         assert_eq!(c, expect);
     }
 
+    proptest::proptest! {
+        #[test]
+        fn fortran_to_c_matches_the_index_formulas(shape in proptest::collection::vec(1usize..5, 1..5)) {
+            // Value at Fortran offset f is f; in C order element (i_0..i_k) must hold
+            // sum_a i_a * prod_{b<a} d_b.
+            let len: usize = shape.iter().product();
+            let f: Vec<usize> = (0..len).collect();
+            let c = fortran_to_c(&f, &shape);
+            for (flat, &v) in c.iter().enumerate() {
+                let mut rem = flat;
+                let mut idx = vec![0; shape.len()];
+                for a in (0..shape.len()).rev() {
+                    idx[a] = rem % shape[a];
+                    rem /= shape[a];
+                }
+                let mut expect = 0;
+                let mut stride = 1;
+                for a in 0..shape.len() {
+                    expect += idx[a] * stride;
+                    stride *= shape[a];
+                }
+                proptest::prop_assert_eq!(v, expect);
+            }
+        }
+    }
+
     #[test]
     fn header_precheck_rejects_overflowing_shape() {
         let text =
