@@ -148,9 +148,17 @@ impl Frame {
     #[inline(always)]
     pub(crate) fn then(&mut self, fixed: &Fixed) {
         let a = self.axes;
-        if let Some(t) = fixed.translation {
-            for k in 0..3 {
-                self.origin[k] += a[0][k] * t[0] + a[1][k] * t[1] + a[2][k] * t[2];
+        match fixed.translation {
+            Translation::Zero => {}
+            Translation::AlongZ(d) => {
+                for k in 0..3 {
+                    self.origin[k] += a[2][k] * d;
+                }
+            }
+            Translation::General(t) => {
+                for k in 0..3 {
+                    self.origin[k] += a[0][k] * t[0] + a[1][k] * t[1] + a[2][k] * t[2];
+                }
             }
         }
         match fixed.rotation {
@@ -206,8 +214,15 @@ impl Frame {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Fixed {
     rotation: FixedRotation,
-    /// `None` for a zero translation, so the product skips it.
-    translation: Option<Vec3>,
+    translation: Translation,
+}
+
+/// The translation of a [`Fixed`], by the work it needs (DH offsets are along z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Translation {
+    Zero,
+    AlongZ(f64),
+    General(Vec3),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -236,7 +251,11 @@ const SNAP: f64 = 1e-15;
 
 impl Fixed {
     pub(crate) fn new(t: &Rigid) -> Fixed {
-        let translation = (t.translation != [0.0; 3]).then_some(t.translation);
+        let translation = match t.translation {
+            [0.0, 0.0, 0.0] => Translation::Zero,
+            [0.0, 0.0, d] => Translation::AlongZ(d),
+            general => Translation::General(general),
+        };
         Fixed {
             rotation: Self::permutation(&t.rotation).unwrap_or(FixedRotation::General(t.rotation)),
             translation,
@@ -334,8 +353,7 @@ fn reduced_sin_cos(x: f64) -> (f64, f64) {
 }
 
 /// fdlibm's `__kernel_sin` and `__kernel_cos` minimax polynomials for `|x| <= pi/4`,
-/// evaluated side by side (Horner, one lane each) so the compiler can pair the
-/// multiplications in SIMD registers.
+/// evaluated by Horner's rule.
 #[inline(always)]
 fn kernel_sin_cos(x: f64) -> (f64, f64) {
     const S: [f64; 6] = [
@@ -355,15 +373,13 @@ fn kernel_sin_cos(x: f64) -> (f64, f64) {
         -1.1359647557788195e-11,
     ];
     let z = x * x;
-    let mut p = [S[5], C[5]];
-    for k in (0..5).rev() {
-        p = [p[0] * z + S[k], p[1] * z + C[k]];
-    }
-    let sin = x + z * x * p[0];
+    let ps = S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5]))));
+    let pc = C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * C[5]))));
+    let sin = x + z * x * ps;
     // cos = 1 - z/2 + z^2 p, with the rounding error of 1 - z/2 added back (fdlibm).
     let hz = 0.5 * z;
     let w = 1.0 - hz;
-    let cos = w + (((1.0 - w) - hz) + z * z * p[1]);
+    let cos = w + (((1.0 - w) - hz) + z * z * pc);
     (sin, cos)
 }
 
