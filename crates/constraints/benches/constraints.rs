@@ -1,1 +1,82 @@
-fn main() {}
+//! Criterion benchmarks of constraint learning (Table I sizes: 15,000 samples, t = 9,
+//! q = 7, s = 3): building M, AL-Newton from M, the closed form and spherical LM on the
+//! same fit, in the same run.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nullspace_constraints::{fit, FitParams, Method, Problem};
+
+/// Wiping-like samples: frame Jacobians `[Jp; -[x]_x Jw; -[y]_x Jw]` with the tool frame
+/// rotating about a fixed normal and `u` in the null space of `blkdiag(n^T) J`.
+fn data(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut state = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let nv = [0.0, 0.0, 1.0];
+    let (t, q) = (9, 7);
+    let mut jac = Vec::with_capacity(n * t * q);
+    let mut us = Vec::with_capacity(n * q);
+    for _ in 0..n {
+        let th = next() * 3.0;
+        let (x, y) = ([th.cos(), th.sin(), 0.0], [-th.sin(), th.cos(), 0.0]);
+        let jp: Vec<f64> = (0..3 * q).map(|_| next()).collect();
+        let jw: Vec<f64> = (0..3 * q).map(|_| next()).collect();
+        let cross = |a: [f64; 3], k: usize| -> [f64; 3] {
+            let w = [jw[k], jw[q + k], jw[2 * q + k]];
+            // -[a]_x w = w x a
+            [w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2], w[0] * a[1] - w[1] * a[0]]
+        };
+        let mut j = vec![0.0; t * q];
+        for k in 0..q {
+            let (cx, cy) = (cross(x, k), cross(y, k));
+            for i in 0..3 {
+                j[i * q + k] = jp[i * q + k];
+                j[(3 + i) * q + k] = cx[i];
+                j[(6 + i) * q + k] = cy[i];
+            }
+        }
+        // u: random, projected onto the null space of A = blkdiag(n^T) J by Gram-Schmidt
+        let a: Vec<Vec<f64>> = (0..3).map(|b| (0..q).map(|k| (0..3).map(|i| nv[i] * j[(3 * b + i) * q + k]).sum()).collect()).collect();
+        let mut basis: Vec<Vec<f64>> = Vec::new();
+        for row in a {
+            let mut r = row;
+            for b in &basis {
+                let d: f64 = r.iter().zip(b).map(|(x, y)| x * y).sum();
+                r.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+            }
+            let nr = r.iter().map(|x| x * x).sum::<f64>().sqrt();
+            r.iter_mut().for_each(|x| *x /= nr);
+            basis.push(r);
+        }
+        let mut u: Vec<f64> = (0..q).map(|_| next()).collect();
+        for b in &basis {
+            let d: f64 = u.iter().zip(b).map(|(x, y)| x * y).sum();
+            u.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+        }
+        jac.extend_from_slice(&j);
+        us.extend_from_slice(&u);
+    }
+    (jac, us)
+}
+
+fn benches(c: &mut Criterion) {
+    let n = 15_000;
+    let (jac, u) = data(n);
+    let mut g = c.benchmark_group("constraints");
+    g.sample_size(20);
+    g.bench_function(BenchmarkId::new("build_m", n), |b| {
+        b.iter(|| Problem::from_row_major(9, 7, &jac, &u, false).map(|p| p.len()))
+    });
+    let problem = Problem::from_row_major(9, 7, &jac, &u, true).unwrap_or_else(|e| panic!("{e}"));
+    for method in Method::ALL {
+        let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
+        g.bench_function(BenchmarkId::new(method.name(), n), |b| b.iter(|| fit(&problem, &params).map(|f| f.report.rows)));
+    }
+    g.finish();
+}
+
+criterion_group!(group, benches);
+criterion_main!(group);
