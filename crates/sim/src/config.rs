@@ -66,29 +66,35 @@ pub struct WipingConfig {
     /// deviation `noise |pi_i|`. Default 0 (noise-free); the paper uses 0.02 to 0.2.
     pub noise: f64,
     /// Centre of the start-configuration distribution (rad): a posture with the flange
-    /// pointing down in front of the robot.
+    /// pointing down 0.6 m in front of the robot. Default `(0, 0.6, 0, -1.45, 0, 1.1, 0)`.
     pub start_nominal: [f64; 7],
     /// Half-width (rad) of the uniform start distribution around
-    /// [`start_nominal`](Self::start_nominal), per joint.
+    /// [`start_nominal`](Self::start_nominal), per joint. Default
+    /// `(0.5, 0.3, 0.5, 0.3, 0.5, 0.3, 1.0)`.
     pub start_spread: [f64; 7],
     /// Margin (rad) kept from each joint's position limits when drawing a start, and the
     /// margin a settled start must still keep. Default 10 deg.
     pub limit_margin: f64,
     /// Maximum iterations of the controller that brings a start onto the surface.
+    /// Default 200.
     pub settle_iterations: usize,
-    /// Maximum attempts (start draws) per episode before giving up.
+    /// Maximum attempts (start draws) per episode before giving up. Default 100.
     pub max_attempts: usize,
     /// A trajectory is rejected when the smallest singular value of the stacked 5 x 7
-    /// matrix `[A; J_xy]` (constraint and wiping Jacobian) falls below this.
+    /// matrix `[A; J_xy]` (constraint and wiping Jacobian) falls below this. Default 0.05
+    /// (m/rad and 1/rad mixed; near a singularity it tends to 0).
     pub min_singular_value: f64,
     /// A trajectory is rejected when the tip's distance to the wiping centre leaves
-    /// `r (1 +- radius_tolerance)`.
+    /// `r (1 +- radius_tolerance)`. Default 0.1.
     pub radius_tolerance: f64,
     /// A trajectory is rejected when a task-error component (m for the distance to the
-    /// surface, and the tilt components `n^T x_ee`, `n^T y_ee`) exceeds this.
+    /// surface, and the tilt components `n^T x_ee`, `n^T y_ee`) exceeds this. Default
+    /// 1e-3; accepted trajectories stay below 1e-4 at the defaults.
     pub max_task_error: f64,
     /// A trajectory is rejected when the tip sweeps less than this fraction of the
-    /// nominal angle `w (P - 1) dt` around the centre.
+    /// nominal angle `w (P - 1) dt` around the centre. Default 0.25 (half a revolution at
+    /// the defaults: the constraint's projection slows the tip, so a full sweep of the
+    /// nominal angle is rare).
     pub min_sweep_fraction: f64,
     /// Use the same start configuration `c` (and centre direction) for every constraint
     /// set, as in "100 random configurations, each under 4 constraints". A start that

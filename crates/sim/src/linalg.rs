@@ -226,13 +226,12 @@ mod tests {
             let x: [f64; DOF] = v[3 * DOF..4 * DOF].try_into().unwrap();
             let y: [f64; 3] = v[4 * DOF..].try_into().unwrap();
             let Ok(p) = pinv_apply(&m, &y, "m") else { return Ok(()); };
-            let mut cond = Conditioning::new();
-            let mut five = [[0.0; DOF]; 5];
-            five[..3].copy_from_slice(&m);
-            prop_assume!(cond.min_singular_value(&five) >= 0.0);
             for i in 0..3 {
                 prop_assert!((dot(&m[i], &p) - y[i]).abs() < 1e-9 * (1.0 + p.iter().map(|a| a.abs()).sum::<f64>()));
             }
+            // Minimum norm: p lies in the row space of M (no null-space part).
+            let p_null = null_project(&m, &p, "m").unwrap();
+            prop_assert!(p_null.iter().all(|v| v.abs() < 1e-9 * (1.0 + p.iter().map(|a| a.abs()).sum::<f64>())));
             let n = null_project(&m, &x, "m").unwrap();
             for row in &m {
                 prop_assert!(dot(row, &n).abs() < 1e-9 * (1.0 + x.iter().map(|a| a.abs()).sum::<f64>()));

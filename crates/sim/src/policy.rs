@@ -171,6 +171,39 @@ mod tests {
     }
 
     #[test]
+    fn wiping_term_realises_the_tip_velocity() {
+        let chain = Chain::iiwa7();
+        let mut jac = Jacobians::new(DOF);
+        let q = [0.3, 0.7, -0.2, -1.3, 0.4, 1.0, 0.8];
+        chain.jacobians_into(&q, &mut jac).unwrap();
+        let frame = EeFrame::from_jacobians(&jac).unwrap();
+        let jxy = frame.wiping_jacobian();
+        let pts = [0.03, -0.02];
+        for terms in [JointTerms::Added, JointTerms::WipingNullSpace] {
+            let cfg = WipingConfig { joint_terms: terms, ..WipingConfig::default() };
+            let p = WipingPolicy::new(&cfg).unwrap();
+            let pi = p.evaluate_at(&q, pts, &frame).unwrap();
+            let v = p.tip_velocity(pts);
+            let jl = p.joint_limit_velocity(&q);
+            for (r, row) in jxy.iter().enumerate() {
+                let tip = crate::linalg::dot(row, &pi);
+                let extra = match terms {
+                    JointTerms::Added => crate::linalg::dot(row, &jl),
+                    JointTerms::WipingNullSpace => 0.0,
+                };
+                assert!((tip - v[r] - extra).abs() < 1e-12, "{terms:?} row {r}");
+            }
+            // Same answer through the state-only entry point.
+            let x = [q.as_slice(), &pts].concat();
+            assert_eq!(p.evaluate(&chain, &x, &mut jac).unwrap(), pi);
+            assert!(matches!(
+                p.evaluate(&chain, &x[..8], &mut jac),
+                Err(Error::DimensionMismatch { what: "state x", .. })
+            ));
+        }
+    }
+
+    #[test]
     fn joint_terms_follow_eq_21_to_23() {
         let cfg = WipingConfig { k1: 0.1, k3: 0.3, k7: 0.7, ..WipingConfig::default() };
         let p = WipingPolicy::new(&cfg).unwrap();

@@ -51,10 +51,8 @@ mod tests {
 
     #[test]
     fn matches_the_workspace_formula() {
-        // Value of xtask's derive_seed(1, 0), computed by hand from the same constants.
-        let mut z: u64 = 1 ^ 0x9E37_79B9_7F4A_7C15;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        assert_eq!(derive_seed(1, 0), z ^ (z >> 31));
+        // Reference values computed independently (Python, 64-bit wrapping arithmetic).
+        assert_eq!(derive_seed(1, 0), 0xe4d9_7177_1b65_2c20);
+        assert_eq!(derive_seed(7, 3), 0x6d1d_b36c_cba9_82d2);
     }
 }
