@@ -1,5 +1,41 @@
-//! Placeholder, replaced by its owner.
-use crate::common::Options;
+//! Table II: LWCPL against LWCCL on the wiping task (SPEC section 6), and the shared
+//! policy-learning protocol of Fig. 5 and Fig. 6.
+//!
+//! # Protocol (one trial)
+//! 1. `nullspace_sim::generate(cfg, 25, Nc, seed)`: 25 start configurations under each of
+//!    `Nc` random surface orientations, 150 samples each. The noise level of a trial is
+//!    drawn uniformly in [2%, 20%] (the paper says the data "contains different noise
+//!    levels varying from 2% to 20%"; Fig. 6 fixes it instead).
+//! 2. Split by orientation: the last `max(1, round(Nc / 10))` orientations are held out
+//!    for testing (1 of 8, 1 of 12, 2 of 20; the paper: "7 for training and 1 for
+//!    testing" at Nc = 8). Orientations are random, so the last ones are a random choice.
+//! 3. AL-Newton learns `Lambda` (s = 3 rows) of every training orientation from its
+//!    samples' `jacobian` and noisy null-space observations `u`; each training sample's
+//!    `N̂_n` comes from its orientation's `Lambda`.
+//! 4. One set of receptive fields (k-means + coverage rule) on the training states, used
+//!    by both LWCPL (through `N̂_n`) and LWCCL (through `P_n = û_n û_nᵀ`).
+//! 5. nUPE, nCPE (true `N` of the test orientation) and nCCE (`P` from the noise-free
+//!    `ns_u`) on the held-out orientations.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use faer::{MatMut, MatRef};
+use nullspace_constraints::{
+    ConstraintModel, FitParams as LambdaParams, Method as LambdaMethod, Problem, ProjectorWorkspace,
+};
+use nullspace_data::Dataset;
+use nullspace_policy::{
+    fit, Allocation, FieldParams, FitParams, KMeansParams, Policy, Projection, ReceptiveFields,
+    WidthRule,
+};
+use nullspace_sim::{generate, WipingConfig};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::common::{derive_seed, progress, write_json, write_markdown, MeanStd, Options};
+
 /// Options of the policy experiments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -8,7 +44,509 @@ pub struct Args {
     /// Number of trials (default: the paper's 100).
     #[arg(long)]
     pub trials: Option<usize>,
+    /// Instead of Table II, run the sensitivity sweep of ridge, number of models and
+    /// width on a reduced protocol (writes `table2_sweep.{json,md}`).
+    #[arg(long)]
+    pub sweep: bool,
+    /// Override the relative ridge of both learners.
+    #[arg(long)]
+    pub ridge: Option<f64>,
+    /// Override the receptive-field width h (standard deviations).
+    #[arg(long)]
+    pub width: Option<f64>,
+    /// Override the training samples per k-means centre.
+    #[arg(long)]
+    pub samples_per_model: Option<f64>,
+    /// Only these Nc (comma-separated; default 8,12,20).
+    #[arg(long, value_delimiter = ',')]
+    pub nc: Option<Vec<usize>>,
+    /// Start configurations per orientation (default: the paper's 25, 5 with --quick).
+    #[arg(long)]
+    pub configs: Option<usize>,
 }
-pub fn run(_a: &Args) -> anyhow::Result<()> {
-    anyhow::bail!("table2: not built yet")
+
+impl Args {
+    /// The learner with the command line's overrides.
+    pub fn learner(&self) -> Learner {
+        let d = Learner::default();
+        Learner {
+            ridge: self.ridge.unwrap_or(d.ridge),
+            width: self.width.unwrap_or(d.width),
+            samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
+        }
+    }
+}
+
+/// Settings of the policy learners shared by CPL and CCL.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Learner {
+    /// Relative ridge.
+    pub ridge: f64,
+    /// Width h (standard deviations).
+    pub width: f64,
+    /// Training samples per k-means centre before the coverage pass.
+    pub samples_per_model: f64,
+}
+
+impl Default for Learner {
+    fn default() -> Self {
+        Self {
+            ridge: nullspace_policy::policy::DEFAULT_RIDGE,
+            width: nullspace_policy::fields::DEFAULT_WIDTH,
+            samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
+        }
+    }
+}
+
+/// Size of one trial's data set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Protocol {
+    /// Start configurations per orientation.
+    pub configs: usize,
+    /// Samples per trajectory.
+    pub points: usize,
+}
+
+impl Protocol {
+    /// The paper's: 25 configurations, 150 points.
+    pub fn paper() -> Self {
+        Self { configs: 25, points: 150 }
+    }
+    /// CI: a few seconds per trial.
+    pub fn quick() -> Self {
+        Self { configs: 5, points: 150 }
+    }
+}
+
+/// Errors of one method on the test orientations.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Scores {
+    /// nUPE.
+    pub nupe: f64,
+    /// nCPE.
+    pub ncpe: f64,
+    /// nCCE.
+    pub ncce: f64,
+}
+
+/// Seconds per stage of one trial.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Timing {
+    pub simulate: f64,
+    pub constraints: f64,
+    pub kmeans: f64,
+    pub coverage: f64,
+    pub weights: f64,
+    pub normal_equations: f64,
+    pub solves: f64,
+    pub predict: f64,
+}
+
+/// One trial's outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    pub nc: usize,
+    pub noise: f64,
+    pub models: usize,
+    pub resimulated: usize,
+    pub cpl: Scores,
+    pub ccl: Scores,
+    pub timing: Timing,
+}
+
+fn view(m: &nullspace_data::Matrix) -> MatRef<'_, f64> {
+    MatRef::from_row_major_slice(m.as_slice(), m.rows(), m.cols())
+}
+
+/// `N_n` of every sample of `data` (row-major `q x q` blocks) from per-group models.
+pub fn projectors(
+    data: &Dataset,
+    model_of: impl Fn(i64) -> Option<ConstraintModel>,
+) -> anyhow::Result<Vec<f64>> {
+    let (n, q, t) = (data.len(), data.action_dim(), data.jacobian.rows());
+    let mut out = vec![0.0; n * q * q];
+    let mut ws = ProjectorWorkspace::new();
+    let mut cache: Vec<(i64, ConstraintModel)> = Vec::new();
+    for (i, chunk) in out.chunks_exact_mut(q * q).enumerate() {
+        let g = data.group_of(i);
+        if !cache.iter().any(|(id, _)| *id == g) {
+            let m = model_of(g).with_context(|| format!("no constraint model for group {g}"))?;
+            cache.push((g, m));
+        }
+        let model =
+            cache.iter().find(|(id, _)| *id == g).map(|(_, m)| m).context("cached model")?;
+        let jac = MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q);
+        model.null_space_projector_into(
+            jac,
+            MatMut::from_row_major_slice_mut(chunk, q, q),
+            &mut ws,
+        )?;
+    }
+    Ok(out)
+}
+
+/// Ground-truth model of group `g` from the file's `lambda`.
+pub fn true_model(data: &Dataset, g: i64) -> Option<ConstraintModel> {
+    let l = data.lambda.as_ref()?;
+    let g = usize::try_from(g).ok()?;
+    if g >= l.len() {
+        return None;
+    }
+    ConstraintModel::new(MatRef::from_row_major_slice(l.matrix(g), l.rows(), l.cols()).to_owned())
+        .ok()
+}
+
+/// AL-Newton fit of `Lambda` (s = 3) on the samples of one group.
+pub fn learn_lambda(data: &Dataset, idx: &[usize], seed: u64) -> anyhow::Result<ConstraintModel> {
+    let q = data.action_dim();
+    let t = data.jacobian.rows();
+    let mut problem = Problem::new(t)?;
+    for &i in idx {
+        problem.push(MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q), data.u.row(i))?;
+    }
+    let params = LambdaParams {
+        method: LambdaMethod::AlNewton,
+        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+        seed,
+        ..Default::default()
+    };
+    Ok(nullspace_constraints::fit(&problem, &params)?.model)
+}
+
+/// nUPE, nCPE, nCCE of `pi_hat` on `test`.
+pub fn scores(test: &Dataset, true_n: &[f64], pi_hat: MatRef<'_, f64>) -> anyhow::Result<Scores> {
+    let (n, q) = (test.len(), test.action_dim());
+    let pi = view(test.pi.as_ref().context("test data without pi")?);
+    let ns_u = view(test.ns_u.as_ref().context("test data without ns_u")?);
+    let mut npi = vec![0.0; n * q];
+    let mut ppi = vec![0.0; n * q];
+    let mut h = vec![0.0; q];
+    for i in 0..n {
+        for (a, v) in h.iter_mut().enumerate() {
+            *v = pi_hat[(i, a)];
+        }
+        let p = &true_n[i * q * q..(i + 1) * q * q];
+        for a in 0..q {
+            npi[i * q + a] = (0..q).map(|b| p[a * q + b] * h[b]).sum();
+        }
+        let row: Vec<f64> = (0..q).map(|a| ns_u[(i, a)]).collect();
+        nullspace_eval::ccl_project(&row, &h, &mut ppi[i * q..(i + 1) * q]);
+    }
+    Ok(Scores {
+        nupe: nullspace_eval::nupe(pi, pi_hat)?,
+        ncpe: nullspace_eval::ncpe(ns_u, MatRef::from_row_major_slice(&npi, n, q), pi)?,
+        ncce: nullspace_eval::ncce(ns_u, MatRef::from_row_major_slice(&ppi, n, q), pi)?,
+    })
+}
+
+/// Everything one trial produces, including the fitted policies (for Fig. 5).
+pub struct TrialOutput {
+    pub trial: Trial,
+    pub train: Dataset,
+    pub test: Dataset,
+    pub cpl: Policy,
+    pub ccl: Policy,
+    pub cpl_pred: faer::Mat<f64>,
+    pub ccl_pred: faer::Mat<f64>,
+    pub true_n: Vec<f64>,
+}
+
+/// Runs one trial of the protocol.
+pub fn run_trial(
+    nc: usize,
+    noise: f64,
+    protocol: Protocol,
+    learner: Learner,
+    seed: u64,
+) -> anyhow::Result<TrialOutput> {
+    let mut timing = Timing::default();
+    let t0 = Instant::now();
+    let cfg = WipingConfig { noise, points: protocol.points, ..WipingConfig::default() };
+    // A draw of orientations under which some episode finds no acceptable trajectory
+    // (the simulator rejects starts that leave the circle or the joint limits) is
+    // redrawn from the next stream; `resimulated` counts such redraws.
+    let mut resimulated = 0;
+    let sim = loop {
+        match generate(&cfg, protocol.configs, nc, derive_seed(seed, 10_000 + resimulated as u64)) {
+            Ok(sim) => break sim,
+            Err(nullspace_sim::Error::EpisodeFailed { .. }) if resimulated < 20 => {
+                resimulated += 1;
+            }
+            Err(e) => return Err(e).context("simulating"),
+        }
+    };
+    timing.simulate = t0.elapsed().as_secs_f64();
+    let data = sim.dataset;
+    let n_test = ((nc as f64 / 10.0).round() as usize).max(1);
+    anyhow::ensure!(nc > n_test, "need more than {n_test} orientations");
+    let first_test = (nc - n_test) as i64;
+    let train_idx: Vec<usize> =
+        (0..data.len()).filter(|&i| data.group_of(i) < first_test).collect();
+    let test_idx: Vec<usize> =
+        (0..data.len()).filter(|&i| data.group_of(i) >= first_test).collect();
+    let train = data.try_subset(&train_idx)?;
+    let test = data.try_subset(&test_idx)?;
+
+    let t1 = Instant::now();
+    let mut learned = Vec::new();
+    for g in 0..first_test {
+        let idx = train.indices_of_group(g);
+        learned.push((g, learn_lambda(&train, &idx, derive_seed(seed, 1 + g as u64))?));
+    }
+    let proj =
+        projectors(&train, |g| learned.iter().find(|(id, _)| *id == g).map(|(_, m)| m.clone()))?;
+    timing.constraints = t1.elapsed().as_secs_f64();
+
+    let fp = FieldParams {
+        allocation: Allocation::Coverage {
+            samples_per_model: learner.samples_per_model,
+            threshold: 0.7,
+        },
+        width: WidthRule::Spread(learner.width),
+        kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
+        ..Default::default()
+    };
+    let fields = ReceptiveFields::allocate(view(&train.x), &fp)?;
+    timing.kmeans = fields.report().seconds_kmeans;
+    timing.coverage = fields.report().seconds_coverage;
+    let fit_params = FitParams { ridge: learner.ridge, parallel: false };
+    let q = train.action_dim();
+    let cpl = fit(
+        view(&train.x),
+        view(&train.u),
+        Projection::Cpl { projectors: &proj, rows: q, cols: q },
+        &fields,
+        &fit_params,
+    )?;
+    let ccl = fit(view(&train.x), view(&train.u), Projection::Ccl, &fields, &fit_params)?;
+    for p in [&cpl, &ccl] {
+        timing.weights += p.report().seconds_weights;
+        timing.normal_equations += p.report().seconds_normal_equations;
+        timing.solves += p.report().seconds_solves;
+    }
+    let t2 = Instant::now();
+    let cpl_pred = cpl.predict(view(&test.x))?;
+    let ccl_pred = ccl.predict(view(&test.x))?;
+    timing.predict = t2.elapsed().as_secs_f64();
+    let true_n = projectors(&test, |g| true_model(&test, g))?;
+    let trial = Trial {
+        nc,
+        noise,
+        models: fields.len(),
+        resimulated,
+        cpl: scores(&test, &true_n, cpl_pred.as_ref())?,
+        ccl: scores(&test, &true_n, ccl_pred.as_ref())?,
+        timing,
+    };
+    Ok(TrialOutput { trial, train, test, cpl, ccl, cpl_pred, ccl_pred, true_n })
+}
+
+/// Aggregated row of Table II (SPEC section 7).
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub method: &'static str,
+    pub nc: usize,
+    pub nupe: MeanStd,
+    pub ncpe: MeanStd,
+    pub ncce: MeanStd,
+}
+
+/// The paper's Table II (units of 1e-3): (method, nc, nUPE, nCPE, nCCE) as mean, std.
+pub const PAPER: [(&str, usize, [f64; 6]); 6] = [
+    ("lwccl", 8, [98934.0, 129330.0, 20240.0, 26286.0, 2.5, 3.8]),
+    ("lwccl", 12, [121223.0, 120067.0, 54208.0, 79345.0, 1.7, 1.9]),
+    ("lwccl", 20, [129474.0, 87438.0, 90864.0, 82809.0, 2.0, 1.7]),
+    ("lwcpl", 8, [309.3, 113.2, 27.1, 22.6, 8.4, 6.3]),
+    ("lwcpl", 12, [306.9, 151.1, 13.7, 8.9, 6.4, 4.6]),
+    ("lwcpl", 20, [300.9, 102.9, 8.5, 4.2, 4.9, 3.0]),
+];
+
+/// Aggregates trials into one row per method and `nc`.
+pub fn aggregate(trials: &[Trial], ncs: &[usize]) -> Vec<Row> {
+    let mut rows = Vec::new();
+    for method in ["lwccl", "lwcpl"] {
+        for &nc in ncs {
+            let pick = |f: &dyn Fn(&Trial) -> f64| -> MeanStd {
+                MeanStd::of(&trials.iter().filter(|t| t.nc == nc).map(f).collect::<Vec<_>>())
+            };
+            let s = |t: &Trial| if method == "lwcpl" { t.cpl } else { t.ccl };
+            rows.push(Row {
+                method,
+                nc,
+                nupe: pick(&|t| s(t).nupe),
+                ncpe: pick(&|t| s(t).ncpe),
+                ncce: pick(&|t| s(t).ncce),
+            });
+        }
+    }
+    rows
+}
+
+fn milli(m: MeanStd) -> String {
+    format!("{:.1} ± {:.1}", 1e3 * m.mean, 1e3 * m.std)
+}
+
+/// Runs `trials` trials for every `nc` in parallel (one trial per rayon task).
+pub fn run_trials(
+    ncs: &[usize],
+    trials: usize,
+    noise: impl Fn(u64) -> f64 + Sync,
+    protocol: Protocol,
+    learner: Learner,
+    seed: u64,
+    label: &str,
+) -> anyhow::Result<Vec<Trial>> {
+    let jobs: Vec<(usize, usize)> =
+        ncs.iter().flat_map(|&nc| (0..trials).map(move |k| (nc, k))).collect();
+    let bar = progress(jobs.len() as u64, label);
+    let out: anyhow::Result<Vec<Trial>> = jobs
+        .par_iter()
+        .map(|&(nc, k)| {
+            let s = derive_seed(derive_seed(seed, nc as u64), k as u64);
+            let r = run_trial(nc, noise(s), protocol, learner, s)
+                .map(|o| o.trial)
+                .with_context(|| format!("trial {k} at Nc = {nc}"));
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    out
+}
+
+/// Noise of a Table II trial: uniform in [2%, 20%] from the trial's seed.
+pub fn table2_noise(seed: u64) -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(derive_seed(seed, 77));
+    rng.random_range(0.02..=0.20)
+}
+
+/// `cargo xtask reproduce-table2`.
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    if a.sweep {
+        return sweep(a);
+    }
+    let o = &a.options;
+    let (mut protocol, trials) = if o.quick {
+        (Protocol::quick(), a.trials.unwrap_or(2))
+    } else {
+        (Protocol::paper(), a.trials.unwrap_or(100))
+    };
+    if let Some(c) = a.configs {
+        protocol.configs = c;
+    }
+    let ncs = a.nc.clone().unwrap_or_else(|| vec![8, 12, 20]);
+    let start = Instant::now();
+    let all = run_trials(&ncs, trials, table2_noise, protocol, a.learner(), o.seed, "table2")?;
+    let wall = start.elapsed().as_secs_f64();
+    let rows = aggregate(&all, &ncs);
+    let mut md = String::new();
+    md.push_str(&format!(
+        "## Table II: wiping policy learning errors (units 1e-3)\n\n{trials} trials per Nc, {} configurations x Nc orientations x {} points, noise U[2%, 20%], held-out orientations; ours beside the paper's.\n\n",
+        protocol.configs, protocol.points
+    ));
+    md.push_str("| method | Nc | nUPE (ours) | nUPE (paper) | nCPE (ours) | nCPE (paper) | nCCE (ours) | nCCE (paper) |\n|---|---|---|---|---|---|---|---|\n");
+    for r in &rows {
+        let p = PAPER
+            .iter()
+            .find(|p| p.0 == r.method && p.1 == r.nc)
+            .map(|p| p.2)
+            .unwrap_or([f64::NAN; 6]);
+        md.push_str(&format!(
+            "| {} | {} | {} | {} ± {} | {} | {} ± {} | {} | {} ± {} |\n",
+            r.method.to_uppercase(),
+            r.nc,
+            milli(r.nupe),
+            p[0],
+            p[1],
+            milli(r.ncpe),
+            p[2],
+            p[3],
+            milli(r.ncce),
+            p[4],
+            p[5]
+        ));
+    }
+    let mean = |f: &dyn Fn(&Timing) -> f64| {
+        all.iter().map(|t| f(&t.timing)).sum::<f64>() / all.len() as f64
+    };
+    let models = MeanStd::of(&all.iter().map(|t| t.models as f64).collect::<Vec<_>>());
+    let redraws: usize = all.iter().map(|t| t.resimulated).sum();
+    md.push_str(&format!("\nSimulation redraws (an orientation draw with an infeasible episode): {redraws} over {} trials.\n", all.len()));
+    md.push_str(&format!(
+        "\nLocal models per trial: {:.0} ± {:.0}. Wall time {:.1} s for {} trials on {} threads.\n\nMean seconds per trial (one thread): simulate {:.3}, constraints (AL-Newton + N̂) {:.3}, k-means {:.3}, coverage {:.3}, weights {:.3}, normal equations {:.3}, solves {:.3}, prediction {:.3} (fits and predictions summed over LWCPL and LWCCL).\n",
+        models.mean,
+        models.std,
+        wall,
+        all.len(),
+        rayon::current_num_threads(),
+        mean(&|t| t.simulate),
+        mean(&|t| t.constraints),
+        mean(&|t| t.kmeans),
+        mean(&|t| t.coverage),
+        mean(&|t| t.weights),
+        mean(&|t| t.normal_equations),
+        mean(&|t| t.solves),
+        mean(&|t| t.predict),
+    ));
+    let name = if o.quick { "table2_quick" } else { "table2" };
+    write_json(&o.out, name, &rows)?;
+    write_json(&o.out, &format!("{name}_trials"), &all)?;
+    write_markdown(&o.out, name, &md)?;
+    Ok(())
+}
+
+/// Sensitivity of both learners to the ridge, the number of models and the width on a
+/// reduced protocol (Nc = 12).
+fn sweep(a: &Args) -> anyhow::Result<()> {
+    let o = &a.options;
+    let trials = a.trials.unwrap_or(if o.quick { 1 } else { 6 });
+    let protocol = if o.quick { Protocol::quick() } else { Protocol { configs: 12, points: 150 } };
+    let base = a.learner();
+    let mut settings: Vec<(&str, Learner)> = Vec::new();
+    for ridge in [1e-9, 1e-6, 1e-4, 1e-2] {
+        settings.push(("ridge", Learner { ridge, ..base }));
+    }
+    for width in [0.1, 0.15, 0.25, 0.4, 0.6] {
+        settings.push(("width", Learner { width, ..base }));
+    }
+    for samples_per_model in [10.0, 30.0, 100.0, 300.0] {
+        settings.push(("samples_per_model", Learner { samples_per_model, ..base }));
+    }
+    #[derive(Serialize)]
+    struct SweepRow {
+        parameter: &'static str,
+        learner: Learner,
+        models: f64,
+        rows: Vec<Row>,
+    }
+    let mut out = Vec::new();
+    let mut md = format!(
+        "## Sensitivity (Nc = 12, {} configurations x {} points, {trials} trials, noise U[2%, 20%]; units 1e-3)\n\n| varied | ridge | width h | samples/model | models | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        protocol.configs, protocol.points
+    );
+    for (what, l) in settings {
+        let trials_out = run_trials(&[12], trials, table2_noise, protocol, l, o.seed, what)?;
+        let rows = aggregate(&trials_out, &[12]);
+        let models =
+            trials_out.iter().map(|t| t.models as f64).sum::<f64>() / trials_out.len() as f64;
+        let (ccl, cpl) = (&rows[0], &rows[1]);
+        md.push_str(&format!(
+            "| {what} | {:e} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} |\n",
+            l.ridge,
+            l.width,
+            l.samples_per_model,
+            models,
+            milli(cpl.nupe),
+            milli(cpl.ncpe),
+            milli(cpl.ncce),
+            milli(ccl.nupe),
+            milli(ccl.ncpe),
+            milli(ccl.ncce)
+        ));
+        out.push(SweepRow { parameter: what, learner: l, models, rows });
+    }
+    let name = if o.quick { "table2_sweep_quick" } else { "table2_sweep" };
+    write_json(&o.out, name, &out)?;
+    write_markdown(&o.out, name, &md)?;
+    Ok(())
 }
