@@ -51,6 +51,7 @@ fn plot(svg: &mut String, panels: &[Panel], radius_mm: f64) -> anyhow::Result<()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
             .x_desc("tip - centre along e1 (mm)")
             .y_desc("tip - centre along e2 (mm)")
             .draw()
