@@ -1,7 +1,7 @@
 //! Forward kinematics and the geometric and frame Jacobians.
 
 use crate::chain::{Chain, Motion, Step};
-use crate::math::{self, Frame, Rigid, Vec3};
+use crate::math::{self, Frame, Rigid};
 use crate::Error;
 
 /// A rigid pose of a frame in the base frame.
@@ -53,8 +53,8 @@ pub struct Jacobians {
     pose: Pose,
     geometric: Vec<f64>,
     frame: Vec<f64>,
-    /// Per joint, column-wise scratch of [`Chain::jacobians_into`].
-    columns: Vec<[[f64; 3]; 4]>,
+    /// Scratch of [`Chain::jacobians_into`] for chains of unusual size.
+    joints: JointRows<Vec<f64>>,
 }
 
 impl Jacobians {
@@ -65,7 +65,7 @@ impl Jacobians {
             pose: Pose::IDENTITY,
             geometric: vec![0.0; 6 * dof],
             frame: vec![0.0; 9 * dof],
-            columns: vec![[[0.0; 3]; 4]; dof],
+            joints: JointRows::with_joints(dof),
         }
     }
 
@@ -129,9 +129,9 @@ impl Chain {
     pub fn forward(&self, q: &[f64]) -> Result<Pose, Error> {
         self.check_configuration(q)?;
         let frame = match q.len() {
-            6 => self.sweep_fixed::<6>(q, |_, _| ()),
-            7 => self.sweep_fixed::<7>(q, |_, _| ()),
-            _ => self.sweep(q, |_, qi| math::sin_cos(qi), |_, _| ()),
+            6 => self.sweep_fixed::<6>(q, |_, _, _| ()),
+            7 => self.sweep_fixed::<7>(q, |_, _, _| ()),
+            _ => self.sweep(q, |_, qi| math::sin_cos(qi), |_, _, _| ()),
         };
         Ok(frame.to_rigid().into())
     }
@@ -147,11 +147,8 @@ impl Chain {
         let tip = self.sweep(
             q,
             |_, qi| math::sin_cos(qi),
-            |i, frame| {
-                let undo = Rigid {
-                    rotation: math::transpose(&self.steps[i].align),
-                    translation: [0.0; 3],
-                };
+            |_, step, frame| {
+                let undo = Rigid { rotation: math::transpose(&step.align), translation: [0.0; 3] };
                 poses.push(frame.to_rigid().compose(&undo).into());
             },
         );
@@ -175,57 +172,50 @@ impl Chain {
         if out.dof != n {
             return Err(Error::BufferSize { expected: n, found: out.dof });
         }
-        // The common arm sizes get code with the size known at compile time: loops
-        // unroll and row accesses need no bounds checks (half the time of the generic
-        // path for seven joints).
-        let frame = match n {
+        // The common arm sizes get code with the size known at compile time, so the
+        // sines and cosines are computed in one vectorised loop and the joint data
+        // stays on the stack.
+        let tip = match n {
             6 => self.jacobians_fixed::<6>(q, out),
             7 => self.jacobians_fixed::<7>(q, out),
             _ => {
-                let columns = &mut out.columns;
-                let frame = self.sweep(
+                let mut joints = std::mem::take(&mut out.joints);
+                let tip = self.sweep(
                     q,
                     |_, qi| math::sin_cos(qi),
-                    |i, frame| {
-                        columns[i][0] = frame.origin;
-                        columns[i][1] = frame.axes[2];
-                    },
+                    |i, step, frame| joints.record(i, step, frame),
                 );
-                self.jacobian_columns(&frame, columns);
-                scatter(columns, &mut out.geometric, &mut out.frame);
-                frame
+                joints.assemble(&tip, &mut out.geometric, &mut out.frame);
+                out.joints = joints;
+                tip
             }
         };
-        out.pose = frame.to_rigid().into();
+        out.pose = tip.to_rigid().into();
         Ok(())
     }
 
     /// [`Chain::jacobians_into`] for `N` joints.
     #[inline(always)]
     fn jacobians_fixed<const N: usize>(&self, q: &[f64], out: &mut Jacobians) -> Frame {
-        let mut columns = [[[0.0; 3]; 4]; N];
-        let frame = self.sweep_fixed::<N>(q, |i, frame| {
-            columns[i][0] = frame.origin;
-            columns[i][1] = frame.axes[2];
-        });
-        self.jacobian_columns(&frame, &mut columns);
-        scatter_fixed(&columns, &mut out.geometric, &mut out.frame);
-        frame
+        let mut joints = JointRows::<[f64; N]>::zeroed();
+        let tip = self.sweep_fixed::<N>(q, |i, step, frame| joints.record(i, step, frame));
+        joints.assemble(&tip, &mut out.geometric, &mut out.frame);
+        tip
     }
 
-    /// The forward sweep: `visit(i, frame)` sees joint `i`'s frame after its motion;
+    /// The forward sweep: `visit(i, step, frame)` sees joint `i`'s frame after its motion;
     /// returns the tip frame. `sin_cos(i, q_i)` supplies the joint's sine and cosine.
     #[inline(always)]
     fn sweep(
         &self,
         q: &[f64],
         mut sin_cos: impl FnMut(usize, f64) -> (f64, f64),
-        mut visit: impl FnMut(usize, &Frame),
+        mut visit: impl FnMut(usize, &Step, &Frame),
     ) -> Frame {
         let mut frame = Frame::IDENTITY;
         for (i, (step, &qi)) in self.steps.iter().zip(q).enumerate() {
             advance(&mut frame, step, qi, sin_cos(i, qi));
-            visit(i, &frame);
+            visit(i, step, &frame);
         }
         frame.then(&self.tip_fixed);
         frame
@@ -234,27 +224,15 @@ impl Chain {
     /// [`Chain::sweep`] for `N == q.len()` joints, with all sines and cosines computed
     /// up front in one loop the compiler vectorises.
     #[inline(always)]
-    fn sweep_fixed<const N: usize>(&self, q: &[f64], visit: impl FnMut(usize, &Frame)) -> Frame {
+    fn sweep_fixed<const N: usize>(
+        &self,
+        q: &[f64],
+        visit: impl FnMut(usize, &Step, &Frame),
+    ) -> Frame {
         let mut angles = [0.0; N];
         angles.copy_from_slice(&q[..N]);
         let (s, c) = math::sin_cos_array(&angles);
         self.sweep(q, |i, _| (s[i], c[i]), visit)
-    }
-
-    /// Pass 2 of [`Chain::jacobians_into`]: turns each column's `[o_i, z_i, ..]` into
-    /// `[J_pos; J_rot; J_rot x x_axis; J_rot x y_axis]`, given the tip frame.
-    #[inline(always)]
-    fn jacobian_columns(&self, tip: &Frame, columns: &mut [[Vec3; 4]]) {
-        let p = tip.origin;
-        let [x_axis, y_axis, _] = tip.axes;
-        for (step, column) in self.steps.iter().zip(columns.iter_mut()) {
-            let [o, z, _, _] = *column;
-            let (v, w) = match step.motion {
-                Motion::Rotation => (math::cross(&z, &math::sub(&p, &o)), z),
-                Motion::Translation => (z, [0.0; 3]),
-            };
-            *column = [v, w, math::cross(&w, &x_axis), math::cross(&w, &y_axis)];
-        }
     }
 
     /// [`Chain::jacobians_into`] into fresh buffers.
@@ -268,39 +246,108 @@ impl Chain {
     }
 }
 
-/// Row `r` of block `b` of the outputs: geometric blocks are parts 0, 1 of each column
-/// (J_pos, J_rot), frame blocks are parts 0, 2, 3 (J_pos, dx, dy).
-const GEOMETRIC_PARTS: [usize; 2] = [0, 1];
-const FRAME_PARTS: [usize; 3] = [0, 2, 3];
+/// What pass 2 of [`Chain::jacobians_into`] needs of every joint, as rows over joints
+/// (structure of arrays), so each output row is one loop over contiguous data:
+/// `w` the angular velocity direction (the axis of a rotation, else zero), `u` the
+/// translation direction (the axis of a translation, else zero), `o` the joint origin.
+#[derive(Clone, Debug)]
+pub(crate) struct JointRows<R> {
+    w: [R; 3],
+    u: [R; 3],
+    o: [R; 3],
+}
 
-/// Writes columns into the row-major 6 x n and 9 x n outputs, any n.
-fn scatter(columns: &[[Vec3; 4]], geometric: &mut [f64], frame: &mut [f64]) {
-    let n = columns.len();
-    for (parts, buffer) in [(&GEOMETRIC_PARTS[..], geometric), (&FRAME_PARTS[..], frame)] {
-        for (r, row) in buffer.chunks_exact_mut(n.max(1)).enumerate() {
-            let (part, k) = (parts[r / 3], r % 3);
-            for (entry, column) in row.iter_mut().zip(columns) {
-                *entry = column[part][k];
+impl<const N: usize> JointRows<[f64; N]> {
+    fn zeroed() -> Self {
+        JointRows { w: [[0.0; N]; 3], u: [[0.0; N]; 3], o: [[0.0; N]; 3] }
+    }
+}
+
+impl JointRows<Vec<f64>> {
+    pub(crate) fn with_joints(n: usize) -> Self {
+        let row = || vec![0.0; n];
+        JointRows { w: [row(), row(), row()], u: [row(), row(), row()], o: [row(), row(), row()] }
+    }
+}
+
+impl Default for JointRows<Vec<f64>> {
+    fn default() -> Self {
+        JointRows::with_joints(0)
+    }
+}
+
+impl<R: AsRef<[f64]> + AsMut<[f64]>> JointRows<R> {
+    /// Stores joint `i` (frame after its motion).
+    #[inline(always)]
+    fn record(&mut self, i: usize, step: &Step, frame: &Frame) {
+        let z = frame.axes[2];
+        let (w, u) = match step.motion {
+            Motion::Rotation => (z, [0.0; 3]),
+            Motion::Translation => ([0.0; 3], z),
+        };
+        for k in 0..3 {
+            if let (Some(wk), Some(uk), Some(ok)) = (
+                self.w[k].as_mut().get_mut(i),
+                self.u[k].as_mut().get_mut(i),
+                self.o[k].as_mut().get_mut(i),
+            ) {
+                (*wk, *uk, *ok) = (w[k], u[k], frame.origin[k]);
             }
+        }
+    }
+
+    /// Writes the 6 x n geometric and 9 x n frame Jacobians, row by row:
+    /// `J_pos = w x (p - o) + u`, `J_rot = w`, `dx = w x x_axis`, `dy = w x y_axis`.
+    #[inline(always)]
+    fn assemble(&self, tip: &Frame, geometric: &mut [f64], frame: &mut [f64]) {
+        let n = self.w[0].as_ref().len();
+        if n == 0 {
+            return;
+        }
+        let [p0, p1, p2] = tip.origin;
+        let [x_axis, y_axis, _] = tip.axes;
+        let (w, u, o) = (&self.w, &self.u, &self.o);
+        let (wx, wy, wz) = (head(&w[0], n), head(&w[1], n), head(&w[2], n));
+        let (ux, uy, uz) = (head(&u[0], n), head(&u[1], n), head(&u[2], n));
+        let (ox, oy, oz) = (head(&o[0], n), head(&o[1], n), head(&o[2], n));
+        let mut g = geometric.chunks_exact_mut(n);
+        let mut f = frame.chunks_exact_mut(n);
+        let (Some(g0), Some(g1), Some(g2), Some(g3), Some(g4), Some(g5)) =
+            (g.next(), g.next(), g.next(), g.next(), g.next(), g.next())
+        else {
+            return;
+        };
+        // J_pos = w x (p - o) + u.
+        fill(g0, |i| wy[i] * (p2 - oz[i]) - wz[i] * (p1 - oy[i]) + ux[i]);
+        fill(g1, |i| wz[i] * (p0 - ox[i]) - wx[i] * (p2 - oz[i]) + uy[i]);
+        fill(g2, |i| wx[i] * (p1 - oy[i]) - wy[i] * (p0 - ox[i]) + uz[i]);
+        g3.copy_from_slice(wx);
+        g4.copy_from_slice(wy);
+        g5.copy_from_slice(wz);
+        for source in [&*g0, &*g1, &*g2] {
+            let Some(row) = f.next() else { return };
+            row.copy_from_slice(source);
+        }
+        // d axis / dq = w x axis.
+        for [a0, a1, a2] in [x_axis, y_axis] {
+            let (Some(f0), Some(f1), Some(f2)) = (f.next(), f.next(), f.next()) else { return };
+            fill(f0, |i| wy[i] * a2 - wz[i] * a1);
+            fill(f1, |i| wz[i] * a0 - wx[i] * a2);
+            fill(f2, |i| wx[i] * a1 - wy[i] * a0);
         }
     }
 }
 
-/// [`scatter`] for `N` columns.
+/// `row[i] = entry(i)` for every `i`.
 #[inline(always)]
-fn scatter_fixed<const N: usize>(
-    columns: &[[Vec3; 4]; N],
-    geometric: &mut [f64],
-    frame: &mut [f64],
-) {
-    for (parts, buffer) in [(&GEOMETRIC_PARTS[..], geometric), (&FRAME_PARTS[..], frame)] {
-        for (r, row) in buffer.chunks_exact_mut(N).enumerate() {
-            let (part, k) = (parts[r / 3], r % 3);
-            if let Ok(row) = <&mut [f64; N]>::try_from(row) {
-                for i in 0..N {
-                    row[i] = columns[i][part][k];
-                }
-            }
-        }
+fn fill(row: &mut [f64], entry: impl Fn(usize) -> f64) {
+    for (i, e) in row.iter_mut().enumerate() {
+        *e = entry(i);
     }
+}
+
+/// The first `n` entries of a row of [`JointRows`] (all rows have `n`).
+#[inline(always)]
+fn head<R: AsRef<[f64]>>(row: &R, n: usize) -> &[f64] {
+    &row.as_ref()[..n]
 }

@@ -502,4 +502,19 @@ mod tests {
         let fixed = Fixed::new(&Rigid { rotation: m, translation: [0.0; 3] });
         assert!(matches!(fixed.rotation, FixedRotation::General(_)));
     }
+
+    #[test]
+    fn sin_cos_array_is_the_scalar_function_entrywise() {
+        let x = [0.3, -2.9, 1e-12, 3.0e4, -0.785, 2.356, 6.0];
+        let (s, c) = sin_cos_array(&x);
+        for i in 0..x.len() {
+            assert_eq!((s[i], c[i]), sin_cos(x[i]));
+        }
+        // One argument past the fast path's range sends the whole array to libm.
+        let y = [0.3, 2e5, -1.0];
+        let (s, c) = sin_cos_array(&y);
+        for i in 0..y.len() {
+            assert_eq!((s[i], c[i]), y[i].sin_cos());
+        }
+    }
 }
