@@ -36,3 +36,19 @@ fn different_seeds_differ() {
     assert_ne!(a.dataset.x, b.dataset.x);
     assert_ne!(a.normals, b.normals);
 }
+
+#[test]
+fn more_configurations_or_sets_extend_rather_than_reshuffle() {
+    let cfg = WipingConfig { points: 15, ..WipingConfig::default() };
+    let small = generate(&cfg, 2, 1, 9).unwrap();
+    let large = generate(&cfg, 3, 2, 9).unwrap();
+    // Set 0 keeps its normal; its first two episodes are the same trajectories.
+    assert_eq!(small.normals[0], large.normals[0]);
+    let n = small.dataset.len();
+    assert_eq!(small.dataset.x.as_slice(), &large.dataset.x.as_slice()[..n * 9]);
+    assert_eq!(small.dataset.u.as_slice(), &large.dataset.u.as_slice()[..n * 7]);
+    assert_eq!(
+        nullspace_sim::surface_normals(&cfg, 1, 9).unwrap(),
+        nullspace_sim::surface_normals(&cfg, 4, 9).unwrap()[..1]
+    );
+}
