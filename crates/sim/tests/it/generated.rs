@@ -183,3 +183,23 @@ fn bad_requests_are_errors() {
     let strict = WipingConfig { radius_tolerance: 1e-9, max_attempts: 2, ..cfg };
     assert!(matches!(generate(&strict, 1, 1, 1), Err(Error::EpisodeFailed { attempts: 2, .. })));
 }
+
+#[test]
+fn trajectory_is_the_euler_integral_of_the_observed_action() {
+    let sim = small(0.2);
+    let d = &sim.dataset;
+    let (u_obs, ts_u) = (d.u_obs.as_ref().unwrap(), d.ts_u.as_ref().unwrap());
+    let dt = WipingConfig::default().dt;
+    for e in &sim.episodes {
+        for k in e.first_sample..e.first_sample + 59 {
+            for j in 0..DOF {
+                let next = d.x.row(k)[j] + dt * u_obs.row(k)[j];
+                assert!((d.x.row(k + 1)[j] - next).abs() < 1e-15, "sample {k} joint {j}");
+            }
+        }
+    }
+    // The robot starts on the surface, so the task part stays negligible (paper V-B).
+    let task = ts_u.as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let null = d.u.as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(task < 1e-2 * null, "task part {task} vs null-space part {null}");
+}
