@@ -26,8 +26,8 @@ use nullspace_constraints::{
 };
 use nullspace_data::Dataset;
 use nullspace_policy::{
-    fit, Allocation, FieldParams, FitParams, KMeansParams, Policy, Projection, ReceptiveFields,
-    WidthRule,
+    fit_with_weights, Allocation, FieldParams, FitParams, KMeansParams, Policy, Projection,
+    ReceptiveFields, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -311,14 +311,25 @@ pub fn run_trial(
     timing.coverage = fields.report().seconds_coverage;
     let fit_params = FitParams { ridge: learner.ridge, parallel: false };
     let q = train.action_dim();
-    let cpl = fit(
+    let tw = Instant::now();
+    let table = fields.weights(view(&train.x))?;
+    timing.weights = tw.elapsed().as_secs_f64();
+    let cpl = fit_with_weights(
         view(&train.x),
         view(&train.u),
         Projection::Cpl { projectors: &proj, rows: q, cols: q },
         &fields,
+        &table,
         &fit_params,
     )?;
-    let ccl = fit(view(&train.x), view(&train.u), Projection::Ccl, &fields, &fit_params)?;
+    let ccl = fit_with_weights(
+        view(&train.x),
+        view(&train.u),
+        Projection::Ccl,
+        &fields,
+        &table,
+        &fit_params,
+    )?;
     for p in [&cpl, &ccl] {
         timing.weights += p.report().seconds_weights;
         timing.normal_equations += p.report().seconds_normal_equations;

@@ -68,9 +68,9 @@ pub struct FieldParams {
 }
 
 /// Default training samples per k-means centre of [`Allocation::Coverage`].
-pub const DEFAULT_SAMPLES_PER_MODEL: f64 = 30.0;
+pub const DEFAULT_SAMPLES_PER_MODEL: f64 = 100.0;
 /// Default width `h` of [`WidthRule::Spread`] (standard deviations).
-pub const DEFAULT_WIDTH: f64 = 0.25;
+pub const DEFAULT_WIDTH: f64 = 0.5;
 
 impl Default for FieldParams {
     fn default() -> Self {
@@ -81,12 +81,15 @@ impl Default for FieldParams {
             },
             width: WidthRule::Spread(DEFAULT_WIDTH),
             kmeans: KMeansParams {
+                // The coverage pass fills whatever k-means leaves uncovered, so a rough
+                // clustering is enough (k-means dominated a Table II trial at 30
+                // iterations).
                 restarts: 1,
-                max_iterations: 30,
-                tolerance: 1e-4,
+                max_iterations: 5,
+                tolerance: 1e-3,
                 ..Default::default()
             },
-            cutoff: 1e-4,
+            cutoff: 1e-2,
         }
     }
 }

@@ -75,7 +75,9 @@ pub mod policy;
 pub use error::{Error, Result};
 pub use fields::{Allocation, FieldParams, FieldReport, ReceptiveFields, WeightTable, WidthRule};
 pub use kmeans::{kmeans, KMeans, KMeansParams};
-pub use policy::{fit, FitParams, FitReport, Method, ModelReport, Policy, Projection};
+pub use policy::{
+    fit, fit_with_weights, FitParams, FitReport, Method, ModelReport, Policy, Projection,
+};
 
 /// Seed of sub-stream `index` of `seed` (SplitMix64; the same formula as the experiment
 /// driver's), so every restart or trial has its own RNG whatever the thread schedule.

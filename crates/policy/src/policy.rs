@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, to_row_major, Error, Result};
-use crate::fields::ReceptiveFields;
+use crate::fields::{ReceptiveFields, WeightTable};
 
 /// Which projection the local models are fitted through.
 #[derive(Debug, Clone, Copy)]
@@ -73,7 +73,7 @@ pub struct FitParams {
 }
 
 /// Default relative ridge of [`FitParams`].
-pub const DEFAULT_RIDGE: f64 = 1e-6;
+pub const DEFAULT_RIDGE: f64 = 1e-2;
 
 impl Default for FitParams {
     fn default() -> Self {
@@ -227,6 +227,57 @@ pub fn fit(
     fields: &ReceptiveFields,
     params: &FitParams,
 ) -> Result<Policy> {
+    let (_, q, method) = check_inputs(x, ns_u, &projection, fields, params)?;
+    let xs = to_row_major("states x", x)?;
+    let us = to_row_major("ns_u", ns_u)?;
+    let t0 = Instant::now();
+    let table = fields.weights_row_major(&xs);
+    let seconds_weights = t0.elapsed().as_secs_f64();
+    fit_inner(&xs, &us, q, method, projection, fields, &table, seconds_weights, params)
+}
+
+/// [`fit`] with the weights of the training states already computed by
+/// [`ReceptiveFields::weights`] (for example once for both LWCPL and LWCCL on the same
+/// fields, as Table II does).
+///
+/// # Errors
+/// As [`fit`]; also a table that does not match the fields or the number of samples.
+pub fn fit_with_weights(
+    x: MatRef<'_, f64>,
+    ns_u: MatRef<'_, f64>,
+    projection: Projection<'_>,
+    fields: &ReceptiveFields,
+    table: &WeightTable,
+    params: &FitParams,
+) -> Result<Policy> {
+    let (n, q, method) = check_inputs(x, ns_u, &projection, fields, params)?;
+    if table.models() != fields.len() {
+        return Err(Error::DimensionMismatch {
+            what: "weight table models",
+            expected: fields.len(),
+            found: table.models(),
+        });
+    }
+    if table.max_weight().len() != n {
+        return Err(Error::DimensionMismatch {
+            what: "weight table samples",
+            expected: n,
+            found: table.max_weight().len(),
+        });
+    }
+    let xs = to_row_major("states x", x)?;
+    let us = to_row_major("ns_u", ns_u)?;
+    fit_inner(&xs, &us, q, method, projection, fields, table, 0.0, params)
+}
+
+/// Validates the inputs of a fit; returns `(N, q, method)`.
+fn check_inputs(
+    x: MatRef<'_, f64>,
+    ns_u: MatRef<'_, f64>,
+    projection: &Projection<'_>,
+    fields: &ReceptiveFields,
+    params: &FitParams,
+) -> Result<(usize, usize, Method)> {
     let (n, d, q) = (x.nrows(), x.ncols(), ns_u.ncols());
     if n == 0 {
         return Err(Error::EmptyData { what: "training samples" });
@@ -254,7 +305,7 @@ pub fn fit(
             reason: format!("must be >= 0, got {}", params.ridge),
         });
     }
-    let method = match projection {
+    let method = match *projection {
         Projection::Cpl { projectors, rows, cols } => {
             if rows != q || cols != q {
                 return Err(Error::ProjectorShape { sample: 0, expected: q, rows, cols });
@@ -271,19 +322,29 @@ pub fn fit(
         }
         Projection::Ccl => Method::Ccl,
     };
-    let xs = to_row_major("states x", x)?;
-    let us = to_row_major("ns_u", ns_u)?;
+    Ok((n, q, method))
+}
 
-    let t0 = Instant::now();
-    let table = fields.weights_row_major(&xs);
-    let seconds_weights = t0.elapsed().as_secs_f64();
-    let tg = targets(&us, q, &projection);
+#[allow(clippy::too_many_arguments)]
+fn fit_inner(
+    xs: &[f64],
+    us: &[f64],
+    q: usize,
+    method: Method,
+    projection: Projection<'_>,
+    fields: &ReceptiveFields,
+    table: &WeightTable,
+    seconds_weights: f64,
+    params: &FitParams,
+) -> Result<Policy> {
+    let d = fields.dim();
+    let tg = targets(us, q, &projection);
 
     let p = d + 1;
     let k = fields.len();
     let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
         let (idx, w) = table.model(m);
-        fit_local(ws, fields, m, idx, w, &xs, &tg, q, params.ridge)
+        fit_local(ws, fields, m, idx, w, xs, &tg, q, params.ridge)
     };
     let results: Vec<Result<LocalFit>> = if params.parallel {
         (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
