@@ -131,6 +131,10 @@ pub fn surface_normals(
 /// Episodes run in parallel on the current rayon pool; each draws from its own stream of
 /// `seed`, so the result is bit-identical whatever the number of threads.
 ///
+/// # Requirements
+/// A valid `config` ([`WipingConfig::check`]) whose start range lies inside the joint
+/// limits minus the margin; `configs >= 1`, `constraints >= 1`.
+///
 /// # Errors
 /// [`Error::InvalidConfig`], [`Error::InvalidRequest`] for zero counts,
 /// [`Error::EpisodeFailed`] if an episode finds no acceptable start in

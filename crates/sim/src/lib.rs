@@ -15,6 +15,10 @@
 //!
 //! The constants and their reasons are in [`WipingConfig`] and `docs/simulator.md`.
 //!
+//! # Reference
+//! L. Armesto, J. Bosga, V. Ivan, S. Vijayakumar, *Efficient Learning of Constraints and
+//! Generic Null Space Policies*, ICRA 2017, Section V-A (eq. 20-29) and V-B.
+//!
 //! # Example
 //! ```
 //! use nullspace_sim::{generate, WipingConfig};
