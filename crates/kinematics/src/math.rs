@@ -169,8 +169,15 @@ impl Frame {
                 self.axes[2] = y.map(|v| -v * sign);
             }
             FixedRotation::Permutation { source, sign } => {
+                // A match, not `a[source[j]]`: indexing with a runtime value would keep
+                // the whole frame in memory instead of registers on every path.
+                let pick = |k: usize| match k {
+                    0 => a[0],
+                    1 => a[1],
+                    _ => a[2],
+                };
                 for j in 0..3 {
-                    self.axes[j] = a[source[j]].map(|v| v * sign[j]);
+                    self.axes[j] = pick(source[j]).map(|v| v * sign[j]);
                 }
             }
             FixedRotation::General(m) => {
