@@ -1,5 +1,6 @@
 //! The shipped robot models and their Denavit-Hartenberg tables (SPEC section 7).
 
+use std::f64::consts::FRAC_PI_2;
 use std::sync::OnceLock;
 
 use crate::{Chain, Error, Pose};
@@ -24,8 +25,6 @@ pub struct DhRow {
 const fn row(alpha: f64, d: f64) -> DhRow {
     DhRow { a: 0.0, alpha, d }
 }
-
-use std::f64::consts::FRAC_PI_2;
 
 /// The iiwa 7 R800 table; the product ends at the flange.
 pub const IIWA7_DH: [DhRow; 7] = [
