@@ -26,7 +26,7 @@ use nullspace_constraints::{
 };
 use nullspace_data::Dataset;
 use nullspace_policy::{
-    fit_with_weights, Allocation, FieldParams, FitParams, KMeansParams, Policy, Projection,
+    fit_with_weights, Allocation, FieldParams, FitParams, KMeansParams, Projection,
     ReceptiveFields, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
@@ -242,12 +242,8 @@ pub fn scores(test: &Dataset, true_n: &[f64], pi_hat: MatRef<'_, f64>) -> anyhow
 /// Everything one trial produces, including the fitted policies (for Fig. 5).
 pub struct TrialOutput {
     pub trial: Trial,
-    pub train: Dataset,
     pub test: Dataset,
-    pub cpl: Policy,
-    pub ccl: Policy,
     pub cpl_pred: faer::Mat<f64>,
-    pub ccl_pred: faer::Mat<f64>,
     pub true_n: Vec<f64>,
 }
 
@@ -349,7 +345,7 @@ pub fn run_trial(
         ccl: scores(&test, &true_n, ccl_pred.as_ref())?,
         timing,
     };
-    Ok(TrialOutput { trial, train, test, cpl, ccl, cpl_pred, ccl_pred, true_n })
+    Ok(TrialOutput { trial, test, cpl_pred, true_n })
 }
 
 /// Aggregated row of Table II (SPEC section 7).
