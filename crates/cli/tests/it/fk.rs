@@ -50,10 +50,10 @@ fn fk_json_matches_the_dh_tables() {
         let reference = dh_forward(table, &Q).unwrap();
         let position: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
         let rotation = matrix(&v["rotation"], 3, 3);
-        for k in 0..3 {
+        for (k, (row, want)) in rotation.iter().zip(&reference.rotation).enumerate() {
             assert!((position[k] - reference.position[k]).abs() < 1e-12, "{robot} p[{k}]");
-            for j in 0..3 {
-                assert!((rotation[k][j] - reference.rotation[k][j]).abs() < 1e-12, "{robot} R");
+            for (got, want) in row.iter().zip(want) {
+                assert!((got - want).abs() < 1e-12, "{robot} R[{k}]: {got} vs {want}");
             }
         }
 
