@@ -24,6 +24,9 @@ use crate::table1::{errors, Set};
 /// Frame-space rows constrained first to last.
 const ROWS: [usize; 6] = [0, 1, 2, 4, 5, 8];
 
+/// One fit: method, rows, log10 nPPE, log10 nPOE, log10 constraint-space error.
+type FitResult = (Method, usize, f64, f64, f64);
+
 #[derive(Debug, Serialize)]
 struct Point {
     method: String,
@@ -63,9 +66,9 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         })
         .collect();
     let bar = progress(tasks.len() as u64, "fig 3 fits");
-    let results: Vec<(Method, usize, f64, f64, f64)> = tasks
+    let results: Vec<FitResult> = tasks
         .par_iter()
-        .map(|&(method, s, i)| -> anyhow::Result<(Method, usize, f64, f64, f64)> {
+        .map(|&(method, s, i)| -> anyhow::Result<FitResult> {
             let u = &data[s - 1].1;
             let problem = Problem::from_row_major(t, q, jac, u, method == Method::SphericalLm)?;
             let params = FitParams { method, rows: Some(s), seed: derive_seed(o.seed, (s * 100 + i) as u64), ..Default::default() };
@@ -83,7 +86,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     for method in Method::ALL {
         for s in 1..=ROWS.len() {
             let mine: Vec<_> = results.iter().filter(|r| r.0 == method && r.1 == s).collect();
-            let col = |f: &dyn Fn(&(Method, usize, f64, f64, f64)) -> f64| mine.iter().map(|r| f(r)).collect::<Vec<_>>();
+            let col = |f: &dyn Fn(&FitResult) -> f64| mine.iter().map(|r| f(r)).collect::<Vec<_>>();
             points.push(Point {
                 method: method.name().to_owned(),
                 rows: s,

@@ -39,7 +39,9 @@ fn data(n: usize) -> (Vec<f64>, Vec<f64>) {
             }
         }
         // u: random, projected onto the null space of A = blkdiag(n^T) J by Gram-Schmidt
-        let a: Vec<Vec<f64>> = (0..3).map(|b| (0..q).map(|k| (0..3).map(|i| nv[i] * j[(3 * b + i) * q + k]).sum()).collect()).collect();
+        let a: Vec<Vec<f64>> = (0..3)
+            .map(|b| (0..q).map(|k| (0..3).map(|i| nv[i] * j[(3 * b + i) * q + k]).sum()).collect())
+            .collect();
         let mut basis: Vec<Vec<f64>> = Vec::new();
         for row in a {
             let mut r = row;
@@ -73,7 +75,9 @@ fn benches(c: &mut Criterion) {
     let problem = Problem::from_row_major(9, 7, &jac, &u, true).unwrap_or_else(|e| panic!("{e}"));
     for method in Method::ALL {
         let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
-        g.bench_function(BenchmarkId::new(method.name(), n), |b| b.iter(|| fit(&problem, &params).map(|f| f.report.rows)));
+        g.bench_function(BenchmarkId::new(method.name(), n), |b| {
+            b.iter(|| fit(&problem, &params).map(|f| f.report.rows))
+        });
     }
     g.finish();
 }

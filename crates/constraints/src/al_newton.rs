@@ -149,18 +149,23 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
     let mut mu = Mat::<f64>::zeros(s, s);
     let mut rho = set.rho;
     let mut st = State { s, r, c: Mat::zeros(s, s), z: Mat::zeros(s, s), grad: Mat::zeros(s, r) };
-    let mut h = Mat::<f64>::zeros(n, n);
+    let mut h = vec![0.0f64; n * n];
     let mut step = Mat::<f64>::zeros(n, 1);
     let mut trial = Mat::<f64>::zeros(s, r);
     let mut chol = Cholesky::new(n);
     let mut rot = Mat::<f64>::zeros(n, s * (s - 1) / 2);
-    let mut proj = Mat::<f64>::zeros(n, n);
-    let mut tmp = Mat::<f64>::zeros(n, n);
+    let mut wbuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
+    let mut sbuf = Mat::<f64>::zeros(s * (s - 1) / 2, s * (s - 1) / 2);
+    let mut ubuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
     let mut inner_total = 0;
     let mut outer = 0;
     let mut prev_c = f64::INFINITY;
+    let mut last_tau = 0.0f64;
+    let mut prev_kkt = f64::INFINITY;
+    let mut stalled = 0;
     while outer < set.max_outer {
         outer += 1;
+        let mut prev_step = f64::INFINITY;
         for _ in 0..set.max_inner {
             st.eval(m, &lam, &mu, rho);
             rotations(&lam, &mut rot);
@@ -170,16 +175,18 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
             }
             inner_total += 1;
             build_hessian(m, &lam, &st.z, rho, &mut h);
-            gauge_fix(&rot, GAUGE, &mut h, &mut proj, &mut tmp);
-            let hscale = h.norm_max().max(1.0);
+            gauge_fix(&rot, GAUGE, &mut h, &mut wbuf, &mut sbuf, &mut ubuf);
+            let hscale = h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
             // shift only when H is not positive definite (descent direction)
-            let mut tau = 1e-14 * hscale;
-            while !chol.factor(h.as_ref(), tau) {
+            // warm start: the shift that worked last time, a hundredfold smaller
+            let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
+            while !chol.factor(&h, tau) {
                 tau = (tau * 10.0).max(1e-8 * hscale);
                 if tau > 1e12 * hscale {
                     break;
                 }
             }
+            last_tau = if tau > 1e-13 * hscale { tau } else { 0.0 };
             for i in 0..s {
                 for k in 0..r {
                     step[(i * r + k, 0)] = -st.grad[(i, k)];
@@ -214,10 +221,15 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
             }
             let step_norm = max_abs(&step) * alpha;
             std::mem::swap(&mut lam, &mut trial);
-            // after a Newton step this small the error is O(step^2): converged to round-off
-            if step_norm <= 1e-13 {
+            // After a Newton step this small the error is O(step^2): converged. A step that
+            // no longer contracts means the iterate sits at the round-off floor (gradient
+            // noise ~ eps max|M| divided by the smallest curvature): stop there too.
+            if step_norm <= 1e-13
+                || (alpha == 1.0 && step_norm <= 1e-11 && step_norm >= 0.5 * prev_step)
+            {
                 break;
             }
+            prev_step = step_norm;
         }
         // multiplier update mu += rho c
         st.eval(m, &lam, &mu, rho);
@@ -231,13 +243,17 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
         let cmax = max_abs(&st.c);
         // stationarity of the Lagrangian with the updated multipliers = the AL gradient
         let kkt = max_abs(&st.grad);
-        if cmax <= set.ctol && kkt <= set.gtol {
+        stalled = if cmax <= set.ctol && kkt >= 0.5 * prev_kkt { stalled + 1 } else { 0 };
+        if cmax <= set.ctol && (kkt <= set.gtol || stalled >= 3) {
+            // converged, or feasible with a stationarity that no longer improves (the
+            // round-off floor): more multiplier updates would not help
             break;
         }
-        if cmax > 0.25 * prev_c {
+        if cmax > 0.25 * prev_c && cmax > set.ctol {
             rho = (rho * 10.0).min(1e8);
         }
         prev_c = cmax;
+        prev_kkt = kkt;
     }
     // Z of the Lagrangian (mu only)
     let mut z = Mat::<f64>::zeros(s, s);
@@ -318,67 +334,67 @@ fn project_out(rot: &Mat<f64>, step: &mut Mat<f64>) {
 fn gauge_fix(
     rot: &Mat<f64>,
     gamma: f64,
-    h: &mut Mat<f64>,
-    proj: &mut Mat<f64>,
-    tmp: &mut Mat<f64>,
+    h: &mut [f64],
+    w: &mut Mat<f64>,
+    sm: &mut Mat<f64>,
+    u: &mut Mat<f64>,
 ) {
-    let n = h.nrows();
+    // P H P = H - W T^T - T W^T + T S T^T with W = H T, S = T^T H T (O(n^2 k), k rotations);
+    // with U = T S - W + gamma T: P H P + gamma T T^T = H + U T^T - T W^T.
+    let (n, k) = (rot.nrows(), rot.ncols());
     for a in 0..n {
-        for b in 0..n {
-            let mut v = if a == b { 1.0 } else { 0.0 };
-            for c in 0..rot.ncols() {
-                v -= rot[(a, c)] * rot[(b, c)];
-            }
-            proj[(a, b)] = v;
+        let row = &h[a * n..(a + 1) * n];
+        for c in 0..k {
+            w[(a, c)] = row.iter().enumerate().map(|(b, x)| x * rot[(b, c)]).sum();
         }
     }
-    faer::linalg::matmul::matmul(
-        tmp.as_mut(),
-        faer::Accum::Replace,
-        h.as_ref(),
-        proj.as_ref(),
-        1.0,
-        faer::Par::Seq,
-    );
-    faer::linalg::matmul::matmul(
-        h.as_mut(),
-        faer::Accum::Replace,
-        proj.as_ref(),
-        tmp.as_ref(),
-        1.0,
-        faer::Par::Seq,
-    );
+    for c in 0..k {
+        for d in 0..k {
+            sm[(c, d)] = (0..n).map(|a| rot[(a, c)] * w[(a, d)]).sum();
+        }
+    }
+    for a in 0..n {
+        for c in 0..k {
+            let ts: f64 = (0..k).map(|d| rot[(a, d)] * sm[(d, c)]).sum();
+            u[(a, c)] = ts - w[(a, c)] + gamma * rot[(a, c)];
+        }
+    }
     for a in 0..n {
         for b in 0..n {
             let mut v = 0.0;
-            for c in 0..rot.ncols() {
-                v += rot[(a, c)] * rot[(b, c)];
+            for c in 0..k {
+                v += u[(a, c)] * rot[(b, c)] - rot[(a, c)] * w[(b, c)];
             }
-            h[(a, b)] += gamma * v;
+            h[a * n + b] += v;
         }
     }
 }
 
-fn build_hessian(m: MatRef<'_, f64>, lam: &Mat<f64>, z: &Mat<f64>, rho: f64, h: &mut Mat<f64>) {
+fn build_hessian(m: MatRef<'_, f64>, lam: &Mat<f64>, z: &Mat<f64>, rho: f64, h: &mut [f64]) {
     let (s, r) = (lam.nrows(), lam.ncols());
+    let n = s * r;
+    // Gauss-Newton part of the Gram block: sum_j l_j l_j^T (+3 l_a l_a^T on the diagonal block)
+    let mut gram = vec![0.0f64; r * r];
+    for j in 0..s {
+        for k in 0..r {
+            for l in 0..r {
+                gram[k * r + l] += lam[(j, k)] * lam[(j, l)];
+            }
+        }
+    }
     for a in 0..s {
         for b in 0..s {
+            let zab = z[(a, b)];
             for k in 0..r {
-                for l in 0..r {
-                    let mut v = if k == l { z[(a, b)] } else { 0.0 };
+                let row = &mut h[(a * r + k) * n + b * r..(a * r + k) * n + b * r + r];
+                for (l, hv) in row.iter_mut().enumerate() {
+                    let mut v = if k == l { zab } else { 0.0 };
                     if a == b {
-                        v += m[(k, l)];
-                        let mut gn = 4.0 * lam[(a, k)] * lam[(a, l)];
-                        for j in 0..s {
-                            if j != a {
-                                gn += lam[(j, k)] * lam[(j, l)];
-                            }
-                        }
-                        v += rho * gn;
+                        v += m[(k, l)] + rho * (gram[k * r + l] + 3.0 * lam[(a, k)] * lam[(a, l)]);
                     } else {
                         v += rho * lam[(b, k)] * lam[(a, l)];
                     }
-                    h[(a * r + k, b * r + l)] = v;
+                    *hv = v;
                 }
             }
         }
@@ -409,8 +425,9 @@ mod tests {
         let mut st =
             State { s: 2, r: 5, c: Mat::zeros(2, 2), z: Mat::zeros(2, 2), grad: Mat::zeros(2, 5) };
         st.eval(m.as_ref(), &lam, &mu, rho);
-        let mut h = Mat::zeros(10, 10);
-        build_hessian(m.as_ref(), &lam, &st.z, rho, &mut h);
+        let mut hv = vec![0.0; 100];
+        build_hessian(m.as_ref(), &lam, &st.z, rho, &mut hv);
+        let h = Mat::from_fn(10, 10, |i, j| hv[i * 10 + j]);
         let eps = 1e-6;
         for idx in 0..10 {
             let (i, k) = (idx / 5, idx % 5);

@@ -2,8 +2,6 @@
 //! run many fits inside a rayon pool without nesting thread pools.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
-use faer::linalg::cholesky::llt::solve::solve_in_place;
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::{Mat, MatMut, MatRef, Par};
 
@@ -53,47 +51,68 @@ pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     Ok(vals)
 }
 
-/// Reusable Cholesky solver for `n x n` SPD systems; no allocation after construction.
+/// Reusable Cholesky solver for the small (`st <= ~60`) SPD Newton systems of AL-Newton;
+/// no allocation after construction.
+///
+/// Hand-written rather than faer's blocked `cholesky_in_place`: at n = 21 faer's
+/// per-call set-up dominated the AL-Newton iteration (several microseconds per
+/// factorisation), while the plain `n^3/6` loop takes well under one. The unit test checks
+/// it against faer's `Llt`.
+#[derive(Debug)]
 pub(crate) struct Cholesky {
-    factor: Mat<f64>,
-    buf: MemBuffer,
-}
-
-impl std::fmt::Debug for Cholesky {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Cholesky").field("n", &self.factor.nrows()).finish()
-    }
+    n: usize,
+    /// Row-major lower factor.
+    l: Vec<f64>,
 }
 
 impl Cholesky {
     pub(crate) fn new(n: usize) -> Self {
-        let req = cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default());
-        Self { factor: Mat::zeros(n, n), buf: MemBuffer::new(req) }
+        Self { n, l: vec![0.0; n * n] }
     }
 
     /// Factors `h + shift I` (lower triangle of `h` read). Returns false when the matrix
     /// is not numerically positive definite.
-    pub(crate) fn factor(&mut self, h: MatRef<'_, f64>, shift: f64) -> bool {
-        let n = h.nrows();
-        for j in 0..n {
-            for i in j..n {
-                self.factor[(i, j)] = h[(i, j)];
+    pub(crate) fn factor(&mut self, h: &[f64], shift: f64) -> bool {
+        let n = self.n;
+        let l = &mut self.l;
+        for i in 0..n {
+            for j in 0..=i {
+                let mut acc = h[i * n + j] + if i == j { shift } else { 0.0 };
+                let (ri, rj) = (i * n, j * n);
+                for k in 0..j {
+                    acc -= l[ri + k] * l[rj + k];
+                }
+                if i == j {
+                    if acc <= 0.0 || !acc.is_finite() {
+                        return false;
+                    }
+                    l[ri + i] = acc.sqrt();
+                } else {
+                    l[ri + j] = acc / l[rj + j];
+                }
             }
-            self.factor[(j, j)] += shift;
         }
-        cholesky_in_place(
-            self.factor.as_mut(),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.buf),
-            Default::default(),
-        )
-        .is_ok()
+        true
     }
 
-    /// Solves with the last successful factorisation, in place.
-    pub(crate) fn solve_in_place(&mut self, rhs: MatMut<'_, f64>) {
-        solve_in_place(self.factor.as_ref(), rhs, Par::Seq, MemStack::new(&mut self.buf));
+    /// Solves with the last successful factorisation, in place (`rhs` is `n x 1`).
+    pub(crate) fn solve_in_place(&mut self, mut rhs: MatMut<'_, f64>) {
+        let n = self.n;
+        let l = &self.l;
+        for i in 0..n {
+            let mut acc = rhs[(i, 0)];
+            for k in 0..i {
+                acc -= l[i * n + k] * rhs[(k, 0)];
+            }
+            rhs[(i, 0)] = acc / l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let mut acc = rhs[(i, 0)];
+            for k in i + 1..n {
+                acc -= l[k * n + i] * rhs[(k, 0)];
+            }
+            rhs[(i, 0)] = acc / l[i * n + i];
+        }
     }
 }
 
@@ -125,14 +144,30 @@ mod tests {
     #[test]
     fn cholesky_solves_and_detects_indefinite() {
         let a = Mat::from_fn(3, 3, |i, j| if i == j { 4.0 } else { 1.0 });
+        let a_rm: Vec<f64> = (0..9).map(|k| a[(k / 3, k % 3)]).collect();
         let mut c = Cholesky::new(3);
-        assert!(c.factor(a.as_ref(), 0.0));
+        assert!(c.factor(&a_rm, 0.0));
         let mut x = Mat::from_fn(3, 1, |i, _| i as f64 + 1.0);
         c.solve_in_place(x.as_mut());
         let r = &a * &x;
         for i in 0..3 {
             assert!((r[(i, 0)] - (i as f64 + 1.0)).abs() < 1e-14);
         }
-        assert!(!c.factor(a.as_ref(), -10.0));
+        assert!(!c.factor(&a_rm, -10.0));
+        // agrees with faer's Llt on a larger SPD matrix
+        let b = Mat::from_fn(21, 21, |i, j| ((i * 21 + j) as f64 * 0.37).sin());
+        let spd = &b * b.transpose() + Mat::<f64>::identity(21, 21);
+        let mut c = Cholesky::new(21);
+        let spd_rm: Vec<f64> = (0..441).map(|k| spd[(k / 21, k % 21)]).collect();
+        assert!(c.factor(&spd_rm, 0.0));
+        let mut x = Mat::from_fn(21, 1, |i, _| i as f64);
+        c.solve_in_place(x.as_mut());
+        let mut y = Mat::from_fn(21, 1, |i, _| i as f64);
+        use faer::linalg::solvers::SolveCore;
+        spd.as_ref()
+            .llt(faer::Side::Lower)
+            .unwrap()
+            .solve_in_place_with_conj(faer::Conj::No, y.as_mut());
+        assert!((&x - &y).norm_max() < 1e-12);
     }
 }

@@ -30,7 +30,12 @@ pub struct Problem {
     u_sq: Vec<f64>,
     v: Option<Vec<f64>>,
     v_buf: Vec<f64>,
+    chunk_buf: Vec<f64>,
+    w_buf: Vec<f64>,
 }
+
+/// Samples per block of the accumulation.
+const CHUNK: usize = 128;
 
 impl Problem {
     /// An empty problem for a task space of dimension `t` (rows of `J`); keeps only `M`
@@ -63,7 +68,9 @@ impl Problem {
             u_sum: Vec::new(),
             u_sq: Vec::new(),
             v: keep.then(Vec::new),
-            v_buf: vec![0.0; t],
+            v_buf: vec![0.0; t * CHUNK],
+            chunk_buf: vec![0.0; t * t],
+            w_buf: Vec::new(),
         })
     }
 
@@ -97,6 +104,7 @@ impl Problem {
                     });
                 }
                 self.q = Some(q);
+                self.w_buf = vec![0.0; self.t * q * CHUNK];
                 self.u_sum = vec![0.0; q];
                 self.u_sq = vec![0.0; q];
                 Ok(())
@@ -137,8 +145,9 @@ impl Problem {
         if let Some(v) = self.v.as_mut() {
             v.reserve(n * t);
         }
-        for (jn, un) in jacobians.chunks_exact(t * q).zip(u.chunks_exact(q)) {
-            self.accumulate(jn, un, q);
+        let block = t * q * CHUNK;
+        for (jc, uc) in jacobians.chunks(block).zip(u.chunks(q * CHUNK)) {
+            self.accumulate_chunk(jc, uc, q);
         }
         Ok(())
     }
@@ -176,52 +185,66 @@ impl Problem {
             if jn.iter().any(|x| !x.is_finite()) {
                 return Err(Error::NonFinite { what: "jacobian", sample: self.len });
             }
-            self.accumulate(jn, u, q);
+            self.accumulate_chunk(jn, u, q);
         } else {
             let jn: Vec<f64> = (0..t * q).map(|k| jacobian[(k / q, k % q)]).collect();
             if jn.iter().any(|x| !x.is_finite()) {
                 return Err(Error::NonFinite { what: "jacobian", sample: self.len });
             }
-            self.accumulate(&jn, u, q);
+            self.accumulate_chunk(&jn, u, q);
         }
         Ok(())
     }
 
-    /// The hot loop: `v = J u`, `M += v v^T`, `G += J J^T` (lower triangles).
-    #[inline]
-    fn accumulate(&mut self, jn: &[f64], un: &[f64], q: usize) {
+    /// The hot loop over up to [`CHUNK`] samples: `v_n = J_n u_n` into a buffer, the
+    /// Jacobians side by side into `W = [J_1 ... J_n]`, then the chunk's `V^T V` and
+    /// `W W^T` by faer's matrix products, and
+    /// a Kahan-compensated add of the chunk's `M` into the total: blocked summation keeps `M`
+    /// accurate to a few ulps (naive sums over 15,000 samples lose `~ eps sqrt(N)`, which
+    /// the null-space eigenvectors amplify by `e_max / e_min+`).
+    fn accumulate_chunk(&mut self, jc: &[f64], uc: &[f64], q: usize) {
+        use faer::linalg::matmul::matmul;
+        use faer::{Accum, MatMut, Par};
         let t = self.t;
-        let v = &mut self.v_buf;
-        for (a, va) in v.iter_mut().enumerate() {
-            let row = &jn[a * q..a * q + q];
-            *va = row.iter().zip(un).map(|(x, y)| x * y).sum();
+        let n = uc.len() / q;
+        for (k, (jn, un)) in jc.chunks_exact(t * q).zip(uc.chunks_exact(q)).enumerate() {
+            for a in 0..t {
+                let row = &jn[a * q..a * q + q];
+                self.v_buf[k * t + a] = row.iter().zip(un).map(|(x, y)| x * y).sum();
+            }
+            for ((s, sq), x) in self.u_sum.iter_mut().zip(self.u_sq.iter_mut()).zip(un) {
+                *s += x;
+                *sq += x * x;
+            }
         }
+        let v = MatRef::from_row_major_slice(&self.v_buf[..n * t], n, t);
+        let mut chunk = MatMut::from_row_major_slice_mut(&mut self.chunk_buf, t, t);
+        matmul(chunk.as_mut(), Accum::Replace, v.transpose(), v, 1.0, Par::Seq);
         for a in 0..t {
-            let va = v[a];
-            let ra = &jn[a * q..a * q + q];
-            let m_row = &mut self.m[a * t..a * t + a + 1];
-            let c_row = &mut self.m_comp[a * t..a * t + a + 1];
-            for ((mb, cb), vb) in m_row.iter_mut().zip(c_row.iter_mut()).zip(v.iter()) {
+            for b in 0..=a {
                 // Kahan: y = term - c; s' = s + y; c = (s' - s) - y
-                let y = va * vb - *cb;
-                let sum = *mb + y;
-                *cb = (sum - *mb) - y;
-                *mb = sum;
-            }
-            let g_row = &mut self.g[a * t..a * t + a + 1];
-            for (b, gb) in g_row.iter_mut().enumerate() {
-                let rb = &jn[b * q..b * q + q];
-                *gb += ra.iter().zip(rb).map(|(x, y)| x * y).sum::<f64>();
+                let idx = a * t + b;
+                let y = chunk[(a, b)] - self.m_comp[idx];
+                let sum = self.m[idx] + y;
+                self.m_comp[idx] = (sum - self.m[idx]) - y;
+                self.m[idx] = sum;
             }
         }
-        for ((s, sq), x) in self.u_sum.iter_mut().zip(self.u_sq.iter_mut()).zip(un) {
-            *s += x;
-            *sq += x * x;
+        // W = [J_1 ... J_n] (t x nq): G += W W^T
+        let w_cols = n * q;
+        for (k, jn) in jc.chunks_exact(t * q).enumerate() {
+            for a in 0..t {
+                self.w_buf[a * w_cols + k * q..a * w_cols + k * q + q]
+                    .copy_from_slice(&jn[a * q..a * q + q]);
+            }
         }
+        let w = MatRef::from_row_major_slice(&self.w_buf[..t * w_cols], t, w_cols);
+        let mut g = MatMut::from_row_major_slice_mut(&mut self.g, t, t);
+        matmul(g.as_mut(), Accum::Add, w, w.transpose(), 1.0, Par::Seq);
         if let Some(store) = self.v.as_mut() {
-            store.extend_from_slice(v);
+            store.extend_from_slice(&self.v_buf[..n * t]);
         }
-        self.len += 1;
+        self.len += n;
     }
 
     /// Adds the samples of `other` (built from other samples, e.g. on another thread).
@@ -245,7 +268,9 @@ impl Problem {
                 *a += b;
             }
         }
-        for (((a, ca), b), cb) in self.m.iter_mut().zip(self.m_comp.iter_mut()).zip(&other.m).zip(&other.m_comp) {
+        for (((a, ca), b), cb) in
+            self.m.iter_mut().zip(self.m_comp.iter_mut()).zip(&other.m).zip(&other.m_comp)
+        {
             let y = b - cb - *ca;
             let sum = *a + y;
             *ca = (sum - *a) - y;
