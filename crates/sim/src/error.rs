@@ -65,11 +65,23 @@ pub enum Error {
     },
     /// A kinematics call failed.
     #[error(transparent)]
-    Kinematics(#[from] nullspace_kinematics::Error),
+    Kinematics {
+        /// What the kinematics reported.
+        #[from]
+        source: nullspace_kinematics::Error,
+    },
     /// Assembling the data set failed.
     #[error(transparent)]
-    Data(#[from] nullspace_data::Error),
+    Data {
+        /// What the data crate reported.
+        #[from]
+        source: nullspace_data::Error,
+    },
     /// Serialising the configuration into the metadata failed.
-    #[error("serialising the configuration: {0}")]
-    Json(#[from] serde_json::Error),
+    #[error("serialising the configuration: {source}")]
+    Json {
+        /// What the JSON serialiser reported.
+        #[from]
+        source: serde_json::Error,
+    },
 }
