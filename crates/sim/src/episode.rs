@@ -429,7 +429,9 @@ fn attempt_episode(
         let mut u_obs = [0.0; DOF];
         for k in 0..DOF {
             u_obs[k] = parts.task[k] + u[k];
-            if u_obs[k].abs() > lim.velocity[k] {
+            // Written so that a NaN is rejected too (it would otherwise reach the
+            // kinematics as a non-finite configuration and abort the whole run).
+            if u_obs[k].is_nan() || u_obs[k].abs() > lim.velocity[k] {
                 return Ok(Err(Rejection::VelocityLimit));
             }
         }

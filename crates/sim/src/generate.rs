@@ -203,7 +203,13 @@ pub fn generate_with(
         }
     }
     let ctx = Context { config, policy: WipingPolicy::new(config)?, chain, limits, seed };
-    let total = configs * units.len();
+    // `configs` comes straight from the command line: an overflowing product is a bad
+    // request, not an arithmetic panic.
+    let total = configs.checked_mul(units.len()).ok_or_else(|| Error::InvalidRequest {
+        what: "configs",
+        value: configs.to_string(),
+        reason: "configs x constraints overflows the sample count",
+    })?;
     let results: Vec<Result<(Episode, Samples), Error>> = (0..total)
         .into_par_iter()
         .map_init(

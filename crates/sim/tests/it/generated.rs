@@ -172,6 +172,11 @@ fn bad_requests_are_errors() {
         generate(&cfg, 2, 0, 1),
         Err(Error::InvalidRequest { what: "constraints", .. })
     ));
+    // A sample count that overflows is a bad request, not an arithmetic panic.
+    assert!(matches!(
+        generate(&cfg, usize::MAX, 2, 1),
+        Err(Error::InvalidRequest { what: "configs", .. })
+    ));
     let bad = WipingConfig { radius: -1.0, ..cfg.clone() };
     assert!(matches!(generate(&bad, 1, 1, 1), Err(Error::InvalidConfig { field: "radius", .. })));
     let outside = WipingConfig { start_nominal: [9.0; 7], ..cfg.clone() };
@@ -202,4 +207,39 @@ fn trajectory_is_the_euler_integral_of_the_observed_action() {
     let task = ts_u.as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let null = d.u.as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(task < 1e-2 * null, "task part {task} vs null-space part {null}");
+}
+
+#[test]
+fn report_agrees_with_the_data_and_the_documented_quality() {
+    for noise in [0.0, 0.2] {
+        let sim = small(noise);
+        let r = &sim.report;
+        let d = &sim.dataset;
+        assert_eq!(r.samples, d.len());
+        assert_eq!(r.episodes, sim.episodes.len());
+        let attempts: usize = sim.episodes.iter().map(|e| e.attempts).sum();
+        assert_eq!(r.attempts, attempts);
+        assert_eq!(r.acceptance_rate, r.episodes as f64 / attempts as f64);
+        let rejected: usize = sim.episodes.iter().map(|e| e.rejections.len()).sum();
+        let c = r.rejections;
+        let counted = c.settle_failed
+            + c.start_near_limits
+            + c.joint_limit
+            + c.velocity_limit
+            + c.near_singularity
+            + c.task_error
+            + c.off_circle
+            + c.not_sweeping;
+        assert_eq!(counted, rejected);
+        assert_eq!(attempts, sim.episodes.len() + rejected);
+        // docs/simulator.md: on the Table I set the tip stays within 7e-5 m of the plane,
+        // the tilt below 1.5e-4 and the task part A^+ b is of order 1e-3 rad/s; allow a
+        // factor of 3 on this small set.
+        let task = d.ts_u.as_ref().unwrap().as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(r.max_surface_distance < 2e-4, "{}", r.max_surface_distance);
+        assert!(r.max_tilt < 5e-4, "{}", r.max_tilt);
+        assert!(r.max_radius_error <= WipingConfig::default().radius_tolerance);
+        assert!(r.min_singular_value >= WipingConfig::default().min_singular_value);
+        assert!(task < 3e-3, "task part {task}");
+    }
 }
