@@ -89,7 +89,8 @@ pub struct WipingConfig {
     pub radius_tolerance: f64,
     /// A trajectory is rejected when a task-error component (m for the distance to the
     /// surface, and the tilt components `n^T x_ee`, `n^T y_ee`) exceeds this. Default
-    /// 1e-3; accepted trajectories stay below 1e-4 at the defaults.
+    /// 1e-3, ten times the largest value measured on the Table I set at the defaults
+    /// (distance 6.9e-5 m, tilt 1.4e-4; `docs/simulator.md`).
     pub max_task_error: f64,
     /// A trajectory is rejected when the tip sweeps less than this fraction of the
     /// nominal angle `w (P - 1) dt` around the centre. Default 0.25 (half a revolution at

@@ -89,8 +89,67 @@ impl Surface {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use nullspace_kinematics::{Chain, Jacobians};
+
+    fn frame_at(chain: &Chain, q: &[f64; DOF], jac: &mut Jacobians) -> EeFrame {
+        chain.jacobians_into(q, jac).unwrap();
+        EeFrame::from_jacobians(jac).unwrap()
+    }
+
+    /// `A(x) = Lambda(n) J(x)` must be the Jacobian of the task error `te(x)` (eq. 26-29):
+    /// otherwise `b = -K te` would not drive `te` to zero. Central differences, h = 1e-6.
+    #[test]
+    fn constraint_matrix_is_the_jacobian_of_the_task_error() {
+        let chain = Chain::iiwa7();
+        let mut jac = Jacobians::new(DOF);
+        let q = [0.3, 0.7, -0.2, -1.3, 0.4, 1.0, 0.8];
+        let surface =
+            Surface { normal: crate::linalg::normalized([0.2, -0.3, 0.9]), point: [0.5, 0.1, 0.2] };
+        let a = surface.constraint_matrix(&frame_at(&chain, &q, &mut jac));
+        let h = 1e-6;
+        for k in 0..DOF {
+            let (mut qp, mut qm) = (q, q);
+            qp[k] += h;
+            qm[k] -= h;
+            let tp = surface.task_error(&frame_at(&chain, &qp, &mut jac));
+            let tm = surface.task_error(&frame_at(&chain, &qm, &mut jac));
+            for r in 0..CONSTRAINT_ROWS {
+                let fd = (tp[r] - tm[r]) / (2.0 * h);
+                assert!((fd - a[r][k]).abs() < 1e-8, "row {r} joint {k}: {fd} vs {}", a[r][k]);
+            }
+        }
+    }
+
+    /// `u = A^+ b + N pi` (eq. 1): `A (A^+ b) = b` with `b = -K te`, `A N pi = 0`, and the
+    /// two parts are orthogonal (`A^+ b` lies in the row space of `A`).
+    #[test]
+    fn decomposition_realises_the_task_and_keeps_the_policy_in_the_null_space() {
+        let chain = Chain::iiwa7();
+        let mut jac = Jacobians::new(DOF);
+        let q = [-0.4, 0.9, 0.3, -1.1, -0.6, 0.8, -0.5];
+        let f = frame_at(&chain, &q, &mut jac);
+        // A point 1 cm off the tip, so that te (and b) is not zero.
+        let normal = crate::linalg::normalized([0.1, 0.2, 1.0]);
+        let point = [0, 1, 2].map(|i| f.position[i] + 0.01 * normal[i]);
+        let surface = Surface { normal, point };
+        let pi = [0.3, -0.2, 0.5, 0.1, -0.7, 0.4, 0.2];
+        let gain = 5.0;
+        let d = surface.decompose(&f, gain, &pi).unwrap();
+        assert_eq!(d.task_error, surface.task_error(&f));
+        assert!(d.task_error[0].abs() > 1e-3);
+        let a = surface.constraint_matrix(&f);
+        for (r, row) in a.iter().enumerate() {
+            assert!((dot(row, &d.task) + gain * d.task_error[r]).abs() < 1e-12, "row {r}");
+            assert!(dot(row, &d.null_space).abs() < 1e-12, "row {r}");
+        }
+        assert!(dot(&d.task, &d.null_space).abs() < 1e-12);
+        // N pi is pi minus its row-space part: N (N pi) = N pi.
+        let again = surface.project(&f, &d.null_space).unwrap();
+        assert!(again.iter().zip(&d.null_space).all(|(x, y)| (x - y).abs() < 1e-12));
+    }
 
     #[test]
     fn lambda_has_orthonormal_rows_and_block_structure() {
