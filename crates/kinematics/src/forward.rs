@@ -163,6 +163,11 @@ impl Chain {
     /// `J_pos,i = z_i`, `J_rot,i = 0`. The frame Jacobian adds
     /// `d x_axis / dq_i = J_rot,i x x_axis` and the same for `y_axis`.
     ///
+    /// # Reference
+    /// The frame Jacobian is the `J(x)` of the paper's surface constraint
+    /// `A(x) = Lambda(n) J(x)` (Armesto et al. 2017, eq. 24-29; SPEC section 5);
+    /// `docs/kinematics.md` derives it.
+    ///
     /// # Errors
     /// As [`Chain::forward`], and [`Error::BufferSize`] if `out` was made for another
     /// number of joints.
@@ -179,14 +184,13 @@ impl Chain {
             6 => self.jacobians_fixed::<6>(q, out),
             7 => self.jacobians_fixed::<7>(q, out),
             _ => {
-                let mut joints = std::mem::take(&mut out.joints);
+                let joints = &mut out.joints;
                 let tip = self.sweep(
                     q,
                     |_, qi| math::sin_cos(qi),
                     |i, step, frame| joints.record(i, step, frame),
                 );
                 joints.assemble(&tip, &mut out.geometric, &mut out.frame);
-                out.joints = joints;
                 tip
             }
         };
@@ -267,12 +271,6 @@ impl JointRows<Vec<f64>> {
     pub(crate) fn with_joints(n: usize) -> Self {
         let row = || vec![0.0; n];
         JointRows { w: [row(), row(), row()], u: [row(), row(), row()], o: [row(), row(), row()] }
-    }
-}
-
-impl Default for JointRows<Vec<f64>> {
-    fn default() -> Self {
-        JointRows::with_joints(0)
     }
 }
 
