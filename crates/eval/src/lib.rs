@@ -38,7 +38,9 @@ use faer::MatRef;
 #[non_exhaustive]
 pub enum Error {
     /// Two arrays that must have the same shape do not.
-    #[error("{what}: expected {expected_rows} x {expected_cols}, found {found_rows} x {found_cols}")]
+    #[error(
+        "{what}: expected {expected_rows} x {expected_cols}, found {found_rows} x {found_cols}"
+    )]
     DimensionMismatch {
         /// Which argument.
         what: &'static str,
@@ -113,13 +115,19 @@ pub fn total_variance(data: MatRef<'_, f64>) -> Result<f64, Error> {
         return Err(Error::TooFewSamples { what: "variance data", found: n });
     }
     check_finite("variance data", data)?;
+    Ok(total_variance_unchecked(data))
+}
+
+/// [`total_variance`] for data already checked (finite, N >= 2).
+fn total_variance_unchecked(data: MatRef<'_, f64>) -> f64 {
+    let n = data.nrows();
     let mut total = 0.0;
     for j in 0..data.ncols() {
         let col = data.col(j);
         let mean = col.iter().sum::<f64>() / n as f64;
         total += col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>();
     }
-    Ok(total / (n - 1) as f64)
+    total / (n - 1) as f64
 }
 
 /// Mean over samples of `‖a_n − b_n‖²`.
@@ -129,6 +137,11 @@ pub fn mean_squared_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f
     }
     check_finite("first argument", a)?;
     check_same_shape("second argument", a, b)?;
+    Ok(mean_squared_distance_unchecked(a, b))
+}
+
+/// [`mean_squared_distance`] for arguments already checked (same shape, finite, N > 0).
+fn mean_squared_distance_unchecked(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
     let mut sum = 0.0;
     for j in 0..a.ncols() {
         for i in 0..a.nrows() {
@@ -136,7 +149,7 @@ pub fn mean_squared_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f
             sum += d * d;
         }
     }
-    Ok(sum / a.nrows() as f64)
+    sum / a.nrows() as f64
 }
 
 /// `mean ‖a_n − b_n‖² / total_variance(normaliser)`, with the arguments named in errors.
@@ -152,11 +165,12 @@ fn normalised(
     check_finite(names[0], a)?;
     check_same_shape(names[1], a, b)?;
     check_same_shape(names[2], a, normaliser)?;
-    let var = total_variance(normaliser)?;
+    let var = total_variance_unchecked(normaliser);
     if var == 0.0 {
         return Err(Error::ZeroVariance { what: names[2] });
     }
-    Ok(mean_squared_distance(a, b)? / var)
+    // Every argument is checked above; do not scan them a second time.
+    Ok(mean_squared_distance_unchecked(a, b) / var)
 }
 
 /// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
@@ -252,6 +266,33 @@ mod tests {
         assert!((v - (1.0 / 3.0) / var).abs() < 1e-15);
         let v = npoe(pi.as_ref(), est.as_ref(), pi.as_ref()).unwrap();
         assert!((v - (1.0 / 3.0) / var).abs() < 1e-15);
+    }
+
+    /// SPEC section 2: nUPE, nCPE, nCCE divide by the variance of `pi`, nPPE and nPOE by
+    /// that of `u`, and the numerator is the mean squared distance of the first two.
+    #[test]
+    fn each_metric_divides_by_its_documented_normaliser() {
+        let a = mat![[1.0, 0.0], [0.0, 2.0], [-1.0, 0.5]];
+        let b = mat![[0.5, 0.0], [0.0, 1.0], [-1.0, 0.0]];
+        let norm = mat![[3.0, 1.0], [0.0, -2.0], [1.0, 4.0]];
+        let msd = mean_squared_distance(a.as_ref(), b.as_ref()).unwrap();
+        let var = total_variance(norm.as_ref()).unwrap();
+        let expect = msd / var;
+        let (a, b, norm) = (a.as_ref(), b.as_ref(), norm.as_ref());
+        let close = |v: f64| (v - expect).abs() < 1e-15 * expect;
+        assert!(close(ncpe(a, b, norm).unwrap()));
+        assert!(close(ncce(a, b, norm).unwrap()));
+        assert!(close(nppe(a, b, norm).unwrap()));
+        assert!(close(npoe(a, b, norm).unwrap()));
+        // nUPE normalises by its first argument, pi.
+        let upe = nupe(a, b).unwrap();
+        assert!((upe - msd / total_variance(a).unwrap()).abs() < 1e-15 * upe);
+        // A wrong-shaped normaliser is named.
+        let short = mat![[1.0, 2.0], [3.0, 4.0]];
+        assert!(matches!(
+            nppe(a, b, short.as_ref()),
+            Err(Error::DimensionMismatch { what: "u", found_rows: 2, .. })
+        ));
     }
 
     #[test]

@@ -55,11 +55,11 @@ proptest! {
 
         let learned_pi = apply_rows(&learned, pi.as_ref());
         let learned_ns = apply_rows(&learned, ns_u.as_ref());
-        let ppe = nppe(ns_u.as_ref(), learned_pi.as_ref(), ns_u.as_ref());
-        let poe = npoe(ns_u.as_ref(), learned_ns.as_ref(), ns_u.as_ref());
-        if let (Ok(ppe), Ok(poe)) = (ppe, poe) {
-            prop_assert!(ppe + 1e-12 * (1.0 + ppe) >= poe, "nPPE {ppe} < nPOE {poe}");
-        }
+        // Random projected data have non-zero variance, so both metrics must exist: an
+        // error here is a failure, not a case to skip.
+        let ppe = nppe(ns_u.as_ref(), learned_pi.as_ref(), ns_u.as_ref()).unwrap();
+        let poe = npoe(ns_u.as_ref(), learned_ns.as_ref(), ns_u.as_ref()).unwrap();
+        prop_assert!(ppe + 1e-12 * (1.0 + ppe) >= poe, "nPPE {ppe} < nPOE {poe}");
     }
 
     /// The true projector gives zero projection errors; a wrong one does not.
