@@ -31,7 +31,7 @@ fn config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<DECODE_LIMIT>()
 }
 
-/// The bytes of the `.bin` file [`write`](fn@crate::write)(fn@crate::write) would write for `d`.
+/// The bytes of the `.bin` file [`write`](fn@crate::write) would write for `d`.
 ///
 /// # Errors
 /// [`Dataset::validate`] errors, [`Error::Encode`].

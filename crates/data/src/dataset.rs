@@ -44,7 +44,7 @@ impl Metadata {
 /// per-sample array belongs to sample `n`.
 ///
 /// Fields are public so data can be built directly; [`Dataset::validate`] checks that
-/// they agree (it runs on every [`read`](crate::read) and [`write`](fn@crate::write)(fn@crate::write)).
+/// they agree (it runs on every [`read`](crate::read) and [`write`](fn@crate::write)).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dataset {
     /// `(N, n)` states `x_n`.

@@ -37,9 +37,8 @@ fn precheck_header(array: &str, bytes: &[u8]) -> Result<(), Error> {
     }
     let (len, start) = match bytes[6] {
         1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10usize),
-        2 | 3 if bytes.len() >= 12 => {
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
-        }
+        2 | 3 if bytes.len() < 12 => return Err(npz_err(array, "truncated .npy header")),
+        2 | 3 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
         v => return Err(npz_err(array, format!("unsupported .npy format version {v}"))),
     };
     let text = bytes
@@ -73,6 +72,14 @@ fn descr(dtype: &DType) -> String {
     dtype.descr().trim_matches('\'').to_string()
 }
 
+fn unsupported_dtype(array: &str, dtype: &DType) -> Error {
+    Error::UnsupportedDtype {
+        array: array.to_string(),
+        dtype: descr(dtype),
+        expected: "float64 or float32 (integers for `group`, uint8 for `meta`)",
+    }
+}
+
 fn read_member<R: Read + Seek>(
     archive: &mut NpzArchive<R>,
     archive_len: usize,
@@ -102,6 +109,11 @@ fn read_member<R: Read + Seek>(
     let mut shape = Vec::with_capacity(header.shape().len());
     for &d in header.shape() {
         shape.push(usize::try_from(d).map_err(|_| npz_err(array, "shape does not fit in memory"))?);
+    }
+    if kind.0 == TypeChar::Object {
+        // Pickled objects and structured (record) dtypes: refuse by dtype, before the
+        // length check below would blame a (meaningless) size of 0 bytes per element.
+        return Err(unsupported_dtype(array, &dtype));
     }
     let count = header.len();
     // Check the payload length before npyz preallocates `count` elements.
@@ -144,13 +156,7 @@ fn read_member<R: Read + Seek>(
             }
             Values::Int(out)
         }
-        _ => {
-            return Err(Error::UnsupportedDtype {
-                array: array.to_string(),
-                dtype: descr(&dtype),
-                expected: "float64 or float32 (integers for `group`, uint8 for `meta`)",
-            })
-        }
+        _ => return Err(unsupported_dtype(array, &dtype)),
     };
     let values = if order == Order::Fortran && shape.len() > 1 {
         match values {
@@ -414,7 +420,7 @@ pub fn write_npz_to<W: Write + Seek>(w: W, d: &Dataset) -> Result<W, Error> {
     npz.zip_writer().finish().map_err(zip_err)
 }
 
-/// The bytes of the `.npz` file [`write`](fn@crate::write)(fn@crate::write) would write for `d`.
+/// The bytes of the `.npz` file [`write`](fn@crate::write) would write for `d`.
 ///
 /// # Errors
 /// As [`write_npz_to`].
@@ -492,5 +498,8 @@ mod tests {
         b.extend_from_slice(&(dq.len() as u16).to_le_bytes());
         b.extend_from_slice(dq.as_bytes());
         assert!(matches!(precheck_header("x", &b), Err(Error::Npz { .. })));
+        // A version 2 header cut before its 4-byte length is truncated, not "unsupported".
+        let e = precheck_header("x", b"\x93NUMPY\x02\x00\x10\x00").unwrap_err();
+        assert!(e.to_string().contains("truncated"), "{e}");
     }
 }

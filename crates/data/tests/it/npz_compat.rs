@@ -215,6 +215,14 @@ fn problems_name_the_array() {
         matches!(from_npz_bytes(&complex), Err(Error::UnsupportedDtype { array, .. }) if array == "x")
     );
 
+    // Pickled objects are refused by dtype (not blamed on their byte count).
+    let object = raw_npz("x", "|O", "(1, 1)", &[0u8; 8]);
+    assert!(
+        matches!(from_npz_bytes(&object), Err(Error::UnsupportedDtype { array, .. }) if array == "x"),
+        "{:?}",
+        from_npz_bytes(&object)
+    );
+
     let bad_meta = {
         let mut w = minimal();
         let mut a =
