@@ -1,7 +1,7 @@
 //! One episode: draw a start, settle it onto the surface, record `P` samples, and accept
 //! or reject the trajectory.
 
-use nullspace_kinematics::{Chain, Jacobians};
+use nullspace_kinematics::{Chain, Jacobians, JointKind};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -149,6 +149,16 @@ impl JointLimits {
         }
         let mut l = Self { lower: [0.0; DOF], upper: [0.0; DOF], velocity: [f64::INFINITY; DOF] };
         for (i, joint) in chain.joints().iter().enumerate() {
+            // Margins, spreads and start postures are angles: a prismatic joint would be
+            // silently mis-scaled.
+            if joint.kind != JointKind::Revolute {
+                return Err(Error::UnsuitableRobot {
+                    reason: format!(
+                        "joint `{}` is {}, the wiping task needs revolute joints",
+                        joint.name, joint.kind
+                    ),
+                });
+            }
             let Some(lim) = joint.limits else {
                 return Err(Error::UnsuitableRobot {
                     reason: format!("joint `{}` has no limits", joint.name),
@@ -453,4 +463,43 @@ fn attempt_episode(
         return Ok(Err(Rejection::NotSweeping));
     }
     Ok(Ok((surface, centre, stats)))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// A 7-joint serial chain with joint `kinds`, limits +-3, unit offsets along z.
+    fn chain(kinds: [&str; DOF]) -> Chain {
+        let mut s = String::from("<robot name=\"r\"><link name=\"l0\"/>");
+        for (i, kind) in kinds.iter().enumerate() {
+            let axis = if i % 2 == 0 { "0 0 1" } else { "0 1 0" };
+            let limit = if *kind == "continuous" {
+                ""
+            } else {
+                "<limit lower=\"-3\" upper=\"3\" velocity=\"1\" effort=\"1\"/>"
+            };
+            s += &format!(
+                "<link name=\"l{n}\"/><joint name=\"j{n}\" type=\"{kind}\">\
+                 <parent link=\"l{i}\"/><child link=\"l{n}\"/>\
+                 <origin xyz=\"0 0 0.1\" rpy=\"0 0 0\"/><axis xyz=\"{axis}\"/>{limit}</joint>",
+                n = i + 1,
+            );
+        }
+        Chain::from_urdf_str(&(s + "</robot>")).unwrap()
+    }
+
+    #[test]
+    fn only_seven_limited_revolute_joints_are_accepted() {
+        let l = JointLimits::of(&chain(["revolute"; DOF])).unwrap();
+        assert_eq!((l.lower, l.upper, l.velocity), ([-3.0; DOF], [3.0; DOF], [1.0; DOF]));
+        let mut kinds = ["revolute"; DOF];
+        kinds[3] = "prismatic";
+        let e = JointLimits::of(&chain(kinds)).unwrap_err();
+        assert!(matches!(&e, Error::UnsuitableRobot { reason } if reason.contains("j4")), "{e}");
+        kinds[3] = "continuous";
+        assert!(matches!(JointLimits::of(&chain(kinds)), Err(Error::UnsuitableRobot { .. })));
+        assert!(JointLimits::of(&Chain::lwr4()).is_ok());
+    }
 }

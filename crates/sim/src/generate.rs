@@ -155,7 +155,7 @@ pub fn generate(
 ///
 /// # Errors
 /// As [`generate`]; [`Error::InvalidRequest`] for a zero or non-finite normal,
-/// [`Error::UnsuitableRobot`] for a chain without 7 limited joints.
+/// [`Error::UnsuitableRobot`] for a chain without 7 limited revolute joints.
 pub fn generate_with(
     config: &WipingConfig,
     chain: &Chain,
