@@ -27,7 +27,7 @@ proptest! {
     }
 
     #[test]
-    fn random_bytes_after_a_valid_bin_header_are_an_error(payload in prop::collection::vec(any::<u8>(), 0..200)) {
+    fn random_payload_behind_a_valid_bin_header_never_panics_or_passes_invalid_data(payload in prop::collection::vec(any::<u8>(), 0..200)) {
         // Correct header and checksum: only the decoder and validation stand in the way.
         let mut b = nullspace_data::binary::MAGIC.to_vec();
         b.extend_from_slice(&nullspace_data::FORMAT_VERSION.to_le_bytes());
