@@ -63,7 +63,8 @@ pub struct FitReport {
     /// `(2 E - sum of the s smallest eigenvalues of M) / max eig`: zero at the global
     /// minimum (Ky Fan), positive otherwise.
     pub optimality_gap: f64,
-    /// Eigenvalues of `M`, ascending (whole task space).
+    /// Eigenvalues of `M`, ascending (whole task space; the directions no `J_n` reaches
+    /// are reported as exact zeros, which they are up to round-off).
     pub spectrum: Vec<f64>,
     /// Uniqueness of the answer.
     pub identifiability: Identifiability,
@@ -114,9 +115,6 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     if p.method == Method::SphericalLm && problem.samples().is_none() {
         return Err(Error::SamplesRequired { method: Method::SphericalLm.name() });
     }
-    let spectrum = sym_eigenvalues(m.as_ref())?;
-    let e_max = spectrum.last().copied().unwrap_or(0.0).max(m_max);
-    let near_zero = spectrum.iter().filter(|&&e| e <= p.null_tolerance * e_max).count();
 
     // basis of the reached space (columns), or the identity
     let (basis, unreached) = if p.restrict_to_reach {
@@ -140,6 +138,19 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         None => m.clone(),
     };
     let (w_r, u_r) = sym_eigen(m_r.as_ref())?;
+    // Spectrum of M: v_n lies in range(J_n), so M = B M_r B^T and its eigenvalues are those
+    // of M_r plus exact zeros for the unreached directions (one EVD saved).
+    let spectrum: Vec<f64> = if basis.is_some() {
+        let mut all: Vec<f64> = std::iter::repeat_n(0.0, t - w_r.len())
+            .chain(w_r.iter().map(|&e| e.max(0.0)))
+            .collect();
+        all.sort_by(f64::total_cmp);
+        all
+    } else {
+        sym_eigenvalues(m.as_ref())?
+    };
+    let e_max = spectrum.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
+    let near_zero = spectrum.iter().filter(|&&e| e <= p.null_tolerance * e_max).count();
     let w_max = w_r.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
     let near_zero_solved = w_r.iter().filter(|&&e| e <= p.null_tolerance * w_max).count();
     if near_zero_solved >= rdim {

@@ -11,6 +11,12 @@ use crate::error::{Error, Result};
 /// eigenvalues ascending.
 pub(crate) fn sym_eigen(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
     let n = a.nrows();
+    if n <= JACOBI_MAX {
+        let (w, u) = jacobi_eigen(a);
+        if w.iter().all(|x| x.is_finite()) {
+            return Ok((w, u));
+        }
+    }
     let mut u = Mat::<f64>::zeros(n, n);
     let mut w = faer::diag::Diag::<f64>::zeros(n);
     let req =
@@ -37,9 +43,92 @@ pub(crate) fn sym_eigen(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
     Ok((vals, u))
 }
 
+/// Largest dimension solved by [`jacobi_eigen`] instead of faer's EVD.
+pub(crate) const JACOBI_MAX: usize = 16;
+
+/// Cyclic Jacobi eigendecomposition of a small symmetric matrix (row-major `n x n`
+/// lower triangle read), eigenvalues ascending, eigenvectors as columns of `u`.
+///
+/// Used for `n <= JACOBI_MAX` in place of faer's self-adjoint EVD, whose set-up costs
+/// ~10 µs at n = 9 on this project's machine (a fit needs two or three of them, against a
+/// 10 µs budget for the closed form). Jacobi also computes the small eigenvalues of a
+/// positive semi-definite matrix to high relative accuracy (Demmel and Veselić 1992),
+/// which is what the null space of `M` needs. Checked against faer in the tests.
+pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
+    let n = a.nrows();
+    let mut m = [[0.0f64; JACOBI_MAX]; JACOBI_MAX];
+    let mut v = [[0.0f64; JACOBI_MAX]; JACOBI_MAX];
+    for i in 0..n {
+        for j in 0..=i {
+            m[i][j] = a[(i, j)];
+            m[j][i] = a[(i, j)];
+        }
+        v[i][i] = 1.0;
+    }
+    let mut norm2 = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            norm2 += m[i][j] * m[i][j];
+        }
+    }
+    // rotations below this leave the matrix unchanged to working precision
+    let tiny = 1e-2 * f64::EPSILON * norm2.sqrt();
+    for _sweep in 0..20 {
+        let mut off = 0.0f64;
+        for i in 0..n {
+            for j in 0..i {
+                off = off.max(m[i][j].abs());
+            }
+        }
+        if off <= tiny {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                let apq = m[p][q];
+                if apq.abs() <= tiny {
+                    continue;
+                }
+                let (app, aqq) = (m[p][p], m[q][q]);
+                let theta = (aqq - app) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let (mkp, mkq) = (m[k][p], m[k][q]);
+                    m[k][p] = c * mkp - s * mkq;
+                    m[k][q] = s * mkp + c * mkq;
+                }
+                for k in 0..n {
+                    let (mpk, mqk) = (m[p][k], m[q][k]);
+                    m[p][k] = c * mpk - s * mqk;
+                    m[q][k] = s * mpk + c * mqk;
+                }
+                for row in v.iter_mut().take(n) {
+                    let (vkp, vkq) = (row[p], row[q]);
+                    row[p] = c * vkp - s * vkq;
+                    row[q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&i, &j| m[i][i].total_cmp(&m[j][j]));
+    let vals = order.iter().map(|&i| m[i][i]).collect();
+    let u = Mat::from_fn(n, n, |r, c| v[r][order[c]]);
+    (vals, u)
+}
+
 /// Eigenvalues only, ascending.
 pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     let n = a.nrows();
+    if n <= JACOBI_MAX {
+        let (w, _) = jacobi_eigen(a);
+        if w.iter().all(|x| x.is_finite()) {
+            return Ok(w);
+        }
+    }
     let mut w = faer::diag::Diag::<f64>::zeros(n);
     let req =
         self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::No, Par::Seq, Default::default());
@@ -139,6 +228,27 @@ mod tests {
         for (x, y) in w.iter().zip(&w2) {
             assert!((x - y).abs() < 1e-14);
         }
+    }
+
+    #[test]
+    fn jacobi_agrees_with_faer() {
+        for n in [1usize, 2, 5, 9, 16] {
+            let b = Mat::from_fn(n, n + 2, |i, j| ((i * 7 + j * 3) as f64 * 0.61).sin());
+            let a = &b * b.transpose();
+            let (w, u) = jacobi_eigen(a.as_ref());
+            let f = a.as_ref().self_adjoint_eigen(faer::Side::Lower).unwrap();
+            let scale = a.norm_max().max(1.0);
+            for i in 0..n {
+                assert!((w[i] - f.S()[i]).abs() < 1e-13 * scale, "n {n} eig {i}");
+            }
+            let d = Mat::from_fn(n, n, |i, j| if i == j { w[i] } else { 0.0 });
+            assert!((&u * d * u.transpose() - &a).norm_max() < 1e-13 * scale);
+            assert!((u.transpose() * &u - Mat::<f64>::identity(n, n)).norm_max() < 1e-14);
+        }
+        // rank-deficient PSD: the zero eigenvalues come out at round-off
+        let b = Mat::from_fn(9, 4, |i, j| ((i * 4 + j) as f64 * 0.9).cos());
+        let (w, _) = jacobi_eigen((&b * b.transpose()).as_ref());
+        assert!(w[..5].iter().all(|x| x.abs() < 1e-14));
     }
 
     #[test]
