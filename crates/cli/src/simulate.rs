@@ -78,8 +78,20 @@ fn wiping(args: WipingArgs) -> anyhow::Result<()> {
         pool = pool.num_threads(t);
     }
     let pool = pool.build().context("building the thread pool")?;
+    // Refuse requests whose arrays could not fit in memory before allocating anything
+    // (about 0.9 kB a sample for the wiping task's arrays).
+    const MAX_SAMPLES: usize = 10_000_000;
+    let episodes = args
+        .configs
+        .checked_mul(args.constraints)
+        .filter(|e| e.checked_mul(config.points).is_some_and(|n| n <= MAX_SAMPLES))
+        .with_context(|| {
+            format!(
+                "--configs {} x --constraints {} x --points {} is more than {MAX_SAMPLES} samples",
+                args.configs, args.constraints, config.points
+            )
+        })? as u64;
     let normals = nullspace_sim::surface_normals(&config, args.constraints, args.seed)?;
-    let episodes = (args.configs * args.constraints) as u64;
     let bar = indicatif::ProgressBar::new(episodes);
     if std::io::stderr().is_terminal() {
         if let Ok(style) = indicatif::ProgressStyle::with_template(

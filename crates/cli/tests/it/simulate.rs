@@ -46,6 +46,8 @@ fn wiping_rejects_bad_arguments_with_a_message() {
         (vec!["--noise=-1"], "noise"),
         (vec!["--points", "1"], "points"),
         (vec!["--configs", "0"], "configs"),
+        (vec!["--configs", "18446744073709551615", "--constraints", "2"], "samples"),
+        (vec!["--configs", "100000", "--constraints", "1000"], "samples"),
     ] {
         let out = nullspace()
             .args(["simulate", "wiping"])
