@@ -24,8 +24,9 @@ use crate::table1::{errors, Set};
 /// Frame-space rows constrained first to last.
 const ROWS: [usize; 6] = [0, 1, 2, 4, 5, 8];
 
-/// One fit: method, rows, log10 nPPE, log10 nPOE, log10 constraint-space error.
-type FitResult = (Method, usize, f64, f64, f64);
+/// One fit: method, rows, log10 nPPE, log10 nPOE, log10 constraint-space error, near-zero
+/// eigenvalues of M in the solved space.
+type FitResult = (Method, usize, f64, f64, f64, usize);
 
 #[derive(Debug, Serialize)]
 struct Point {
@@ -34,6 +35,8 @@ struct Point {
     log10_nppe: MeanStd,
     log10_npoe: MeanStd,
     log10_constraint_error: MeanStd,
+    /// Near-zero eigenvalues of M in the solved space (identifiable when equal to `rows`).
+    near_zero_eigenvalues: usize,
 }
 
 pub fn run(o: &Options) -> anyhow::Result<()> {
@@ -77,7 +80,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             let (nppe, npoe) = errors(&fitted.model, &set, t, q)?;
             bar.inc(1);
             let l = |x: f64| x.max(1e-300).log10();
-            Ok((method, s, l(nppe), l(npoe), l(fitted.report.normalised_error.max(0.0))))
+            Ok((method, s, l(nppe), l(npoe), l(fitted.report.normalised_error.max(0.0)), fitted.report.identifiability.near_zero_solved))
         })
         .collect::<anyhow::Result<_>>()?;
     bar.finish_and_clear();
@@ -93,18 +96,30 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
                 log10_nppe: MeanStd::of(&col(&|r| r.2)),
                 log10_npoe: MeanStd::of(&col(&|r| r.3)),
                 log10_constraint_error: MeanStd::of(&col(&|r| r.4)),
+                near_zero_eigenvalues: mine.first().map_or(0, |r| r.5),
             });
         }
     }
     write_json(&o.out, "fig3", &points)?;
     let mut md = format!(
-        "# Fig. 3: errors against constraint rows s (end-effector constraint)\n\n{configs} configurations x {} points ({n} samples), rows p_x, p_y, p_z, x_y, x_z, y_z of the frame space; {inits} initialisations (spherical LM {}). Seed {}.\n\n| method | s | log10 nPPE | log10 nPOE | log10 2E/tr(M) |\n|---|---|---|---|---|\n",
+        "# Fig. 3: errors against constraint rows s (end-effector constraint)\n\n{configs} configurations x {} points ({n} samples), rows p_x, p_y, p_z, x_y, x_z, y_z of the frame space; {inits} initialisations (spherical LM {}). Seed {}.\n\nIdentifiable when the number of near-zero eigenvalues of M (in the reached space) equals s: the wiping policy does not excite every end-effector direction, so for some s the data cannot single out the constraint.\n\n| method | s | log10 nPPE | log10 nPOE | log10 2E/tr(M) | near-zero eigenvalues of M |\n|---|---|---|---|---|---|\n",
         config.points,
         inits.div_ceil(2),
         o.seed
     );
     for p in &points {
-        md.push_str(&format!("| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} |\n", p.method, p.rows, p.log10_nppe.mean, p.log10_nppe.std, p.log10_npoe.mean, p.log10_npoe.std, p.log10_constraint_error.mean, p.log10_constraint_error.std));
+        md.push_str(&format!(
+            "| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} |\n",
+            p.method,
+            p.rows,
+            p.log10_nppe.mean,
+            p.log10_nppe.std,
+            p.log10_npoe.mean,
+            p.log10_npoe.std,
+            p.log10_constraint_error.mean,
+            p.log10_constraint_error.std,
+            p.near_zero_eigenvalues
+        ));
     }
     write_markdown(&o.out, "fig3", &md)?;
     let svg = plot(&points)?;
