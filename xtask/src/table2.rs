@@ -557,3 +557,43 @@ fn sweep(a: &Args) -> anyhow::Result<()> {
     write_markdown(&o.out, name, &md)?;
     Ok(())
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// Median of a set of values.
+    fn median(mut v: Vec<f64>) -> f64 {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    }
+
+    /// The paper's qualitative claims on a reduced protocol (3 configurations x Nc
+    /// orientations x 150 points, 3 trials per Nc, noise U[2%, 20%]). About a minute in
+    /// a debug build; LWCCL's nCCE <= LWCPL's is not asserted: it does not hold on our
+    /// generator (see docs/policy.md).
+    #[test]
+    fn paper_claims_hold_on_a_reduced_protocol() {
+        let protocol = Protocol { configs: 4, points: 150 };
+        let trials =
+            run_trials(&[8, 20], 3, table2_noise, protocol, Learner::default(), 3, "test").unwrap();
+        let pick = |nc: usize, f: &dyn Fn(&Trial) -> f64| -> f64 {
+            median(trials.iter().filter(|t| t.nc == nc).map(f).collect())
+        };
+        for nc in [8, 20] {
+            // LWCPL beats LWCCL on nUPE and nCPE by a wide margin.
+            let (cpl_u, ccl_u) = (pick(nc, &|t| t.cpl.nupe), pick(nc, &|t| t.ccl.nupe));
+            let (cpl_c, ccl_c) = (pick(nc, &|t| t.cpl.ncpe), pick(nc, &|t| t.ccl.ncpe));
+            assert!(ccl_u > 1.3 * cpl_u, "Nc {nc}: nUPE cpl {cpl_u} ccl {ccl_u}");
+            assert!(ccl_c > 5.0 * cpl_c, "Nc {nc}: nCPE cpl {cpl_c} ccl {ccl_c}");
+            // Metric ordering of SPEC section 2 (held-out data, per trial).
+            for t in trials.iter().filter(|t| t.nc == nc) {
+                assert!(t.cpl.nupe >= t.cpl.ncpe && t.cpl.ncpe >= t.cpl.ncce, "{t:?}");
+            }
+        }
+        // More orientations lower LWCPL's nCPE.
+        let (c8, c20) = (pick(8, &|t| t.cpl.ncpe), pick(20, &|t| t.cpl.ncpe));
+        assert!(c20 < c8, "nCPE Nc=8 {c8}, Nc=20 {c20}");
+    }
+}
