@@ -9,6 +9,9 @@ use serde::Serialize;
 use crate::common::{write_atomic, write_json, write_markdown, MeanStd};
 use crate::table2::{aggregate, run_trials, Args, Protocol};
 
+/// A metric of a point, its name and colour.
+type Series = (&'static str, fn(&Point) -> MeanStd, RGBColor);
+
 #[derive(Debug, Serialize)]
 struct Point {
     noise: f64,
@@ -90,7 +93,7 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
         .y_desc("normalised error")
         .draw()
         .map_err(|x| e(&x))?;
-    let series: [(&str, fn(&Point) -> MeanStd, RGBColor); 3] =
+    let series: [Series; 3] =
         [("nUPE", |p| p.nupe, RED), ("nCPE", |p| p.ncpe, BLUE), ("nCCE", |p| p.ncce, GREEN)];
     for (name, get, colour) in series {
         let pts: Vec<(f64, f64)> = points

@@ -21,7 +21,7 @@ fn toy(n_per_group: usize, offset: usize) -> Dataset {
     let groups = NORMALS.len();
     let n = n_per_group * groups;
     let (mut x, mut u, mut pi, mut grp) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for g in 0..groups {
+    for (g, a) in NORMALS.iter().enumerate() {
         for k in 0..n_per_group {
             let i = (offset + g * n_per_group + k) as f64;
             let p = [
@@ -29,7 +29,6 @@ fn toy(n_per_group: usize, offset: usize) -> Dataset {
                 (i * 0.569_840).fract() * 2.0 - 1.0,
                 (i * 0.362_437).fract() * 2.0 - 1.0,
             ];
-            let a = NORMALS[g];
             let v = policy(&p);
             let dot: f64 = (0..3).map(|j| a[j] * v[j]).sum();
             x.extend_from_slice(&p);
