@@ -122,7 +122,13 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         let (gw, gu) = sym_eigen(g.as_ref())?;
         let gmax = gw.last().copied().unwrap_or(0.0);
         let keep: Vec<usize> = (0..t).filter(|&i| gw[i] > p.null_tolerance * gmax).collect();
-        let b = Mat::from_fn(t, keep.len(), |i, j| gu[(i, keep[j])]);
+        // With `whiten`, basis column k is scaled by sqrt(g_max / g_k): the problem becomes
+        // the generalised eigenproblem M x = e G x on range(G), so directions the Jacobians
+        // barely reach (tiny g_k) are not mistaken for constraint rows.
+        let b = Mat::from_fn(t, keep.len(), |i, j| {
+            let w = if p.whiten_by_reach { (gmax / gw[keep[j]]).sqrt() } else { 1.0 };
+            gu[(i, keep[j])] * w
+        });
         (Some(b), t - keep.len())
     } else {
         (None, 0)
@@ -245,15 +251,26 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     let s = lam_r.nrows();
 
     // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
-    let c = &lam_r * lam_r.transpose() - Mat::<f64>::identity(s, s);
+    let c_solved = &lam_r * lam_r.transpose() - Mat::<f64>::identity(s, s);
     let kkt = (&lam_r * &m_scaled + &z * &lam_r).norm_max();
-    let two_e = trace_quadratic(m_r.as_ref(), &lam_r);
+    let two_e_solved = trace_quadratic(m_r.as_ref(), &lam_r);
     let trace_m: f64 = (0..t).map(|i| m[(i, i)]).sum();
     let floor: f64 = w_r[..s.min(rdim)].iter().sum();
-    let lambda = match &basis {
+    let mut lambda = match &basis {
         Some(b) => &lam_r * b.transpose(),
         None => lam_r,
     };
+    if p.whiten_by_reach && basis.is_some() {
+        // rows of Y B^T span the answer but are not orthonormal: (L L^T)^{-1/2} L
+        let (w, u) = crate::linalg::sym_eigen((&lambda * lambda.transpose()).as_ref())?;
+        let inv_sqrt = Mat::from_fn(s, s, |i, j| {
+            (0..s).map(|k| u[(i, k)] * u[(j, k)] / w[k].max(f64::MIN_POSITIVE).sqrt()).sum::<f64>()
+        });
+        lambda = inv_sqrt * lambda;
+        reorthonormalise(&mut lambda);
+    }
+    let c = &lambda * lambda.transpose() - Mat::<f64>::identity(s, s);
+    let two_e = trace_quadratic(m.as_ref(), &lambda);
     let relative_gap = if s < rdim { (w_r[s] - w_r[s - 1]) / w_max } else { 0.0 };
     let unique = near_zero_solved <= s;
     let mut note = String::new();
@@ -289,11 +306,11 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         outer_iterations: outer,
         inner_iterations: inner,
         restarts,
-        max_constraint_violation: c.norm_max(),
+        max_constraint_violation: c.norm_max().max(c_solved.norm_max()),
         kkt_residual: kkt,
         objective: 0.5 * two_e,
         normalised_error: two_e / trace_m,
-        optimality_gap: (two_e - floor) / w_max,
+        optimality_gap: (two_e_solved - floor) / w_max,
         spectrum,
         identifiability,
         polished,

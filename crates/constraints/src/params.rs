@@ -112,6 +112,12 @@ pub struct FitParams {
     /// reaches). Recommended; without it extra null directions of `M` that no `J_n`
     /// reaches can make `Lambda J_n` rank-deficient.
     pub restrict_to_reach: bool,
+    /// With `restrict_to_reach`: scale the reached space by `G^{-1/2}` (the generalised
+    /// eigenproblem `M x = e G x`), so that directions the Jacobians barely reach (e.g. tool
+    /// axes tilted by 1e-3 off the surface normal) are not taken for constraint rows. The
+    /// solved problem keeps orthonormal rows in the scaled coordinates; the returned
+    /// `Lambda` is re-orthonormalised in the task space (same row space).
+    pub whiten_by_reach: bool,
     /// Options of [`Method::SphericalLm`].
     pub spherical: SphericalLmParams,
 }
@@ -132,6 +138,7 @@ impl Default for FitParams {
             null_tolerance: 1e-9,
             rows_tolerance: 1e-6,
             restrict_to_reach: true,
+            whiten_by_reach: true,
             spherical: SphericalLmParams::default(),
         }
     }
