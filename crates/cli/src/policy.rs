@@ -46,9 +46,10 @@ pub struct LearnArgs {
     /// Receptive-field width h, in standard deviations of each state dimension.
     #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_WIDTH)]
     pub width: f64,
-    /// Ridge, relative to the mean diagonal of each local normal matrix.
-    #[arg(long, default_value_t = nullspace_policy::policy::DEFAULT_RIDGE)]
-    pub ridge: f64,
+    /// Ridge, relative to the mean diagonal of each local normal matrix (default: 0.1 for
+    /// cpl, 1 for ccl, each method's best in the sensitivity sweep of docs/policy.md).
+    #[arg(long)]
+    pub ridge: Option<f64>,
     /// Seed of k-means.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -154,7 +155,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     };
     let fields = ReceptiveFields::allocate(view(&data.x), &field_params)
         .context("placing the receptive fields")?;
-    let fit_params = FitParams { ridge: args.ridge, parallel: true };
+    let ridge = args.ridge.unwrap_or(match args.method {
+        PolicyMethod::Cpl => nullspace_policy::policy::DEFAULT_RIDGE_CPL,
+        PolicyMethod::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
+    });
+    let fit_params = FitParams { ridge, parallel: true };
     let q = data.action_dim();
     let policy = match args.method {
         PolicyMethod::Cpl => {

@@ -70,7 +70,7 @@ pub struct FieldParams {
 /// Default training samples per k-means centre of [`Allocation::Coverage`].
 pub const DEFAULT_SAMPLES_PER_MODEL: f64 = 100.0;
 /// Default width `h` of [`WidthRule::Spread`] (standard deviations).
-pub const DEFAULT_WIDTH: f64 = 0.5;
+pub const DEFAULT_WIDTH: f64 = 0.6;
 
 impl Default for FieldParams {
     fn default() -> Self {

@@ -72,8 +72,14 @@ pub struct FitParams {
     pub parallel: bool,
 }
 
-/// Default relative ridge of [`FitParams`].
-pub const DEFAULT_RIDGE: f64 = 1e-2;
+/// Default relative ridge of LWCPL (the sensitivity sweep in `docs/policy.md`).
+pub const DEFAULT_RIDGE_CPL: f64 = 1e-1;
+/// Default relative ridge of LWCCL: its best setting in the same sweep. CCL only sees
+/// one direction per sample, and strong shrinkage towards the minimum-norm solution is
+/// what keeps its unobserved components small.
+pub const DEFAULT_RIDGE_CCL: f64 = 1.0;
+/// Default relative ridge of [`FitParams`] (LWCPL's).
+pub const DEFAULT_RIDGE: f64 = DEFAULT_RIDGE_CPL;
 
 impl Default for FitParams {
     fn default() -> Self {
