@@ -2,7 +2,7 @@
 //! q = 7, s = 3): building M, AL-Newton from M, the closed form and spherical LM on the
 //! same fit, in the same run.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, BenchmarkId, Criterion};
 use nullspace_constraints::{fit, FitParams, Method, Problem};
 
 /// Wiping-like samples: frame Jacobians `[Jp; -[x]_x Jw; -[y]_x Jw]` with the tool frame
@@ -82,5 +82,40 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
+/// `CONSTRAINTS_PROFILE=<build_m|al-newton|eigen> [CONSTRAINTS_PROFILE_ITERS=k]`: run one
+/// target k times without criterion, for instruction counts under
+/// `valgrind --tool=callgrind` (independent of the machine's load).
+fn profile(which: &str) {
+    let iters: usize =
+        std::env::var("CONSTRAINTS_PROFILE_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let n = 15_000;
+    let (jac, u) = data(n);
+    let problem = Problem::from_row_major(9, 7, &jac, &u, false).unwrap_or_else(|e| panic!("{e}"));
+    let mut acc = 0usize;
+    for _ in 0..iters {
+        if which == "build_m" {
+            let p =
+                Problem::from_row_major(9, 7, &jac, &u, false).unwrap_or_else(|e| panic!("{e}"));
+            acc += p.len();
+        } else {
+            let method = Method::ALL
+                .into_iter()
+                .find(|m| m.name() == which)
+                .unwrap_or_else(|| panic!("unknown target {which}"));
+            let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
+            acc += fit(&problem, &params).map(|f| f.report.rows).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    println!("{which}: {iters} iterations ({acc})");
+}
+
 criterion_group!(group, benches);
-criterion_main!(group);
+
+fn main() {
+    if let Ok(which) = std::env::var("CONSTRAINTS_PROFILE") {
+        profile(&which);
+        return;
+    }
+    group();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -29,12 +29,20 @@ pub struct Problem {
     u_sum: Vec<f64>,
     u_sq: Vec<f64>,
     v: Option<Vec<f64>>,
+    /// `v_n` of the general-size kernel.
     v_buf: Vec<f64>,
-    chunk_buf: Vec<f64>,
-    w_buf: Vec<f64>,
+    /// A block's lower triangles of `M` and `G` in the general-size kernel.
+    block_m: Vec<f64>,
+    block_g: Vec<f64>,
+    /// A block's sums of `u` and `u^2` in the general-size kernel.
+    block_u: Vec<f64>,
+    block_usq: Vec<f64>,
+    /// State saved before a bulk extension, restored when it meets a non-finite input.
+    backup: Vec<f64>,
+    backup_len: (usize, usize),
 }
 
-/// Samples per block of the accumulation.
+/// Samples per block of the accumulation (naive sums inside a block, compensated across).
 const CHUNK: usize = 128;
 
 impl Problem {
@@ -68,9 +76,13 @@ impl Problem {
             u_sum: Vec::new(),
             u_sq: Vec::new(),
             v: keep.then(Vec::new),
-            v_buf: vec![0.0; t * CHUNK],
-            chunk_buf: vec![0.0; t * t],
-            w_buf: Vec::new(),
+            v_buf: vec![0.0; t],
+            block_m: vec![0.0; t * t],
+            block_g: vec![0.0; t * t],
+            block_u: Vec::new(),
+            block_usq: Vec::new(),
+            backup: Vec::new(),
+            backup_len: (0, 0),
         })
     }
 
@@ -104,9 +116,11 @@ impl Problem {
                     });
                 }
                 self.q = Some(q);
-                self.w_buf = vec![0.0; self.t * q * CHUNK];
                 self.u_sum = vec![0.0; q];
                 self.u_sq = vec![0.0; q];
+                self.block_u = vec![0.0; q];
+                self.block_usq = vec![0.0; q];
+                self.backup = Vec::with_capacity(3 * self.t * self.t + 2 * q);
                 Ok(())
             }
         }
@@ -131,9 +145,15 @@ impl Problem {
                 found: jacobians.len(),
             });
         }
-        // Validate first so that a bad sample leaves the problem untouched: a non-finite
-        // entry of J or u makes v (or the Gram row) non-finite, but checking the raw inputs
-        // is as cheap and names the culprit.
+        // Accumulate and validate in the same pass (the inputs are read once): a non-finite
+        // entry of J or u makes a block's `sum u^2` or a diagonal entry of its `G`
+        // non-finite. Then the state is restored (on error nothing is added) and the inputs
+        // are scanned to name the culprit.
+        self.save();
+        if self.accumulate_chunk(jacobians, u, q, true) {
+            return Ok(());
+        }
+        self.restore();
         if let Some(i) = u.chunks_exact(q).position(|r| r.iter().any(|x| !x.is_finite())) {
             return Err(Error::NonFinite { what: "u", sample: i });
         }
@@ -142,13 +162,11 @@ impl Problem {
         {
             return Err(Error::NonFinite { what: "jacobian", sample: i });
         }
+        // finite inputs whose products overflow: accumulate them as they are
         if let Some(v) = self.v.as_mut() {
             v.reserve(n * t);
         }
-        let block = t * q * CHUNK;
-        for (jc, uc) in jacobians.chunks(block).zip(u.chunks(q * CHUNK)) {
-            self.accumulate_chunk(jc, uc, q);
-        }
+        self.accumulate_chunk(jacobians, u, q, false);
         Ok(())
     }
 
@@ -185,66 +203,196 @@ impl Problem {
             if jn.iter().any(|x| !x.is_finite()) {
                 return Err(Error::NonFinite { what: "jacobian", sample: self.len });
             }
-            self.accumulate_chunk(jn, u, q);
+            self.accumulate_chunk(jn, u, q, false);
         } else {
             let jn: Vec<f64> = (0..t * q).map(|k| jacobian[(k / q, k % q)]).collect();
             if jn.iter().any(|x| !x.is_finite()) {
                 return Err(Error::NonFinite { what: "jacobian", sample: self.len });
             }
-            self.accumulate_chunk(&jn, u, q);
+            self.accumulate_chunk(&jn, u, q, false);
         }
         Ok(())
     }
 
-    /// The hot loop over up to [`CHUNK`] samples: `v_n = J_n u_n` into a buffer, the
-    /// Jacobians side by side into `W = [J_1 ... J_n]`, then the chunk's `V^T V` and
-    /// `W W^T` by faer's matrix products, and
-    /// a Kahan-compensated add of the chunk's `M` into the total: blocked summation keeps `M`
-    /// accurate to a few ulps (naive sums over 15,000 samples lose `~ eps sqrt(N)`, which
-    /// the null-space eigenvectors amplify by `e_max / e_min+`).
-    fn accumulate_chunk(&mut self, jc: &[f64], uc: &[f64], q: usize) {
-        use faer::linalg::matmul::matmul;
-        use faer::{Accum, MatMut, Par};
-        let t = self.t;
-        let n = uc.len() / q;
-        for (k, (jn, un)) in jc.chunks_exact(t * q).zip(uc.chunks_exact(q)).enumerate() {
-            for a in 0..t {
-                let row = &jn[a * q..a * q + q];
-                self.v_buf[k * t + a] = row.iter().zip(un).map(|(x, y)| x * y).sum();
-            }
-            for ((s, sq), x) in self.u_sum.iter_mut().zip(self.u_sq.iter_mut()).zip(un) {
-                *s += x;
-                *sq += x * x;
-            }
+    /// The hot loop: per sample `v_n = J_n u_n` on the stack, rank-1 updates of the lower
+    /// triangles of a block's `M` and `G` (`G_ab += sum_k J_ak J_bk`), naive within a block
+    /// of [`CHUNK`] samples, then a Kahan-compensated add of the block's `M` into the total.
+    /// Blocked summation keeps `M` accurate to a few ulps (naive sums over 15,000 samples
+    /// lose `~ eps sqrt(N)`, which the null-space eigenvectors amplify by `e_max / e_min+`).
+    /// No allocation (except growing the kept samples); the usual sizes get a kernel with
+    /// compile-time dimensions.
+    ///
+    /// With `check`, stops before adding a block whose inputs are not all finite and
+    /// returns false (earlier blocks are added: the caller restores).
+    fn accumulate_chunk(&mut self, jc: &[f64], uc: &[f64], q: usize, check: bool) -> bool {
+        macro_rules! dispatch {
+            ($(($tt:literal, $qq:literal)),*) => {
+                match (self.t, q) {
+                    $(($tt, $qq) => self.accumulate_fixed::<$tt, $qq>(jc, uc, check),)*
+                    _ => self.accumulate_dyn(jc, uc, q, check),
+                }
+            };
         }
-        let v = MatRef::from_row_major_slice(&self.v_buf[..n * t], n, t);
-        let mut chunk = MatMut::from_row_major_slice_mut(&mut self.chunk_buf, t, t);
-        matmul(chunk.as_mut(), Accum::Replace, v.transpose(), v, 1.0, Par::Seq);
-        for a in 0..t {
-            for b in 0..=a {
-                // Kahan: y = term - c; s' = s + y; c = (s' - s) - y
-                let idx = a * t + b;
-                let y = chunk[(a, b)] - self.m_comp[idx];
-                let sum = self.m[idx] + y;
-                self.m_comp[idx] = (sum - self.m[idx]) - y;
-                self.m[idx] = sum;
-            }
-        }
-        // W = [J_1 ... J_n] (t x nq): G += W W^T
-        let w_cols = n * q;
-        for (k, jn) in jc.chunks_exact(t * q).enumerate() {
-            for a in 0..t {
-                self.w_buf[a * w_cols + k * q..a * w_cols + k * q + q]
-                    .copy_from_slice(&jn[a * q..a * q + q]);
-            }
-        }
-        let w = MatRef::from_row_major_slice(&self.w_buf[..t * w_cols], t, w_cols);
-        let mut g = MatMut::from_row_major_slice_mut(&mut self.g, t, t);
-        matmul(g.as_mut(), Accum::Add, w, w.transpose(), 1.0, Par::Seq);
+        dispatch!((9, 7), (6, 7), (3, 7), (9, 6), (6, 6), (3, 6), (12, 7))
+    }
+
+    /// [`Problem::accumulate_chunk`] with `T x Q` known at compile time.
+    fn accumulate_fixed<const T: usize, const Q: usize>(
+        &mut self,
+        jc: &[f64],
+        uc: &[f64],
+        check: bool,
+    ) -> bool {
         if let Some(store) = self.v.as_mut() {
-            store.extend_from_slice(&self.v_buf[..n * t]);
+            store.reserve(uc.len() / Q * T);
         }
-        self.len += n;
+        for (jb, ub) in jc.chunks(T * Q * CHUNK).zip(uc.chunks(Q * CHUNK)) {
+            let mut bm = [[0.0f64; T]; T];
+            let mut bg = [[0.0f64; T]; T];
+            let mut bs = [0.0f64; Q];
+            let mut bsq = [0.0f64; Q];
+            for (jn, un) in jb.chunks_exact(T * Q).zip(ub.chunks_exact(Q)) {
+                let mut j = [[0.0f64; Q]; T];
+                for (a, row) in j.iter_mut().enumerate() {
+                    row.copy_from_slice(&jn[a * Q..a * Q + Q]);
+                }
+                let mut u = [0.0f64; Q];
+                u.copy_from_slice(un);
+                let mut v = [0.0f64; T];
+                for a in 0..T {
+                    let mut acc = 0.0;
+                    for k in 0..Q {
+                        acc += j[a][k] * u[k];
+                    }
+                    v[a] = acc;
+                }
+                for a in 0..T {
+                    for b in 0..=a {
+                        bm[a][b] += v[a] * v[b];
+                        let mut acc = 0.0;
+                        for k in 0..Q {
+                            acc += j[a][k] * j[b][k];
+                        }
+                        bg[a][b] += acc;
+                    }
+                }
+                for k in 0..Q {
+                    bs[k] += u[k];
+                    bsq[k] += u[k] * u[k];
+                }
+                if let Some(store) = self.v.as_mut() {
+                    store.extend_from_slice(&v);
+                }
+            }
+            if check && !(bsq.iter().all(|x| x.is_finite()) && (0..T).all(|a| bg[a][a].is_finite()))
+            {
+                return false;
+            }
+            for a in 0..T {
+                for b in 0..=a {
+                    self.add_block_entry(a * T + b, bm[a][b], bg[a][b]);
+                }
+            }
+            for k in 0..Q {
+                self.u_sum[k] += bs[k];
+                self.u_sq[k] += bsq[k];
+            }
+            self.len += ub.len() / Q;
+        }
+        true
+    }
+
+    /// [`Problem::accumulate_chunk`] for any `t x q`, with the block buffers of the problem.
+    fn accumulate_dyn(&mut self, jc: &[f64], uc: &[f64], q: usize, check: bool) -> bool {
+        let t = self.t;
+        if let Some(store) = self.v.as_mut() {
+            store.reserve(uc.len() / q * t);
+        }
+        for (jb, ub) in jc.chunks(t * q * CHUNK).zip(uc.chunks(q * CHUNK)) {
+            self.block_m.iter_mut().for_each(|x| *x = 0.0);
+            self.block_g.iter_mut().for_each(|x| *x = 0.0);
+            self.block_u.iter_mut().for_each(|x| *x = 0.0);
+            self.block_usq.iter_mut().for_each(|x| *x = 0.0);
+            for (jn, un) in jb.chunks_exact(t * q).zip(ub.chunks_exact(q)) {
+                for a in 0..t {
+                    let row = &jn[a * q..a * q + q];
+                    self.v_buf[a] = row.iter().zip(un).map(|(x, y)| x * y).sum();
+                }
+                for a in 0..t {
+                    let ra = &jn[a * q..a * q + q];
+                    for b in 0..=a {
+                        let rb = &jn[b * q..b * q + q];
+                        self.block_m[a * t + b] += self.v_buf[a] * self.v_buf[b];
+                        self.block_g[a * t + b] +=
+                            ra.iter().zip(rb).map(|(x, y)| x * y).sum::<f64>();
+                    }
+                }
+                for ((s, sq), x) in self.block_u.iter_mut().zip(self.block_usq.iter_mut()).zip(un) {
+                    *s += x;
+                    *sq += x * x;
+                }
+                if let Some(store) = self.v.as_mut() {
+                    store.extend_from_slice(&self.v_buf[..t]);
+                }
+            }
+            if check
+                && !(self.block_usq.iter().all(|x| x.is_finite())
+                    && (0..t).all(|a| self.block_g[a * t + a].is_finite()))
+            {
+                return false;
+            }
+            for (k, (s, sq)) in self.block_u.iter().zip(&self.block_usq).enumerate() {
+                self.u_sum[k] += s;
+                self.u_sq[k] += sq;
+            }
+            for a in 0..t {
+                for b in 0..=a {
+                    let idx = a * t + b;
+                    self.add_block_entry(idx, self.block_m[idx], self.block_g[idx]);
+                }
+            }
+            self.len += ub.len() / q;
+        }
+        true
+    }
+
+    /// Copies the accumulated state into the backup (no allocation after the first call).
+    fn save(&mut self) {
+        let b = &mut self.backup;
+        b.clear();
+        b.extend_from_slice(&self.m);
+        b.extend_from_slice(&self.m_comp);
+        b.extend_from_slice(&self.g);
+        b.extend_from_slice(&self.u_sum);
+        b.extend_from_slice(&self.u_sq);
+        self.backup_len = (self.len, self.v.as_ref().map_or(0, Vec::len));
+    }
+
+    /// Undoes everything added since [`Problem::save`].
+    fn restore(&mut self) {
+        let tt = self.m.len();
+        let q = self.u_sum.len();
+        let b = &self.backup;
+        self.m.copy_from_slice(&b[..tt]);
+        self.m_comp.copy_from_slice(&b[tt..2 * tt]);
+        self.g.copy_from_slice(&b[2 * tt..3 * tt]);
+        self.u_sum.copy_from_slice(&b[3 * tt..3 * tt + q]);
+        self.u_sq.copy_from_slice(&b[3 * tt + q..3 * tt + 2 * q]);
+        self.len = self.backup_len.0;
+        if let Some(v) = self.v.as_mut() {
+            v.truncate(self.backup_len.1);
+        }
+    }
+
+    /// Adds one entry of a block's `M` (Kahan: `y = term - c; s' = s + y;
+    /// c = (s' - s) - y`) and of its `G` (plain: `G` only selects the reached space).
+    #[inline(always)]
+    fn add_block_entry(&mut self, idx: usize, m: f64, g: f64) {
+        let y = m - self.m_comp[idx];
+        let sum = self.m[idx] + y;
+        self.m_comp[idx] = (sum - self.m[idx]) - y;
+        self.m[idx] = sum;
+        self.g[idx] += g;
     }
 
     /// Adds the samples of `other` (built from other samples, e.g. on another thread).
@@ -400,6 +548,61 @@ mod tests {
         }
         assert!((&p.m() - &all.m()).norm_max() < 1e-12);
         assert!((&p.reach() - &all.reach()).norm_max() < 1e-12);
+    }
+
+    fn lcg_data(n: usize, t: usize, q: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let j = (0..n * t * q).map(|_| next()).collect();
+        let u = (0..n * q).map(|_| next()).collect();
+        (j, u)
+    }
+
+    #[test]
+    fn fixed_size_kernel_equals_general_kernel() {
+        // (9, 7) has a compile-time kernel, several blocks and a partial one
+        let (t, q, n) = (9, 7, 3 * CHUNK + 17);
+        let (j, u) = lcg_data(n, t, q);
+        let fixed = Problem::from_row_major(t, q, &j, &u, true).unwrap();
+        let mut general = Problem::with_samples(t).unwrap();
+        general.set_q(q).unwrap();
+        assert!(general.accumulate_dyn(&j, &u, q, true));
+        assert_eq!(fixed.len(), general.len());
+        assert!((&fixed.m() - &general.m()).norm_max() < 1e-12);
+        assert!((&fixed.reach() - &general.reach()).norm_max() < 1e-12);
+        assert_eq!(fixed.samples().unwrap(), general.samples().unwrap());
+        // and against the definition
+        let g = fixed.reach();
+        let want: f64 = (0..n)
+            .map(|s| {
+                (0..q).map(|k| j[s * t * q + 2 * q + k] * j[s * t * q + 5 * q + k]).sum::<f64>()
+            })
+            .sum();
+        assert!((g[(5, 2)] - want).abs() < 1e-12 && (g[(2, 5)] - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_finite_in_a_later_block_adds_nothing() {
+        for (t, q) in [(9, 7), (4, 3)] {
+            let n = 2 * CHUNK + 5;
+            let (mut j, u) = lcg_data(n, t, q);
+            let mut p = Problem::with_samples(t).unwrap();
+            p.extend_row_major(q, &j[..t * q * 3], &u[..q * 3]).unwrap();
+            let (m0, g0, var0) = (p.m(), p.reach(), p.action_variance());
+            j[(CHUNK + 40) * t * q + 3] = f64::INFINITY;
+            assert!(matches!(
+                p.extend_row_major(q, &j, &u),
+                Err(Error::NonFinite { what: "jacobian", sample }) if sample == CHUNK + 40
+            ));
+            assert_eq!(p.len(), 3);
+            assert_eq!(p.samples().unwrap().nrows(), 3);
+            assert_eq!(p.m(), m0);
+            assert_eq!(p.reach(), g0);
+            assert_eq!(p.action_variance(), var0);
+        }
     }
 
     #[test]
