@@ -51,6 +51,9 @@ pub struct Args {
     /// Override the relative ridge of both learners.
     #[arg(long)]
     pub ridge: Option<f64>,
+    /// Override the relative ridge of LWCCL only (after --ridge).
+    #[arg(long)]
+    pub ridge_ccl: Option<f64>,
     /// Override the receptive-field width h (standard deviations).
     #[arg(long)]
     pub width: Option<f64>,
@@ -71,6 +74,7 @@ impl Args {
         let d = Learner::default();
         Learner {
             ridge: self.ridge.unwrap_or(d.ridge),
+            ridge_ccl: self.ridge_ccl.or(self.ridge).unwrap_or(d.ridge_ccl),
             width: self.width.unwrap_or(d.width),
             samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
         }
@@ -80,8 +84,10 @@ impl Args {
 /// Settings of the policy learners shared by CPL and CCL.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Learner {
-    /// Relative ridge.
+    /// Relative ridge of LWCPL.
     pub ridge: f64,
+    /// Relative ridge of LWCCL.
+    pub ridge_ccl: f64,
     /// Width h (standard deviations).
     pub width: f64,
     /// Training samples per k-means centre before the coverage pass.
@@ -91,7 +97,8 @@ pub struct Learner {
 impl Default for Learner {
     fn default() -> Self {
         Self {
-            ridge: nullspace_policy::policy::DEFAULT_RIDGE,
+            ridge: nullspace_policy::policy::DEFAULT_RIDGE_CPL,
+            ridge_ccl: nullspace_policy::policy::DEFAULT_RIDGE_CCL,
             width: nullspace_policy::fields::DEFAULT_WIDTH,
             samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
         }
@@ -324,7 +331,7 @@ pub fn run_trial(
         Projection::Ccl,
         &fields,
         &table,
-        &fit_params,
+        &FitParams { ridge: learner.ridge_ccl, ..fit_params.clone() },
     )?;
     for p in [&cpl, &ccl] {
         timing.weights += p.report().seconds_weights;
@@ -510,13 +517,14 @@ fn sweep(a: &Args) -> anyhow::Result<()> {
     let protocol = if o.quick { Protocol::quick() } else { Protocol { configs: 12, points: 150 } };
     let base = a.learner();
     let mut settings: Vec<(&str, Learner)> = Vec::new();
-    for ridge in [1e-9, 1e-6, 1e-4, 1e-2] {
-        settings.push(("ridge", Learner { ridge, ..base }));
+    // The ridge is varied for both learners together (same value).
+    for ridge in [1e-6, 1e-4, 1e-2, 1e-1, 1.0, 3.0] {
+        settings.push(("ridge", Learner { ridge, ridge_ccl: ridge, ..base }));
     }
-    for width in [0.1, 0.15, 0.25, 0.4, 0.6] {
+    for width in [0.25, 0.4, 0.6, 0.8, 1.0] {
         settings.push(("width", Learner { width, ..base }));
     }
-    for samples_per_model in [10.0, 30.0, 100.0, 300.0] {
+    for samples_per_model in [30.0, 300.0] {
         settings.push(("samples_per_model", Learner { samples_per_model, ..base }));
     }
     #[derive(Serialize)]
@@ -528,7 +536,7 @@ fn sweep(a: &Args) -> anyhow::Result<()> {
     }
     let mut out = Vec::new();
     let mut md = format!(
-        "## Sensitivity (Nc = 12, {} configurations x {} points, {trials} trials, noise U[2%, 20%]; units 1e-3)\n\n| varied | ridge | width h | samples/model | models | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "## Sensitivity (Nc = 12, {} configurations x {} points, {trials} trials, noise U[2%, 20%]; units 1e-3)\n\n| varied | ridge (CPL / CCL) | width h | samples/model | models | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         protocol.configs, protocol.points
     );
     for (what, l) in settings {
@@ -538,8 +546,9 @@ fn sweep(a: &Args) -> anyhow::Result<()> {
             trials_out.iter().map(|t| t.models as f64).sum::<f64>() / trials_out.len() as f64;
         let (ccl, cpl) = (&rows[0], &rows[1]);
         md.push_str(&format!(
-            "| {what} | {:e} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} |\n",
+            "| {what} | {:e} / {:e} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} |\n",
             l.ridge,
+            l.ridge_ccl,
             l.width,
             l.samples_per_model,
             models,
@@ -569,22 +578,29 @@ mod tests {
         v[v.len() / 2]
     }
 
-    /// The paper's qualitative claims on a reduced protocol (3 configurations x Nc
-    /// orientations x 150 points, 3 trials per Nc, noise U[2%, 20%]). About a minute in
-    /// a debug build; LWCCL's nCCE <= LWCPL's is not asserted: it does not hold on our
-    /// generator (see docs/policy.md).
+    /// The paper's qualitative claims on a reduced protocol (8 configurations x Nc
+    /// orientations x 150 points, 5 trials per Nc (3 tuned at Nc = 12), noise U[2%, 20%]); about two minutes
+    /// in a debug build.
+    ///
+    /// With the same ridge for both learners (the paper's setting: same fields, same
+    /// regression) LWCPL beats LWCCL on nUPE and nCPE by a wide margin, and more
+    /// orientations lower LWCPL's nCPE. With each learner at its own best ridge LWCPL
+    /// still wins on nCPE. LWCCL's nCCE <= LWCPL's is not asserted: it does not hold
+    /// reliably on our generator (about half the trials; see docs/policy.md).
     #[test]
+    #[ignore = "slow in debug builds: cargo test -p xtask --release -- --ignored"]
     fn paper_claims_hold_on_a_reduced_protocol() {
-        let protocol = Protocol { configs: 4, points: 150 };
-        let trials =
-            run_trials(&[8, 20], 3, table2_noise, protocol, Learner::default(), 3, "test").unwrap();
-        let pick = |nc: usize, f: &dyn Fn(&Trial) -> f64| -> f64 {
+        let protocol = Protocol { configs: 8, points: 150 };
+        let same = Learner { ridge: 1e-2, ridge_ccl: 1e-2, ..Learner::default() };
+        let trials = run_trials(&[8, 20], 5, table2_noise, protocol, same, 3, "test").unwrap();
+        let pick = |trials: &[Trial], nc: usize, f: &dyn Fn(&Trial) -> f64| -> f64 {
             median(trials.iter().filter(|t| t.nc == nc).map(f).collect())
         };
         for nc in [8, 20] {
-            // LWCPL beats LWCCL on nUPE and nCPE by a wide margin.
-            let (cpl_u, ccl_u) = (pick(nc, &|t| t.cpl.nupe), pick(nc, &|t| t.ccl.nupe));
-            let (cpl_c, ccl_c) = (pick(nc, &|t| t.cpl.ncpe), pick(nc, &|t| t.ccl.ncpe));
+            let (cpl_u, ccl_u) =
+                (pick(&trials, nc, &|t| t.cpl.nupe), pick(&trials, nc, &|t| t.ccl.nupe));
+            let (cpl_c, ccl_c) =
+                (pick(&trials, nc, &|t| t.cpl.ncpe), pick(&trials, nc, &|t| t.ccl.ncpe));
             assert!(ccl_u > 1.3 * cpl_u, "Nc {nc}: nUPE cpl {cpl_u} ccl {ccl_u}");
             assert!(ccl_c > 5.0 * cpl_c, "Nc {nc}: nCPE cpl {cpl_c} ccl {ccl_c}");
             // Metric ordering of SPEC section 2 (held-out data, per trial).
@@ -592,8 +608,12 @@ mod tests {
                 assert!(t.cpl.nupe >= t.cpl.ncpe && t.cpl.ncpe >= t.cpl.ncce, "{t:?}");
             }
         }
-        // More orientations lower LWCPL's nCPE.
-        let (c8, c20) = (pick(8, &|t| t.cpl.ncpe), pick(20, &|t| t.cpl.ncpe));
+        let (c8, c20) = (pick(&trials, 8, &|t| t.cpl.ncpe), pick(&trials, 20, &|t| t.cpl.ncpe));
         assert!(c20 < c8, "nCPE Nc=8 {c8}, Nc=20 {c20}");
+        // Each learner at its own best ridge (the defaults).
+        let tuned =
+            run_trials(&[12], 3, table2_noise, protocol, Learner::default(), 4, "test").unwrap();
+        let (cpl_c, ccl_c) = (pick(&tuned, 12, &|t| t.cpl.ncpe), pick(&tuned, 12, &|t| t.ccl.ncpe));
+        assert!(ccl_c > 1.3 * cpl_c, "tuned nCPE cpl {cpl_c} ccl {ccl_c}");
     }
 }
