@@ -118,8 +118,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
 
     // basis of the reached space (columns), or the identity
     let (basis, unreached) = if p.restrict_to_reach {
-        let g = problem.reach();
-        let (gw, gu) = sym_eigen(g.as_ref())?;
+        let (gw, gu) = problem.reach_eigen()?;
         let gmax = gw.last().copied().unwrap_or(0.0);
         let keep: Vec<usize> = (0..t).filter(|&i| gw[i] > p.null_tolerance * gmax).collect();
         // With `whiten`, basis column k is scaled by sqrt(g_max / g_k): the problem becomes
@@ -335,11 +334,53 @@ fn ls_multipliers(m: MatRef<'_, f64>, lam: &Mat<f64>) -> Mat<f64> {
 /// series of `(Lambda Lambda^T)^{-1/2} Lambda`, which maps rows off by `|c| ~ 1e-14` to
 /// orthonormality at round-off while moving them by `O(|c|)`.
 fn reorthonormalise(lam: &mut Mat<f64>) {
-    let s = lam.nrows();
+    const S: usize = 6;
+    const R: usize = 12;
+    let (s, r) = (lam.nrows(), lam.ncols());
+    if s > S || r > R {
+        for _ in 0..2 {
+            let c = &*lam * lam.transpose() - Mat::<f64>::identity(s, s);
+            let f = Mat::<f64>::identity(s, s) - &c * 0.5 + &c * &c * 0.375;
+            *lam = f * &*lam;
+        }
+        return;
+    }
+    // the same on the stack (the fit's small sizes): no allocation
+    let mut l = [[0.0f64; R]; S];
+    for (i, row) in l.iter_mut().enumerate().take(s) {
+        for (k, x) in row.iter_mut().enumerate().take(r) {
+            *x = lam[(i, k)];
+        }
+    }
     for _ in 0..2 {
-        let c = &*lam * lam.transpose() - Mat::<f64>::identity(s, s);
-        let f = Mat::<f64>::identity(s, s) - &c * 0.5 + &c * &c * 0.375;
-        *lam = f * &*lam;
+        let mut c = [[0.0f64; S]; S];
+        for i in 0..s {
+            for j in 0..=i {
+                let d: f64 =
+                    (0..r).map(|k| l[i][k] * l[j][k]).sum::<f64>() - if i == j { 1.0 } else { 0.0 };
+                c[i][j] = d;
+                c[j][i] = d;
+            }
+        }
+        let mut f = [[0.0f64; S]; S];
+        for i in 0..s {
+            for j in 0..s {
+                let cc: f64 = (0..s).map(|k| c[i][k] * c[k][j]).sum();
+                f[i][j] = if i == j { 1.0 } else { 0.0 } - 0.5 * c[i][j] + 0.375 * cc;
+            }
+        }
+        let mut out = [[0.0f64; R]; S];
+        for i in 0..s {
+            for k in 0..r {
+                out[i][k] = (0..s).map(|j| f[i][j] * l[j][k]).sum();
+            }
+        }
+        l = out;
+    }
+    for (i, row) in l.iter().enumerate().take(s) {
+        for (k, x) in row.iter().enumerate().take(r) {
+            lam[(i, k)] = *x;
+        }
     }
 }
 

@@ -1,5 +1,7 @@
 //! The data of a constraint-learning problem, reduced to the statistics the learners need.
 
+use std::sync::OnceLock;
+
 use faer::{Mat, MatRef};
 
 use crate::error::{Error, Result};
@@ -40,6 +42,10 @@ pub struct Problem {
     /// State saved before a bulk extension, restored when it meets a non-finite input.
     backup: Vec<f64>,
     backup_len: (usize, usize),
+    /// Eigendecomposition of `G` (ascending), computed by the first fit and reused by the
+    /// next fits on the same samples (e.g. several initialisations); cleared when samples
+    /// are added.
+    reach_eigen: OnceLock<(Vec<f64>, Mat<f64>)>,
 }
 
 /// Samples per block of the accumulation (naive sums inside a block, compensated across).
@@ -83,6 +89,7 @@ impl Problem {
             block_usq: Vec::new(),
             backup: Vec::new(),
             backup_len: (0, 0),
+            reach_eigen: OnceLock::new(),
         })
     }
 
@@ -225,6 +232,7 @@ impl Problem {
     /// With `check`, stops before adding a block whose inputs are not all finite and
     /// returns false (earlier blocks are added: the caller restores).
     fn accumulate_chunk(&mut self, jc: &[f64], uc: &[f64], q: usize, check: bool) -> bool {
+        self.reach_eigen = OnceLock::new();
         macro_rules! dispatch {
             ($(($tt:literal, $qq:literal)),*) => {
                 match (self.t, q) {
@@ -405,6 +413,7 @@ impl Problem {
                 reason: "one problem keeps its samples, the other does not",
             });
         }
+        self.reach_eigen = OnceLock::new();
         if let Some(q) = other.q {
             self.set_q(q).map_err(|_| Error::IncompatibleMerge {
                 reason: "different action dimensions q",
@@ -468,6 +477,16 @@ impl Problem {
     /// `G = sum_n J_n J_n^T` (`t x t`, symmetric): its range is what the Jacobians reach.
     pub fn reach(&self) -> Mat<f64> {
         self.full(&self.g)
+    }
+
+    /// Eigendecomposition of [`Problem::reach`] (eigenvalues ascending, eigenvectors as
+    /// columns), cached until samples are added.
+    pub(crate) fn reach_eigen(&self) -> Result<&(Vec<f64>, Mat<f64>)> {
+        if let Some(e) = self.reach_eigen.get() {
+            return Ok(e);
+        }
+        let e = crate::linalg::sym_eigen(self.reach().as_ref())?;
+        Ok(self.reach_eigen.get_or_init(|| e))
     }
 
     /// The kept samples `v_n` as an `N x t` matrix, if the problem keeps them.
@@ -582,6 +601,25 @@ mod tests {
             })
             .sum();
         assert!((g[(5, 2)] - want).abs() < 1e-12 && (g[(2, 5)] - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cached_reach_eigen_follows_new_samples() {
+        let (j, u) = lcg_data(40, 4, 3);
+        let mut p = Problem::from_row_major(4, 3, &j[..12], &u[..3], false).unwrap();
+        // one sample: G has rank 3 < 4
+        assert!(p.reach_eigen().unwrap().0[0].abs() < 1e-12);
+        p.extend_row_major(3, &j[12..], &u[3..]).unwrap();
+        let fresh = Problem::from_row_major(4, 3, &j, &u, false).unwrap();
+        let (a, b) = (p.reach_eigen().unwrap(), fresh.reach_eigen().unwrap());
+        assert!(a.0[0] > 1e-3);
+        for (x, y) in a.0.iter().zip(&b.0) {
+            assert!((x - y).abs() < 1e-12);
+        }
+        let mut q = Problem::from_row_major(4, 3, &j[..12], &u[..3], false).unwrap();
+        let _ = q.reach_eigen().unwrap();
+        q.merge(&Problem::from_row_major(4, 3, &j[12..], &u[3..], false).unwrap()).unwrap();
+        assert!((q.reach_eigen().unwrap().0[0] - b.0[0]).abs() < 1e-12);
     }
 
     #[test]
