@@ -89,7 +89,17 @@ fn cpl_learns_the_toy_policy_and_beats_ccl() {
         let pol = dir.path().join(format!("{method}.bin"));
         let pred = dir.path().join(format!("{method}.npz"));
         let mut learn = bin();
-        learn.args(["learn-policy", "--method", method, "--models", "20", "--width", "0.5", "--ridge", "1e-8"]);
+        learn.args([
+            "learn-policy",
+            "--method",
+            method,
+            "--models",
+            "20",
+            "--width",
+            "0.5",
+            "--ridge",
+            "1e-8",
+        ]);
         learn.arg("--data").arg(&train).arg("--out").arg(&pol);
         if method == "cpl" {
             learn.arg("--constraints").arg(&model);
