@@ -18,7 +18,9 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::common::{derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options};
+use crate::common::{
+    derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options,
+};
 use crate::table1::{errors, Set};
 
 /// Frame-space rows constrained first to last.
@@ -42,7 +44,8 @@ struct Point {
 pub fn run(o: &Options) -> anyhow::Result<()> {
     let (configs, inits): (usize, usize) = if o.quick { (5, 2) } else { (25, 5) };
     let config = nullspace_sim::WipingConfig::default();
-    let sim = nullspace_sim::generate(&config, configs, 1, o.seed).context("simulating the states")?;
+    let sim =
+        nullspace_sim::generate(&config, configs, 1, o.seed).context("simulating the states")?;
     let ds = &sim.dataset;
     let (t, q, n) = (ds.jacobian.rows(), ds.jacobian.cols(), ds.len());
     let pi = ds.pi.as_ref().context("simulated data without pi")?.as_slice();
@@ -56,7 +59,12 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             let mut u = vec![0.0; n * q];
             for k in 0..n {
                 let j = MatRef::from_row_major_slice(&jac[k * t * q..(k + 1) * t * q], t, q);
-                truth.project_into(j, &pi[k * q..(k + 1) * q], &mut u[k * q..(k + 1) * q], &mut ws)?;
+                truth.project_into(
+                    j,
+                    &pi[k * q..(k + 1) * q],
+                    &mut u[k * q..(k + 1) * q],
+                    &mut ws,
+                )?;
             }
             Ok((s, u))
         })
@@ -74,13 +82,25 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         .map(|&(method, s, i)| -> anyhow::Result<FitResult> {
             let u = &data[s - 1].1;
             let problem = Problem::from_row_major(t, q, jac, u, method == Method::SphericalLm)?;
-            let params = FitParams { method, rows: Some(s), seed: derive_seed(o.seed, (s * 100 + i) as u64), ..Default::default() };
+            let params = FitParams {
+                method,
+                rows: Some(s),
+                seed: derive_seed(o.seed, (s * 100 + i) as u64),
+                ..Default::default()
+            };
             let fitted = fit(&problem, &params)?;
             let set = Set { jacobians: jac, u, pi, ns_u: u, n };
             let (nppe, npoe) = errors(&fitted.model, &set, t, q)?;
             bar.inc(1);
             let l = |x: f64| x.max(1e-300).log10();
-            Ok((method, s, l(nppe), l(npoe), l(fitted.report.normalised_error.max(0.0)), fitted.report.identifiability.near_zero_solved))
+            Ok((
+                method,
+                s,
+                l(nppe),
+                l(npoe),
+                l(fitted.report.normalised_error.max(0.0)),
+                fitted.report.identifiability.near_zero_solved,
+            ))
         })
         .collect::<anyhow::Result<_>>()?;
     bar.finish_and_clear();
@@ -132,7 +152,12 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
     {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let lo = points.iter().map(|p| p.log10_nppe.mean.min(p.log10_npoe.mean)).fold(0.0f64, f64::min).floor() - 1.0;
+        let lo = points
+            .iter()
+            .map(|p| p.log10_nppe.mean.min(p.log10_npoe.mean))
+            .fold(0.0f64, f64::min)
+            .floor()
+            - 1.0;
         let mut chart = ChartBuilder::on(&root)
             .caption("Fig. 3: log10 nPPE (solid) and nPOE (dashed) vs rows s", ("sans-serif", 18))
             .margin(15)
@@ -140,23 +165,37 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
             .y_label_area_size(45)
             .build_cartesian_2d(0.5f64..6.5f64, lo..0.0f64)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        chart.configure_mesh().x_desc("s").y_desc("log10 error").draw().map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("s")
+            .y_desc("log10 error")
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         let colors = [RED, BLUE, GREEN];
         for (method, color) in Method::ALL.iter().zip(colors) {
             let mine: Vec<&Point> = points.iter().filter(|p| p.method == method.name()).collect();
-            let nppe: Vec<(f64, f64)> = mine.iter().map(|p| (p.rows as f64, p.log10_nppe.mean)).collect();
-            let npoe: Vec<(f64, f64)> = mine.iter().map(|p| (p.rows as f64, p.log10_npoe.mean)).collect();
+            let nppe: Vec<(f64, f64)> =
+                mine.iter().map(|p| (p.rows as f64, p.log10_nppe.mean)).collect();
+            let npoe: Vec<(f64, f64)> =
+                mine.iter().map(|p| (p.rows as f64, p.log10_npoe.mean)).collect();
             chart
                 .draw_series(LineSeries::new(nppe.clone(), color.stroke_width(2)))
                 .map_err(|e| anyhow::anyhow!("{e}"))?
                 .label(method.name())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-            chart.draw_series(nppe.iter().map(|&p| Circle::new(p, 4, color.filled()))).map_err(|e| anyhow::anyhow!("{e}"))?;
+            chart
+                .draw_series(nppe.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
             chart
                 .draw_series(DashedLineSeries::new(npoe, 6, 4, color.stroke_width(1)))
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
-        chart.configure_series_labels().background_style(WHITE).border_style(BLACK).draw().map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE)
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     Ok(svg)

@@ -1,5 +1,5 @@
 //! Table I: learning the constraint `Lambda` (Section III) with AL-Newton, the closed form
-//! and the spherical LM baseline [18], on simulated wiping data (Section V-B).
+//! and the spherical LM baseline \[18\], on simulated wiping data (Section V-B).
 //!
 //! Protocol (the paper's): 100 random start configurations x 4 surface orientations x
 //! 150 points, `s = 3`, `q = 7`, 20 random initialisations per method. A *fit* learns

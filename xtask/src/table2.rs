@@ -588,7 +588,6 @@ mod tests {
     /// still wins on nCPE. LWCCL's nCCE <= LWCPL's is not asserted: it does not hold
     /// reliably on our generator (about half the trials; see docs/policy.md).
     #[test]
-    #[ignore = "slow in debug builds: cargo test -p xtask --release -- --ignored"]
     fn paper_claims_hold_on_a_reduced_protocol() {
         let protocol = Protocol { configs: 8, points: 150 };
         let same = Learner { ridge: 1e-2, ridge_ccl: 1e-2, ..Learner::default() };
