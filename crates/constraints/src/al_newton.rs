@@ -342,15 +342,19 @@ fn gauge_fix(
     // P H P = H - W T^T - T W^T + T S T^T with W = H T, S = T^T H T (O(n^2 k), k rotations);
     // with U = T S - W + gamma T: P H P + gamma T T^T = H + U T^T - T W^T.
     let (n, k) = (rot.nrows(), rot.ncols());
-    for a in 0..n {
-        let row = &h[a * n..(a + 1) * n];
-        for c in 0..k {
-            w[(a, c)] = row.iter().enumerate().map(|(b, x)| x * rot[(b, c)]).sum();
+    // columns of the (column-major) faer matrices as contiguous slices: no index checks,
+    // and the rank-2k update below vectorises along the rows of H
+    for c in 0..k {
+        let rc = rot.col_as_slice(c);
+        let wc = w.col_as_slice_mut(c);
+        for (a, wa) in wc.iter_mut().enumerate() {
+            *wa = h[a * n..(a + 1) * n].iter().zip(rc).map(|(x, y)| x * y).sum();
         }
     }
     for c in 0..k {
         for d in 0..k {
-            sm[(c, d)] = (0..n).map(|a| rot[(a, c)] * w[(a, d)]).sum();
+            sm[(c, d)] =
+                rot.col_as_slice(c).iter().zip(w.col_as_slice(d)).map(|(x, y)| x * y).sum();
         }
     }
     for a in 0..n {
@@ -359,13 +363,13 @@ fn gauge_fix(
             u[(a, c)] = ts - w[(a, c)] + gamma * rot[(a, c)];
         }
     }
-    for a in 0..n {
-        for b in 0..n {
-            let mut v = 0.0;
-            for c in 0..k {
-                v += u[(a, c)] * rot[(b, c)] - rot[(a, c)] * w[(b, c)];
+    for c in 0..k {
+        let (uc, rc, wc) = (u.col_as_slice(c), rot.col_as_slice(c), w.col_as_slice(c));
+        for (a, row) in h.chunks_exact_mut(n).enumerate() {
+            let (ua, ra) = (uc[a], rc[a]);
+            for ((hv, rb), wb) in row.iter_mut().zip(rc).zip(wc) {
+                *hv += ua * rb - ra * wb;
             }
-            h[a * n + b] += v;
         }
     }
 }

@@ -166,11 +166,9 @@ impl Cholesky {
         let l = &mut self.l;
         for i in 0..n {
             for j in 0..=i {
-                let mut acc = h[i * n + j] + if i == j { shift } else { 0.0 };
                 let (ri, rj) = (i * n, j * n);
-                for k in 0..j {
-                    acc -= l[ri + k] * l[rj + k];
-                }
+                let dot: f64 = l[ri..ri + j].iter().zip(&l[rj..rj + j]).map(|(x, y)| x * y).sum();
+                let acc = h[i * n + j] + if i == j { shift } else { 0.0 } - dot;
                 if i == j {
                     if acc <= 0.0 || !acc.is_finite() {
                         return false;
