@@ -132,7 +132,7 @@ impl Default for FitParams {
             max_inner_iterations: 100,
             constraint_tolerance: 1e-14,
             stationarity_tolerance: 1e-15,
-            penalty: 10.0,
+            penalty: 1.0,
             max_restarts: 5,
             polish: true,
             null_tolerance: 1e-9,
