@@ -18,6 +18,7 @@
 //! final set covers every training sample with weight at least `threshold` by
 //! construction. [`Allocation::Fixed`] uses exactly the k-means centres.
 
+use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use faer::MatRef;
@@ -247,23 +248,7 @@ impl ReceptiveFields {
         if let Allocation::Coverage { threshold, .. } = params.allocation {
             // w >= threshold  <=>  |z - c|^2 <= 2 h^2 ln(1/threshold).
             let limit = 2.0 * width * width * (1.0 / threshold).ln();
-            while let Some((worst, &dmax)) =
-                near.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
-            {
-                if dmax <= limit {
-                    break;
-                }
-                let c0 = centres.len();
-                centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
-                let cnew = &centres[c0..c0 + d];
-                for (p, nd) in z.chunks_exact(d).zip(near.iter_mut()) {
-                    let v = dist2(p, cnew);
-                    if v < *nd {
-                        *nd = v;
-                    }
-                }
-                added += 1;
-            }
+            added = cover(&z, d, &mut centres, &mut near, limit);
         }
         let dmax = near.iter().copied().fold(0.0, f64::max);
         let tree = KdTree::build(&centres, d);
@@ -411,6 +396,52 @@ impl ReceptiveFields {
     }
 }
 
+/// The coverage pass: while some sample's squared distance to its nearest centre (`near`)
+/// exceeds `limit`, adds a centre at the farthest such sample (the last one on ties) and
+/// lowers `near`. Returns the number of centres added.
+fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f64) -> usize {
+    // Max-heap of (near, index) with lazy deletion: `near` only decreases, an entry is
+    // current iff its key equals the sample's `near`; ties pop the largest index, which is
+    // what `Iterator::max_by` returns.
+    let mut heap: BinaryHeap<(i64, usize)> =
+        near.iter().enumerate().map(|(i, &v)| (total_key(v), i)).collect();
+    let mut added = 0;
+    // Built on the first insertion: a k-d tree over the training samples.
+    let mut sample_tree: Option<KdTree> = None;
+    while let Some(&(key, worst)) = heap.peek() {
+        if key != total_key(near[worst]) {
+            heap.pop();
+            continue;
+        }
+        let dmax = near[worst];
+        if dmax <= limit {
+            break;
+        }
+        let c0 = centres.len();
+        centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
+        let cnew = &centres[c0..c0 + d];
+        // Only samples closer to the new centre than their current nearest one change,
+        // and every `near` is at most `dmax`: a radius query over the samples visits just
+        // those (same `dist2`, so the same values as a full pass over the samples).
+        let samples = sample_tree.get_or_insert_with(|| KdTree::build(z, d));
+        samples.within(z, d, cnew, dmax, |i, v| {
+            if v < near[i] {
+                near[i] = v;
+                heap.push((total_key(v), i));
+            }
+        });
+        added += 1;
+    }
+    added
+}
+
+/// An integer key ordered like [`f64::total_cmp`].
+#[inline]
+fn total_key(v: f64) -> i64 {
+    let b = v.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
 /// Per-dimension sample mean and standard deviation (1 for a constant dimension).
 fn standardisation(raw: &[f64], d: usize) -> (Vec<f64>, Vec<f64>) {
     let n = (raw.len() / d) as f64;
@@ -497,6 +528,55 @@ mod tests {
             assert!(w >= 0.7 - 1e-12, "sample {i} has max weight {w}");
         }
         assert!(f.report.min_max_weight >= 0.7 - 1e-12);
+    }
+
+    #[test]
+    fn coverage_pass_matches_full_pass_bit_for_bit() {
+        // Reference: one full pass over the samples per inserted centre.
+        fn full_pass(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f64) {
+            while let Some((worst, &dmax)) =
+                near.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
+            {
+                if dmax <= limit {
+                    break;
+                }
+                let c0 = centres.len();
+                centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
+                for (p, nd) in z.chunks_exact(d).zip(near.iter_mut()) {
+                    *nd = nd.min(dist2(p, &centres[c0..c0 + d]));
+                }
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (n, d, limit, grid) in [
+            (2000, 9, 1.5, false),
+            (700, 3, 0.05, false),
+            (50, 1, 1e-4, false),
+            (300, 2, 0.5, true),
+        ] {
+            // Integer grids and duplicated samples exercise ties.
+            let mut z: Vec<f64> =
+                (0..n * d)
+                    .map(|_| {
+                        if grid {
+                            rng.random_range(0..8) as f64
+                        } else {
+                            rng.random::<f64>() * 3.0
+                        }
+                    })
+                    .collect();
+            z.copy_within(0..d * 10, d * 10);
+            let start: Vec<f64> = z[..d].to_vec();
+            let near0: Vec<f64> = z.chunks_exact(d).map(|p| dist2(p, &start)).collect();
+            let (mut c1, mut n1) = (start.clone(), near0.clone());
+            let (mut c2, mut n2) = (start, near0);
+            let added = cover(&z, d, &mut c1, &mut n1, limit);
+            full_pass(&z, d, &mut c2, &mut n2, limit);
+            assert!(added > 0);
+            assert_eq!(c1.len(), c2.len());
+            assert!(c1.iter().zip(&c2).all(|(a, b)| a.to_bits() == b.to_bits()));
+            assert!(n1.iter().zip(&n2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
     }
 
     #[test]
