@@ -157,6 +157,8 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
     let mut wbuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
     let mut sbuf = Mat::<f64>::zeros(s * (s - 1) / 2, s * (s - 1) / 2);
     let mut ubuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
+    let mut gbuf = vec![0.0f64; n];
+    let mut gram = vec![0.0f64; r * r];
     let mut inner_total = 0;
     let mut outer = 0;
     let mut prev_c = f64::INFINITY;
@@ -169,12 +171,12 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
         for _ in 0..set.max_inner {
             st.eval(m, &lam, &mu, rho);
             rotations(&lam, &mut rot);
-            let gnorm = projected_max(&st.grad, &rot);
+            let gnorm = projected_max(&st.grad, &rot, &mut gbuf);
             if gnorm <= set.gtol * 0.1 {
                 break;
             }
             inner_total += 1;
-            build_hessian(m, &lam, &st.z, rho, &mut h);
+            build_hessian_into(m, &lam, &st.z, rho, &mut h, &mut gram);
             gauge_fix(&rot, GAUGE, &mut h, &mut wbuf, &mut sbuf, &mut ubuf);
             let hscale = h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
             // shift only when H is not positive definite (descent direction)
@@ -305,9 +307,12 @@ fn rotations(lam: &Mat<f64>, rot: &mut Mat<f64>) {
 }
 
 /// `max |g - T T^T g|` (gradient without its rotation part).
-fn projected_max(grad: &Mat<f64>, rot: &Mat<f64>) -> f64 {
+fn projected_max(grad: &Mat<f64>, rot: &Mat<f64>, g: &mut [f64]) -> f64 {
     let (s, r) = (grad.nrows(), grad.ncols());
-    let mut g: Vec<f64> = (0..s * r).map(|x| grad[(x / r, x % r)]).collect();
+    for (x, gx) in g.iter_mut().enumerate().take(s * r) {
+        *gx = grad[(x / r, x % r)];
+    }
+    let g = &mut g[..s * r];
     for c in 0..rot.ncols() {
         let d: f64 = (0..s * r).map(|x| rot[(x, c)] * g[x]).sum();
         for (x, gx) in g.iter_mut().enumerate() {
@@ -374,11 +379,26 @@ fn gauge_fix(
     }
 }
 
+#[cfg(test)]
 fn build_hessian(m: MatRef<'_, f64>, lam: &Mat<f64>, z: &Mat<f64>, rho: f64, h: &mut [f64]) {
+    let mut gram = vec![0.0f64; lam.ncols() * lam.ncols()];
+    build_hessian_into(m, lam, z, rho, h, &mut gram);
+}
+
+/// The Hessian of the augmented Lagrangian (row-major `sr x sr` into `h`); `gram` is an
+/// `r x r` buffer.
+fn build_hessian_into(
+    m: MatRef<'_, f64>,
+    lam: &Mat<f64>,
+    z: &Mat<f64>,
+    rho: f64,
+    h: &mut [f64],
+    gram: &mut [f64],
+) {
     let (s, r) = (lam.nrows(), lam.ncols());
     let n = s * r;
     // Gauss-Newton part of the Gram block: sum_j l_j l_j^T (+3 l_a l_a^T on the diagonal block)
-    let mut gram = vec![0.0f64; r * r];
+    gram.iter_mut().for_each(|x| *x = 0.0);
     for j in 0..s {
         for k in 0..r {
             for l in 0..r {
