@@ -104,20 +104,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let fitted = fit(&problem, &params)
             .with_context(|| format!("learning the constraint of group {g}"))?;
         let r = &fitted.report;
-        println!(
+        say!(
             "group {g}: {} samples, {} rows ({}), method {}, {} outer / {} inner iterations, max|Lambda Lambda^T - I| = {:.1e}, KKT residual {:.1e}, normalised error {:.2e}, {:.2e} s",
             r.samples, r.rows, r.rows_choice, r.method, r.outer_iterations, r.inner_iterations, r.max_constraint_violation,
             r.kkt_residual, r.normalised_error, r.time_s
         );
-        println!(
+        say!(
             "  spectrum of M: {:?}",
             r.spectrum.iter().map(|e| format!("{e:.3e}")).collect::<Vec<_>>()
         );
-        println!("  identifiability: {}", r.identifiability.note);
-        let err =
-            errors(&ds, &idx, &fitted.model).with_context(|| format!("errors of group {g}"))?;
+        say!("  identifiability: {}", r.identifiability.note);
+        // The metrics are an extra: ground truth that cannot be scored (a group of one
+        // sample, say) is reported, not fatal, so the learned model is still written.
+        let err = errors(&ds, &idx, &fitted.model).unwrap_or_else(|e| {
+            say!("  nPPE/nPOE not computed: {e:#}");
+            None
+        });
         if let Some((nppe, npoe)) = err {
-            println!(
+            say!(
                 "  nPPE = {nppe:.3e} (log10 {:.2}), nPOE = {npoe:.3e} (log10 {:.2})",
                 nppe.max(1e-300).log10(),
                 npoe.max(1e-300).log10()
@@ -142,6 +146,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &args.out)
         .with_context(|| format!("renaming into {}", args.out.display()))?;
-    println!("wrote {}", args.out.display());
+    say!("wrote {}", args.out.display());
     Ok(())
 }

@@ -107,6 +107,31 @@ fn read_constraints(path: &Path) -> anyhow::Result<Vec<(i64, ConstraintModel)>> 
             "{}: lambda of group {id} is ragged",
             path.display()
         );
+        ensure!(
+            rows.len() < t,
+            "{}: lambda of group {id} has {} rows for t = {t} columns: a constraint needs 1 <= s < t",
+            path.display(),
+            rows.len()
+        );
+        ensure!(
+            out.iter().all(|(seen, _)| *seen != id),
+            "{}: group {id} appears twice",
+            path.display()
+        );
+        // Lambda's rows must be orthonormal (SPEC section 1); a zero or rank-deficient
+        // Lambda would silently act as no constraint at all.
+        let mut worst = 0.0f64;
+        for a in 0..rows.len() {
+            for b in 0..rows.len() {
+                let dot: f64 = rows[a].iter().zip(&rows[b]).map(|(x, y)| x * y).sum();
+                worst = worst.max((dot - if a == b { 1.0 } else { 0.0 }).abs());
+            }
+        }
+        ensure!(
+            worst < 1e-6,
+            "{}: the rows of lambda of group {id} are not orthonormal (max |Lambda Lambda^T - I| = {worst:.1e})",
+            path.display()
+        );
         let lambda = Mat::from_fn(rows.len(), t, |i, j| rows[i][j]);
         let model = ConstraintModel::new(lambda)
             .with_context(|| format!("{}: lambda of group {id}", path.display()))?;
@@ -176,7 +201,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     policy.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let r = policy.report();
     let fr = policy.fields().report();
-    println!(
+    say!(
         "{} local models ({} from k-means, {} added for coverage; min max-weight {:.3}), {} weighted pairs",
         policy.models(),
         fr.kmeans_models,
@@ -185,7 +210,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         r.pairs
     );
     let worst = r.models.iter().map(|m| m.condition_estimate).fold(0.0, f64::max);
-    println!("worst local condition estimate {worst:.3e}; wrote {}", args.out.display());
+    say!("worst local condition estimate {worst:.3e}; wrote {}", args.out.display());
     Ok(())
 }
 
@@ -193,6 +218,8 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
 pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let policy =
         Policy::load(&args.policy).with_context(|| format!("reading {}", args.policy.display()))?;
+    // Fail on a bad output extension before spending time on the predictions.
+    nullspace_data::Format::from_path(&args.out).context("--out")?;
     let mut data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
     ensure!(
@@ -207,12 +234,15 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let flat: Vec<f64> =
         (0..n).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| pred[(i, j)]).collect();
     data.pi_hat = Some(Matrix::new(n, q, flat).context("building pi_hat")?);
-    for line in score(&data)? {
-        println!("{line}");
-    }
     nullspace_data::write(&args.out, &data)
         .with_context(|| format!("writing {}", args.out.display()))?;
-    println!("wrote {} ({n} predictions)", args.out.display());
+    say!("wrote {} ({n} predictions)", args.out.display());
+    // The metrics are an extra: ground truth that cannot be scored (a single sample, say)
+    // is reported, not fatal, and the predictions are already on disk.
+    match score(&data) {
+        Ok(lines) => lines.iter().for_each(|line| say!("{line}")),
+        Err(e) => say!("nUPE/nCPE/nCCE not computed: {e:#}"),
+    }
     Ok(())
 }
 

@@ -122,7 +122,7 @@ fn wiping(args: WipingArgs) -> anyhow::Result<()> {
     nullspace_data::write(&args.out, &sim.dataset)
         .with_context(|| format!("writing {}", args.out.display()))?;
     let r = &sim.report;
-    println!(
+    say!(
         "wiping: {} samples ({} episodes x {} points, {} constraint sets), acceptance {:.1}% \
          ({} attempts), max radius error {:.1}%, {:.2} s -> {}",
         r.samples,

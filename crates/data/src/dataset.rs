@@ -229,6 +229,19 @@ impl Dataset {
         let n = self.len();
         let q = self.u.cols();
         let t = self.jacobian.rows();
+        // Zero-width arrays describe no state, action or task at all; refusing them here
+        // spares every consumer a division by, or a chunking of, zero.
+        for (name, width, what) in [("x", self.x.cols(), "n"), ("u", q, "q"), ("jacobian", t, "t")]
+        {
+            if width == 0 {
+                let found = match name {
+                    "x" => self.x.shape().to_vec(),
+                    "u" => self.u.shape().to_vec(),
+                    _ => self.jacobian.shape().to_vec(),
+                };
+                return Err(shape_err(name, format!("{what} >= 1"), &found));
+            }
+        }
         if self.u.rows() != n {
             return Err(shape_err(
                 "u",
@@ -368,6 +381,23 @@ mod tests {
         fn check<T: Send + Sync + 'static>() {}
         check::<Dataset>();
         check::<Error>();
+    }
+
+    #[test]
+    fn zero_width_arrays_are_refused() {
+        let mut d = small();
+        let n = d.len();
+        d.u = Matrix::zeros(n, 0);
+        d.jacobian = Stack::zeros(n, d.jacobian.rows(), 0);
+        d.pi = None;
+        d.ns_u = None;
+        d.u_obs = None;
+        d.ts_u = None;
+        d.pi_hat = None;
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "u"));
+        let mut d = small();
+        d.x = Matrix::zeros(n, 0);
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "x"));
     }
 
     #[test]

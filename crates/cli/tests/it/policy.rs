@@ -187,3 +187,79 @@ fn learn_policy_errors_are_clear() {
         .unwrap();
     assert!(!out.status.success());
 }
+
+#[test]
+fn constraint_files_that_are_not_orthonormal_constraints_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(20, 0)).unwrap();
+    let model = dir.path().join("m.json");
+    for (lambda, needle) in [
+        // A zero Lambda would silently act as no constraint.
+        ("[[0,0,0]]", "not orthonormal"),
+        ("[[1,0,0],[1,0,0]]", "not orthonormal"),
+        // s = t leaves no null space.
+        ("[[1,0,0],[0,1,0],[0,0,1]]", "1 <= s < t"),
+    ] {
+        let groups: Vec<String> = (0..NORMALS.len())
+            .map(|g| format!(r#"{{"group":{g},"lambda":{lambda},"report":{{}}}}"#))
+            .collect();
+        let text = format!(r#"{{"method":"eigen","groups":[{}]}}"#, groups.join(","));
+        std::fs::write(&model, text).unwrap();
+        let out = bin()
+            .args(["learn-policy", "--method", "cpl"])
+            .arg("--data")
+            .arg(&train)
+            .arg("--constraints")
+            .arg(&model)
+            .arg("--out")
+            .arg(dir.path().join("p.bin"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{lambda} accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{lambda}: {err}");
+    }
+    let dup = r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}},{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#;
+    std::fs::write(&model, dup).unwrap();
+    let out = bin()
+        .args(["learn-policy", "--method", "cpl"])
+        .arg("--data")
+        .arg(&train)
+        .arg("--constraints")
+        .arg(&model)
+        .arg("--out")
+        .arg(dir.path().join("p.bin"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("appears twice"));
+}
+
+#[test]
+fn predict_writes_its_output_even_when_the_ground_truth_cannot_be_scored() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(20, 0)).unwrap();
+    let pol = dir.path().join("p.bin");
+    run(bin()
+        .args(["learn-policy", "--method", "ccl"])
+        .arg("--data")
+        .arg(&train)
+        .arg("--out")
+        .arg(&pol));
+    // One sample with ground truth: the metrics' variance is undefined.
+    let one = dir.path().join("one.npz");
+    let d = toy(20, 0).subset(&[0]);
+    nullspace_data::write(&one, &d).unwrap();
+    let out_file = dir.path().join("pred.npz");
+    let stdout = run(bin()
+        .arg("predict")
+        .arg("--policy")
+        .arg(&pol)
+        .arg("--data")
+        .arg(&one)
+        .arg("--out")
+        .arg(&out_file));
+    assert!(stdout.contains("not computed"), "{stdout}");
+    assert!(nullspace_data::read(&out_file).unwrap().pi_hat.is_some());
+}
