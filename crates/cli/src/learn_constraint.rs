@@ -80,6 +80,7 @@ fn errors(
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::check_output(&args.out, &args.data, "json")?;
     let ds = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
     ds.validate().with_context(|| format!("validating {}", args.data.display()))?;

@@ -16,6 +16,23 @@ macro_rules! say {
     }};
 }
 
+/// Refuses an output path without the extension the command writes (`wanted`), or equal
+/// to the input, so a slip of `--out` cannot overwrite the recording it learns from.
+fn check_output(out: &std::path::Path, data: &std::path::Path, wanted: &str) -> anyhow::Result<()> {
+    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    anyhow::ensure!(
+        ext.as_deref() == Some(wanted),
+        "--out {}: this command writes a .{wanted} file",
+        out.display()
+    );
+    anyhow::ensure!(
+        out != data,
+        "--out {} is the input data file; choose another name",
+        out.display()
+    );
+    Ok(())
+}
+
 mod fk;
 mod learn_constraint;
 mod policy;

@@ -166,6 +166,7 @@ pub(crate) fn projectors(
 
 /// `nullspace learn-policy`.
 pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
+    crate::check_output(&args.out, &args.data, "bin")?;
     let data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
     let allocation = match args.models {

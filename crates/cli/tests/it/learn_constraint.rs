@@ -103,3 +103,22 @@ fn automatic_rows_and_bad_input() {
     assert!(!too_many.status.success());
     assert!(String::from_utf8_lossy(&too_many.stderr).contains("s = 9"));
 }
+
+#[test]
+fn an_output_path_that_would_overwrite_the_data_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = simulate(dir.path());
+    let before = std::fs::read(&data).unwrap();
+    for (cmd, out) in [
+        (vec!["learn-constraint"], data.clone()),
+        (vec!["learn-constraint"], dir.path().join("model.npz")),
+        (vec!["learn-policy", "--method", "ccl"], data.clone()),
+    ] {
+        let res = nullspace().args(&cmd).arg("--data").arg(&data).arg("--out").arg(&out).output();
+        let res = res.unwrap();
+        assert!(!res.status.success(), "{cmd:?} --out {}", out.display());
+        assert!(String::from_utf8_lossy(&res.stderr).contains("--out"));
+    }
+    assert_eq!(std::fs::read(&data).unwrap(), before, "the data file changed");
+    assert!(!dir.path().join("model.npz").exists());
+}
