@@ -114,14 +114,9 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
-/// Seed of sub-stream `index` of `seed` (SplitMix64), so that each trial or episode has
-/// its own RNG whatever the order in which threads run them.
-pub fn derive_seed(seed: u64, index: u64) -> u64 {
-    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+/// Seed of sub-stream `index` of `seed`: the simulator's SplitMix64 derivation, so the
+/// experiments and the data they generate share one formula.
+pub use nullspace_sim::derive_seed;
 
 #[cfg(test)]
 mod tests {

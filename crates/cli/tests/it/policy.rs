@@ -194,18 +194,22 @@ fn constraint_files_that_are_not_orthonormal_constraints_are_refused() {
     let train = dir.path().join("train.npz");
     nullspace_data::write(&train, &toy(20, 0)).unwrap();
     let model = dir.path().join("m.json");
-    for (lambda, needle) in [
-        // A zero Lambda would silently act as no constraint.
-        ("[[0,0,0]]", "not orthonormal"),
-        ("[[1,0,0],[1,0,0]]", "not orthonormal"),
-        // s = t leaves no null space.
-        ("[[1,0,0],[0,1,0],[0,0,1]]", "1 <= s < t"),
-    ] {
+    let every_group = |lambda: &str| {
         let groups: Vec<String> = (0..NORMALS.len())
             .map(|g| format!(r#"{{"group":{g},"lambda":{lambda},"report":{{}}}}"#))
             .collect();
-        let text = format!(r#"{{"method":"eigen","groups":[{}]}}"#, groups.join(","));
-        std::fs::write(&model, text).unwrap();
+        format!(r#"{{"method":"eigen","groups":[{}]}}"#, groups.join(","))
+    };
+    let duplicate = r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}},{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#;
+    for (text, needle) in [
+        // A zero Lambda would silently act as no constraint.
+        (every_group("[[0,0,0]]"), "not orthonormal"),
+        (every_group("[[1,0,0],[1,0,0]]"), "not orthonormal"),
+        // s = t leaves no null space.
+        (every_group("[[1,0,0],[0,1,0],[0,0,1]]"), "1 <= s < t"),
+        (duplicate.to_owned(), "appears twice"),
+    ] {
+        std::fs::write(&model, &text).unwrap();
         let out = bin()
             .args(["learn-policy", "--method", "cpl"])
             .arg("--data")
@@ -216,23 +220,10 @@ fn constraint_files_that_are_not_orthonormal_constraints_are_refused() {
             .arg(dir.path().join("p.bin"))
             .output()
             .unwrap();
-        assert!(!out.status.success(), "{lambda} accepted");
+        assert!(!out.status.success(), "{text} accepted");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(needle), "{lambda}: {err}");
+        assert!(err.contains(needle), "{text}: {err}");
     }
-    let dup = r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}},{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#;
-    std::fs::write(&model, dup).unwrap();
-    let out = bin()
-        .args(["learn-policy", "--method", "cpl"])
-        .arg("--data")
-        .arg(&train)
-        .arg("--constraints")
-        .arg(&model)
-        .arg("--out")
-        .arg(dir.path().join("p.bin"))
-        .output()
-        .unwrap();
-    assert!(String::from_utf8_lossy(&out.stderr).contains("appears twice"));
 }
 
 #[test]
