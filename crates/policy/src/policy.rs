@@ -22,6 +22,7 @@
 //! The system is solved by Cholesky (faer) after adding `ridge x mean(diag)` to the
 //! diagonal.
 
+use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
@@ -751,9 +752,22 @@ impl Policy {
     pub fn save(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes()?;
         let io = |source| Error::Io { path: path.to_path_buf(), source };
-        let tmp = path.with_extension("tmp-policy");
-        std::fs::write(&tmp, &bytes).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        // A uniquely named temporary file in the target's folder (so the rename never
+        // crosses file systems and two outputs with the same stem cannot collide); it is
+        // removed if anything fails.
+        let folder = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let mut tmp = tempfile::Builder::new()
+            .prefix(".nullspace-policy-")
+            .suffix(".tmp")
+            .tempfile_in(folder)
+            .map_err(io)?;
+        tmp.write_all(&bytes).map_err(io)?;
+        tmp.as_file().sync_all().map_err(io)?;
+        tmp.persist(path).map_err(|e| io(e.error))?;
+        Ok(())
     }
 
     /// Reads a policy from `path`.

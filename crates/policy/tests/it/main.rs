@@ -182,6 +182,11 @@ fn save_and_load_round_trip() {
     let dir = tempfile_dir();
     let path = dir.join("policy.bin");
     policy.save(&path).unwrap();
+    // Saving again replaces the file and leaves no temporary file behind.
+    policy.save(&path).unwrap();
+    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("policy.bin")]);
+    assert!(matches!(policy.save(&dir.join("no-such-folder/p.bin")), Err(Error::Io { .. })));
     let back = Policy::load(&path).unwrap();
     assert_eq!(policy, back);
     let mut a = [0.0; 2];
