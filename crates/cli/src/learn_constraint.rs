@@ -143,10 +143,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let doc = ModelOut { method: args.method.name().to_owned(), groups };
     let mut text = serde_json::to_string_pretty(&doc).context("serialising the model")?;
     text.push('\n');
-    let tmp = args.out.with_extension("json.tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &args.out)
-        .with_context(|| format!("renaming into {}", args.out.display()))?;
+    crate::write_atomic(&args.out, text.as_bytes())
+        .with_context(|| format!("writing {}", args.out.display()))?;
     say!("wrote {}", args.out.display());
     Ok(())
 }

@@ -122,3 +122,59 @@ fn an_output_path_that_would_overwrite_the_data_is_refused() {
     assert_eq!(std::fs::read(&data).unwrap(), before, "the data file changed");
     assert!(!dir.path().join("model.npz").exists());
 }
+
+fn learn(data: &std::path::Path, model: &std::path::Path) -> std::process::Output {
+    nullspace()
+        .args(["learn-constraint", "--data"])
+        .arg(data)
+        .args(["--rows", "3", "--out"])
+        .arg(model)
+        .output()
+        .unwrap()
+}
+
+/// The file names in `dir`, sorted.
+fn listing(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn the_model_goes_through_a_unique_temporary_that_never_outlives_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = simulate(dir.path());
+    // Whatever sits at `<out>.json.tmp` (another run's temporary, under the name a fixed
+    // scheme would use) is neither overwritten nor moved into place.
+    let model = dir.path().join("m.json");
+    let other = dir.path().join("m.json.tmp");
+    std::fs::write(&other, "another run").unwrap();
+    let out = learn(&data, &model);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(std::fs::read_to_string(&other).unwrap(), "another run");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(json["groups"].as_array().unwrap().len(), 2);
+    // Like `File::create`: the model is not private to its owner (0666 less the umask).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let plain = dir.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode();
+        assert_eq!(mode(&model) & 0o777, mode(&plain) & 0o777);
+        std::fs::remove_file(&plain).unwrap();
+    }
+    // A write that fails at the end (the target is a folder) leaves no temporary behind.
+    let blocked = dir.path().join("blocked.json");
+    std::fs::create_dir(&blocked).unwrap();
+    std::fs::write(blocked.join("keep"), "x").unwrap();
+    let out = learn(&data, &blocked);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("blocked.json"));
+    assert_eq!(listing(dir.path()), ["blocked.json", "m.json", "m.json.tmp", "w.npz"]);
+    assert_eq!(listing(&blocked), ["keep"]);
+}
