@@ -157,7 +157,7 @@ pub struct FieldReport {
     pub seconds_coverage: f64,
 }
 
-/// The receptive fields: centres, shared diagonal width, and a spatial index.
+/// The receptive fields: centres and a shared diagonal width.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReceptiveFields {
     pub(crate) dim: usize,
@@ -167,9 +167,15 @@ pub struct ReceptiveFields {
     pub(crate) centres: Vec<f64>,
     pub(crate) width: f64,
     pub(crate) cutoff: f64,
-    pub(crate) tree: KdTree,
     pub(crate) report: FieldReport,
+    /// The centres again, dimension-major (`by_dim[j K + m]`), for the distance scan.
+    /// Derived from `centres`: not stored in files, rebuilt by [`Self::rebuild`].
+    #[serde(skip)]
+    pub(crate) by_dim: Vec<f64>,
 }
+
+/// Centres per block of the distance scan (a stack buffer of this many distances).
+const SCAN: usize = 256;
 
 /// Non-negligible weights, grouped by model (compressed rows).
 #[derive(Debug, Clone, PartialEq)]
@@ -251,7 +257,6 @@ impl ReceptiveFields {
             added = cover(&z, d, &mut centres, &mut near, limit);
         }
         let dmax = near.iter().copied().fold(0.0, f64::max);
-        let tree = KdTree::build(&centres, d);
         let report = FieldReport {
             kmeans_models: k0,
             added_models: added,
@@ -261,7 +266,64 @@ impl ReceptiveFields {
             seconds_kmeans,
             seconds_coverage: t1.elapsed().as_secs_f64(),
         };
-        Ok(Self { dim: d, offset, scale, centres, width, cutoff: params.cutoff, tree, report })
+        let mut fields = Self {
+            dim: d,
+            offset,
+            scale,
+            centres,
+            width,
+            cutoff: params.cutoff,
+            report,
+            by_dim: Vec::new(),
+        };
+        fields.rebuild();
+        Ok(fields)
+    }
+
+    /// Rebuilds the derived dimension-major copy of the centres (after deserialisation).
+    pub(crate) fn rebuild(&mut self) {
+        let (d, k) = (self.dim, self.len());
+        self.by_dim = vec![0.0; d * k];
+        for m in 0..k {
+            for j in 0..d {
+                self.by_dim[j * k + m] = self.centres[m * d + j];
+            }
+        }
+    }
+
+    /// Calls `f(m, |z - c_m|^2)` for every centre with squared distance below `r2`, in
+    /// increasing `m`, and returns the smallest squared distance. No allocation.
+    ///
+    /// A brute-force scan over the dimension-major centres: the inner loop runs over
+    /// centres, so it vectorises, and it beats a k-d tree in 9 dimensions, where the
+    /// radius of a receptive field is a large part of the data's extent. Each distance is
+    /// summed over dimensions in order, so it equals [`dist2`] bit for bit.
+    #[inline]
+    pub(crate) fn scan(&self, z: &[f64], r2: f64, mut f: impl FnMut(usize, f64)) -> f64 {
+        let (d, k) = (self.dim, self.len());
+        let mut buf = [0.0f64; SCAN];
+        let mut dmin = f64::INFINITY;
+        let mut start = 0;
+        while start < k {
+            let len = SCAN.min(k - start);
+            let acc = &mut buf[..len];
+            acc.fill(0.0);
+            for (j, &zj) in z.iter().enumerate().take(d) {
+                let col = &self.by_dim[j * k + start..j * k + start + len];
+                for (a, c) in acc.iter_mut().zip(col) {
+                    let t = zj - c;
+                    *a += t * t;
+                }
+            }
+            for (i, &v) in acc.iter().enumerate() {
+                dmin = dmin.min(v);
+                if v < r2 {
+                    f(start + i, v);
+                }
+            }
+            start += len;
+        }
+        dmin
     }
 
     /// Number of local models `K`.
@@ -343,7 +405,7 @@ impl ReceptiveFields {
         let mut max_weight = vec![0.0; n];
         for (i, x) in raw.chunks_exact(d).enumerate() {
             self.standardise_into(x, &mut z);
-            self.tree.within(&self.centres, d, &z, r2, |m, v| {
+            self.scan(&z, r2, |m, v| {
                 let w = (inv * v).exp();
                 if w >= self.cutoff {
                     pairs.push((m as u32, i as u32, w));
@@ -392,7 +454,10 @@ impl ReceptiveFields {
         {
             return Err("non-finite field parameters".into());
         }
-        self.tree.validate(self.len(), d)
+        if self.by_dim.len() != self.centres.len() {
+            return Err("centre index not built".into());
+        }
+        Ok(())
     }
 }
 
@@ -607,6 +672,39 @@ mod tests {
         // D in original units: widths scale with each dimension's spread.
         let w = f.widths();
         assert!(w[1] > w[0]);
+    }
+
+    #[test]
+    fn scan_matches_dist2_bit_for_bit_across_blocks() {
+        // More centres than one scan block, so the block boundaries are exercised.
+        let x = cloud(2000, 9, 4);
+        let p = FieldParams {
+            allocation: Allocation::Fixed { models: 3 * SCAN + 17 },
+            kmeans: KMeansParams { max_iterations: 1, ..FieldParams::default().kmeans },
+            ..Default::default()
+        };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        let k = f.len();
+        let mut z = vec![0.0; 9];
+        for i in (0..2000).step_by(97) {
+            let xi: Vec<f64> = (0..9).map(|j| x[(i, j)]).collect();
+            f.standardise_into(&xi, &mut z);
+            let want: Vec<f64> =
+                (0..k).map(|m| dist2(&z, &f.centres[m * 9..(m + 1) * 9])).collect();
+            let r2 = want[want.len() / 2];
+            let mut got = Vec::new();
+            let dmin = f.scan(&z, r2, |m, v| got.push((m, v)));
+            let expect: Vec<(usize, f64)> =
+                want.iter().copied().enumerate().filter(|&(_, v)| v < r2).collect();
+            assert_eq!(got.len(), expect.len());
+            for ((m, v), (m2, v2)) in got.iter().zip(&expect) {
+                assert_eq!((m, v.to_bits()), (m2, v2.to_bits()));
+            }
+            assert_eq!(
+                dmin.to_bits(),
+                want.iter().copied().fold(f64::INFINITY, f64::min).to_bits()
+            );
+        }
     }
 
     #[test]

@@ -1,24 +1,22 @@
-//! A static k-d tree over the receptive-field centres, for radius queries.
+//! A static k-d tree over points (the training samples), for radius queries.
 //!
-//! Every sample only needs the few local models whose weight is not negligible; the tree
-//! finds them without scanning all `K` centres. Queries are allocation-free (an explicit
-//! fixed-size stack), so prediction stays allocation-free.
-
-use serde::{Deserialize, Serialize};
+//! The coverage pass of the receptive fields asks, for each new centre, which samples
+//! it brings closer; the tree answers without scanning all samples. Queries are
+//! allocation-free (an explicit fixed-size stack).
 
 /// Leaves hold at most this many centres.
 const LEAF: usize = 8;
 /// Depth bound of the explicit query stack (a balanced tree over `K <= 2^60` centres).
 const STACK: usize = 128;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 enum Node {
     Leaf { start: usize, end: usize },
     Split { dim: usize, value: f64, left: usize, right: usize },
 }
 
 /// The tree: node array plus a permutation of the centre indices.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct KdTree {
     nodes: Vec<Node>,
     order: Vec<usize>,
@@ -108,49 +106,6 @@ impl KdTree {
             }
         }
     }
-
-    /// Checks the structure read from a file: indices in range, a permutation.
-    pub(crate) fn validate(&self, k: usize, d: usize) -> Result<(), String> {
-        if self.order.len() != k {
-            return Err(format!("tree indexes {} centres, policy has {k}", self.order.len()));
-        }
-        let mut seen = vec![false; k];
-        for &i in &self.order {
-            if i >= k || seen[i] {
-                return Err("tree order is not a permutation".into());
-            }
-            seen[i] = true;
-        }
-        if k > 0 && self.nodes.is_empty() {
-            return Err("empty tree".into());
-        }
-        for node in &self.nodes {
-            match *node {
-                Node::Leaf { start, end } if start > end || end > k => {
-                    return Err("tree leaf out of range".into())
-                }
-                Node::Split { dim, left, right, value, .. }
-                    if dim >= d
-                        || left >= self.nodes.len()
-                        || right >= self.nodes.len()
-                        || !value.is_finite() =>
-                {
-                    return Err("tree split out of range".into())
-                }
-                _ => {}
-            }
-        }
-        // Children always come after their parent when built; require it, which rules out
-        // cycles in a hand-crafted file.
-        for (id, node) in self.nodes.iter().enumerate() {
-            if let Node::Split { left, right, .. } = *node {
-                if left <= id || right <= id {
-                    return Err("tree child precedes parent".into());
-                }
-            }
-        }
-        Ok(())
-    }
 }
 
 #[cfg(test)]
@@ -165,7 +120,6 @@ mod tests {
         let d = 4;
         let c: Vec<f64> = (0..300 * d).map(|_| rng.random::<f64>()).collect();
         let tree = KdTree::build(&c, d);
-        tree.validate(300, d).unwrap();
         for _ in 0..50 {
             let z: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
             let mut got = Vec::new();

@@ -143,12 +143,17 @@ fn packed(i: usize, j: usize, n: usize) -> usize {
     i * n - i * (i + 1) / 2 + j
 }
 
-/// Per-thread scratch of the local fits.
+/// Per-thread scratch of the local fits. The per-chunk buffers are stored transposed
+/// (one column per sample), so that packing a sample writes contiguous memory.
 struct Workspace {
-    y: Mat<f64>,
-    k: Mat<f64>,
-    h: Mat<f64>,
-    phi: Mat<f64>,
+    /// `pg x CHUNK`: column `r` is `w_r` times packed `R_rᵀR_r`.
+    yt: Mat<f64>,
+    /// `pp x CHUNK`: column `r` is packed `phi_r phi_rᵀ`.
+    kt: Mat<f64>,
+    /// `q x CHUNK`: column `r` is `w_r R_rᵀ ns_u_r`.
+    ht: Mat<f64>,
+    /// `p x CHUNK`: column `r` is `phi_r`.
+    phit: Mat<f64>,
     m: Mat<f64>,
     r: Mat<f64>,
     a: Mat<f64>,
@@ -161,10 +166,10 @@ impl Workspace {
     fn new(q: usize, p: usize) -> Self {
         let (pg, pp) = (q * (q + 1) / 2, p * (p + 1) / 2);
         Self {
-            y: Mat::zeros(CHUNK, pg),
-            k: Mat::zeros(CHUNK, pp),
-            h: Mat::zeros(CHUNK, q),
-            phi: Mat::zeros(CHUNK, p),
+            yt: Mat::zeros(pg, CHUNK),
+            kt: Mat::zeros(pp, CHUNK),
+            ht: Mat::zeros(q, CHUNK),
+            phit: Mat::zeros(p, CHUNK),
             m: Mat::zeros(pg, pp),
             r: Mat::zeros(q, p),
             a: Mat::zeros(q * p, q * p),
@@ -413,37 +418,44 @@ fn fit_local(
             wsum += wt;
             w2sum += wt * wt;
             fields.standardise_into(&xs[s * d..(s + 1) * d], &mut ws.z);
-            for i in 0..d {
-                ws.phi[(row, i)] = (ws.z[i] - centre[i]) * inv_h;
+            let phi = ws.phit.col_as_slice_mut(row);
+            for ((f, z), c) in phi.iter_mut().zip(&ws.z).zip(centre) {
+                *f = (z - c) * inv_h;
             }
-            ws.phi[(row, d)] = 1.0;
+            phi[d] = 1.0;
+            let phi = ws.phit.col_as_slice(row);
+            // Packed upper triangle, row by row: the order of `packed(i, j, p)`.
+            let kcol = ws.kt.col_as_slice_mut(row);
+            let mut at = 0;
             for i in 0..p {
-                for j in i..p {
-                    ws.k[(row, packed(i, j, p))] = ws.phi[(row, i)] * ws.phi[(row, j)];
+                let fi = phi[i];
+                for (kv, fj) in kcol[at..at + p - i].iter_mut().zip(&phi[i..]) {
+                    *kv = fi * fj;
                 }
+                at += p - i;
             }
             let g = &tg.gram[s * pg..(s + 1) * pg];
-            for (c, gv) in g.iter().enumerate() {
-                ws.y[(row, c)] = wt * gv;
+            for (y, gv) in ws.yt.col_as_slice_mut(row).iter_mut().zip(g) {
+                *y = wt * gv;
             }
             let h = &tg.rhs[s * q..(s + 1) * q];
-            for (a, hv) in h.iter().enumerate() {
-                ws.h[(row, a)] = wt * hv;
+            for (hv, hs) in ws.ht.col_as_slice_mut(row).iter_mut().zip(h) {
+                *hv = wt * hs;
             }
         }
         matmul(
             ws.m.as_mut(),
             Accum::Add,
-            ws.y.as_ref().subrows(0, rows).transpose(),
-            ws.k.as_ref().subrows(0, rows),
+            ws.yt.as_ref().subcols(0, rows),
+            ws.kt.as_ref().subcols(0, rows).transpose(),
             1.0,
             Par::Seq,
         );
         matmul(
             ws.r.as_mut(),
             Accum::Add,
-            ws.h.as_ref().subrows(0, rows).transpose(),
-            ws.phi.as_ref().subrows(0, rows),
+            ws.ht.as_ref().subcols(0, rows),
+            ws.phit.as_ref().subcols(0, rows).transpose(),
             1.0,
             Par::Seq,
         );
@@ -506,14 +518,13 @@ fn fit_local(
     Ok((coeffs, report, (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64()))
 }
 
-/// Largest state dimension predicted through the spatial index with a stack buffer;
-/// beyond it prediction scans all models (still without allocating).
-const MAX_INDEXED_DIM: usize = 64;
+/// Largest state dimension standardised into a stack buffer by [`Policy::predict_into`].
+const STACK_DIM: usize = 64;
 
 /// File magic of serialised policies.
 const MAGIC: &[u8; 8] = b"NSPOLICY";
 /// Format version of serialised policies.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -552,7 +563,8 @@ impl Policy {
         &self.coefficients[m * s..(m + 1) * s]
     }
 
-    /// `pî(x)` (eq. 19) for one state, written into `out` (length `q`); no allocation.
+    /// `pî(x)` (eq. 19) for one state, written into `out` (length `q`); no allocation for
+    /// states of up to 64 dimensions.
     ///
     /// # Errors
     /// Wrong lengths, non-finite state.
@@ -578,44 +590,32 @@ impl Policy {
         let f = &self.fields;
         let inv2 = -0.5 / (f.width * f.width);
         let mut wsum = 0.0;
-        if d <= MAX_INDEXED_DIM {
-            let mut zbuf = [0.0f64; MAX_INDEXED_DIM];
-            let z = &mut zbuf[..d];
-            f.standardise_into(x, z);
-            let z = &*z;
-            f.tree.within(&f.centres, d, z, f.radius2(), |m, v| {
-                let w = (inv2 * v).exp();
-                wsum += w;
-                self.accumulate(m, z, w, out);
-            });
-            if wsum > 0.0 {
-                out.iter_mut().for_each(|o| *o /= wsum);
-                return Ok(());
-            }
-        }
-        // Far from every centre (or very high dimension): weights relative to the nearest
-        // model, so that the ratio of eq. 19 stays finite.
-        let dist = |m: usize| -> f64 {
-            (0..d).map(|j| ((x[j] - f.offset[j]) / f.scale[j] - f.centres[m * d + j]).powi(2)).sum()
+        let mut zbuf = [0.0f64; STACK_DIM];
+        let mut heap;
+        let z: &mut [f64] = if d <= STACK_DIM {
+            &mut zbuf[..d]
+        } else {
+            // Only for states wider than STACK_DIM: the one allocation of this function.
+            heap = vec![0.0; d];
+            &mut heap
         };
-        let dmin = (0..f.len()).map(dist).fold(f64::INFINITY, f64::min);
-        for m in 0..f.len() {
-            let w = (inv2 * (dist(m) - dmin)).exp();
-            if w < 1e-300 {
-                continue;
-            }
+        f.standardise_into(x, z);
+        let z = &*z;
+        let dmin = f.scan(z, f.radius2(), |m, v| {
+            let w = (inv2 * v).exp();
             wsum += w;
-            let b = self.coefficients(m);
-            let p = d + 1;
-            for (a, o) in out.iter_mut().enumerate() {
-                let row = &b[a * p..(a + 1) * p];
-                let mut s = row[d];
-                for j in 0..d {
-                    s += row[j] * ((x[j] - f.offset[j]) / f.scale[j] - f.centres[m * d + j])
-                        / f.width;
+            self.accumulate(m, z, w, out);
+        });
+        if wsum == 0.0 {
+            // Far from every centre: weights relative to the nearest model, so that the
+            // ratio of eq. 19 stays finite.
+            f.scan(z, f64::INFINITY, |m, v| {
+                let w = (inv2 * (v - dmin)).exp();
+                if w >= 1e-300 {
+                    wsum += w;
+                    self.accumulate(m, z, w, out);
                 }
-                *o += w * s;
-            }
+            });
         }
         out.iter_mut().for_each(|o| *o /= wsum);
         Ok(())
@@ -720,12 +720,13 @@ impl Policy {
         if found != sum {
             return Err(Error::ChecksumMismatch { expected: sum, found });
         }
-        let (policy, used): (Policy, usize) =
+        let (mut policy, used): (Policy, usize) =
             bincode::serde::decode_from_slice(payload, bincode::config::standard())
                 .map_err(|e| Error::Corrupt { reason: e.to_string() })?;
         if used != payload.len() {
             return Err(Error::Corrupt { reason: "payload longer than the policy".into() });
         }
+        policy.fields.rebuild();
         policy.validate().map_err(|reason| Error::Corrupt { reason })?;
         Ok(policy)
     }

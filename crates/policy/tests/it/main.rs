@@ -176,6 +176,54 @@ fn small_policy() -> Policy {
     fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &FitParams::default()).unwrap()
 }
 
+/// Eq. 19 evaluated directly: every model whose weight exceeds the cutoff, in the
+/// standardised regressor `phi_m = [(z - c_m) / h; 1]`.
+#[test]
+fn prediction_equals_eq19_over_the_models_above_the_cutoff() {
+    let pb = linear_problem(3000, 3, 2, 1, 8);
+    let fields = ReceptiveFields::allocate(
+        pb.x.as_ref(),
+        &FieldParams {
+            allocation: Allocation::Fixed { models: 600 },
+            width: WidthRule::Spread(0.3),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let p = fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &FitParams::default())
+        .unwrap();
+    let (d, q) = (3, 2);
+    let spread = fields.widths();
+    let mut out = [0.0; 2];
+    for i in (0..3000).step_by(101) {
+        let x: Vec<f64> = (0..d).map(|j| pb.x[(i, j)]).collect();
+        p.predict_into(&x, &mut out).unwrap();
+        let (mut num, mut den) = ([0.0; 2], 0.0);
+        for m in 0..fields.len() {
+            let w = fields.weight(m, &x);
+            if w <= 1e-2 {
+                continue;
+            }
+            let c = fields.centre(m);
+            // (x - c) / sqrt(D) = (z - c_z) / h in standardised units.
+            let phi: Vec<f64> = (0..d)
+                .map(|j| (x[j] - c[j]) / spread[j].sqrt())
+                .chain(std::iter::once(1.0))
+                .collect();
+            let b = p.coefficients(m);
+            for a in 0..q {
+                num[a] += w * (0..=d).map(|j| b[a * (d + 1) + j] * phi[j]).sum::<f64>();
+            }
+            den += w;
+        }
+        assert!(den > 0.0);
+        for a in 0..q {
+            let want = num[a] / den;
+            assert!((out[a] - want).abs() <= 1e-9 * (1.0 + want.abs()), "{} vs {want}", out[a]);
+        }
+    }
+}
+
 #[test]
 fn save_and_load_round_trip() {
     let policy = small_policy();
