@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 use faer::MatRef;
 use nullspace_constraints::{fit, FitParams, FitReport, Method, Problem, ProjectorWorkspace};
 use nullspace_data::Dataset;
@@ -59,6 +59,8 @@ fn errors(
 ) -> anyhow::Result<Option<(f64, f64)>> {
     let (Some(pi), Some(ns_u)) = (&ds.pi, &ds.ns_u) else { return Ok(None) };
     let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    crate::scale::check_squares("pi", pi.as_slice(), q)?;
+    crate::scale::check_squares("ns_u", ns_u.as_slice(), q)?;
     let n = idx.len();
     let mut ws = ProjectorWorkspace::new();
     let (mut true_npi, mut npi, mut nns, mut us, mut nsu) =
@@ -75,7 +77,9 @@ fn errors(
     }
     let v = |x: &[f64]| MatRef::from_row_major_slice(x, n, q).to_owned();
     let nppe = nullspace_eval::nppe(v(&true_npi).as_ref(), v(&npi).as_ref(), v(&us).as_ref())?;
+    let nppe = crate::scale::finite_metric("nPPE", "`ns_u` and the learned N `pi`", nppe)?;
     let npoe = nullspace_eval::npoe(v(&nsu).as_ref(), v(&nns).as_ref(), v(&us).as_ref())?;
+    let npoe = crate::scale::finite_metric("nPOE", "`ns_u` and the learned N `ns_u`", npoe)?;
     Ok(Some((nppe, npoe)))
 }
 
@@ -85,6 +89,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", args.data.display()))?;
     ds.validate().with_context(|| format!("validating {}", args.data.display()))?;
     let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    crate::scale::check_squares("u", ds.u.as_slice(), q)
+        .and_then(|()| crate::scale::check_squares("jacobian", ds.jacobian.as_slice(), t * q))
+        .with_context(|| args.data.display().to_string())?;
     let params =
         FitParams { method: args.method, rows: args.rows, seed: args.seed, ..Default::default() };
     params.check().context("fit parameters")?;
@@ -101,6 +108,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             problem
                 .extend_row_major(q, ds.jacobian.matrix(i), ds.u.row(i))
                 .with_context(|| format!("group {g}, sample {i}"))?;
+        }
+        // Each array's squares are finite, but `v = J u` can still overflow `M`, which the
+        // fit would report as "all actions zero".
+        let m = problem.m();
+        if (0..t).any(|a| (0..t).any(|b| !m[(a, b)].is_finite())) {
+            let u: Vec<f64> = idx.iter().flat_map(|&i| ds.u.row(i)).copied().collect();
+            let j: Vec<f64> = idx.iter().flat_map(|&i| ds.jacobian.matrix(i)).copied().collect();
+            bail!(
+                "{}: `jacobian` and `u` of group {g}: values too large together (overflow): \
+                 M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \
+                 |jacobian| is {:.3e}, the largest |u| {:.3e}; rescale the data",
+                args.data.display(),
+                crate::scale::largest(&j).1,
+                crate::scale::largest(&u).1,
+            );
         }
         let fitted = fit(&problem, &params)
             .with_context(|| format!("learning the constraint of group {g}"))?;

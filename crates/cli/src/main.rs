@@ -66,6 +66,7 @@ fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
 mod fk;
 mod learn_constraint;
 mod policy;
+mod scale;
 mod simulate;
 
 /// Learn robot constraints and null-space policies from demonstrations.

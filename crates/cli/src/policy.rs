@@ -169,6 +169,16 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     crate::check_output(&args.out, &args.data, "bin")?;
     let data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
+    let (q, t) = (data.action_dim(), data.jacobian.rows());
+    crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
+        .and_then(|()| crate::scale::check_squares("u", data.u.as_slice(), q))
+        .and_then(|()| match args.method {
+            PolicyMethod::Cpl => {
+                crate::scale::check_squares("jacobian", data.jacobian.as_slice(), t * q)
+            }
+            PolicyMethod::Ccl => Ok(()),
+        })
+        .with_context(|| args.data.display().to_string())?;
     let allocation = match args.models {
         Some(models) => Allocation::Fixed { models },
         None => Allocation::Coverage { samples_per_model: args.samples_per_model, threshold: 0.7 },
@@ -186,7 +196,6 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         PolicyMethod::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
     });
     let fit_params = FitParams { ridge, parallel: true };
-    let q = data.action_dim();
     let policy = match args.method {
         PolicyMethod::Cpl => {
             let Some(path) = &args.constraints else {
@@ -230,8 +239,20 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
         data.action_dim(),
         policy.action_dim()
     );
+    crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
+        .with_context(|| args.data.display().to_string())?;
     let pred = policy.predict(view(&data.x)).context("predicting")?;
     let (n, q) = (pred.nrows(), pred.ncols());
+    // Finite states far enough from the training data overflow the standardised distances
+    // to the centres (eq. 19) and give NaN predictions.
+    if let Some(i) = (0..n).find(|&i| (0..q).any(|j| !pred[(i, j)].is_finite())) {
+        bail!(
+            "{}: `x`: values too large (overflow) for this policy: sample {i} (largest |x| \
+             {:.3e}) lies so far from the training states that its prediction overflows",
+            args.data.display(),
+            crate::scale::largest(data.x.row(i)).1
+        );
+    }
     let flat: Vec<f64> =
         (0..n).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| pred[(i, j)]).collect();
     data.pi_hat = Some(Matrix::new(n, q, flat).context("building pi_hat")?);
@@ -253,8 +274,15 @@ pub(crate) fn score(data: &Dataset) -> anyhow::Result<Vec<String>> {
     let Some(pi_hat) = &data.pi_hat else { return Ok(lines) };
     let Some(pi) = &data.pi else { return Ok(lines) };
     let (n, q) = (data.len(), data.action_dim());
-    lines.push(format!("nUPE {:.6e}", nullspace_eval::nupe(view(pi), view(pi_hat))?));
-    let ns_u = data.ns_u.as_ref().unwrap_or(&data.u);
+    let (ns_u, ns_u_name) = match &data.ns_u {
+        Some(ns_u) => (ns_u, "ns_u"),
+        None => (&data.u, "u"),
+    };
+    crate::scale::check_squares("pi", pi.as_slice(), q)?;
+    crate::scale::check_squares(ns_u_name, ns_u.as_slice(), q)?;
+    let finite = crate::scale::finite_metric;
+    let nupe = finite("nUPE", "`pi` and `pi_hat`", nullspace_eval::nupe(view(pi), view(pi_hat))?)?;
+    lines.push(format!("nUPE {nupe:.6e}"));
     if let Some(lambda) = &data.lambda {
         // True N_n from the ground-truth Lambda of the sample's group.
         let mut models = Vec::new();
@@ -276,13 +304,17 @@ pub(crate) fn score(data: &Dataset) -> anyhow::Result<Vec<String>> {
             }
         }
         let npi = MatRef::from_row_major_slice(&npi, n, q);
-        lines.push(format!("nCPE {:.6e}", nullspace_eval::ncpe(view(ns_u), npi, view(pi))?));
+        let ncpe = nullspace_eval::ncpe(view(ns_u), npi, view(pi))?;
+        let ncpe = finite("nCPE", &format!("`{ns_u_name}` and N `pi_hat`"), ncpe)?;
+        lines.push(format!("nCPE {ncpe:.6e}"));
     }
     let mut ppi = vec![0.0; n * q];
     for i in 0..n {
         nullspace_eval::ccl_project(ns_u.row(i), pi_hat.row(i), &mut ppi[i * q..(i + 1) * q]);
     }
     let ppi = MatRef::from_row_major_slice(&ppi, n, q);
-    lines.push(format!("nCCE {:.6e}", nullspace_eval::ncce(view(ns_u), ppi, view(pi))?));
+    let ncce = nullspace_eval::ncce(view(ns_u), ppi, view(pi))?;
+    let ncce = finite("nCCE", &format!("`{ns_u_name}` and P `pi_hat`"), ncce)?;
+    lines.push(format!("nCCE {ncce:.6e}"));
     Ok(lines)
 }

@@ -3,5 +3,6 @@
 
 mod fk;
 mod learn_constraint;
+mod overflow;
 mod policy;
 mod simulate;

@@ -6,7 +6,7 @@ use std::process::Command;
 
 use nullspace_data::{Dataset, Matrix, Stack};
 
-fn bin() -> Command {
+pub(crate) fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_nullspace"))
 }
 
@@ -17,7 +17,7 @@ fn policy(x: &[f64]) -> [f64; 3] {
 }
 
 /// Samples on a deterministic grid-like pseudo-random sequence; group g uses NORMALS[g].
-fn toy(n_per_group: usize, offset: usize) -> Dataset {
+pub(crate) fn toy(n_per_group: usize, offset: usize) -> Dataset {
     let groups = NORMALS.len();
     let n = n_per_group * groups;
     let (mut x, mut u, mut pi, mut grp) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -52,7 +52,7 @@ fn toy(n_per_group: usize, offset: usize) -> Dataset {
     d
 }
 
-fn write_constraints(path: &Path) {
+pub(crate) fn write_constraints(path: &Path) {
     let groups: Vec<serde_json::Value> = NORMALS
         .iter()
         .enumerate()
@@ -69,7 +69,7 @@ fn metric(stdout: &str, name: &str) -> f64 {
         .unwrap_or_else(|| panic!("no {name} in {stdout}"))
 }
 
-fn run(cmd: &mut Command) -> String {
+pub(crate) fn run(cmd: &mut Command) -> String {
     let out = cmd.output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8(out.stdout).unwrap()
