@@ -16,6 +16,14 @@ macro_rules! say {
     }};
 }
 
+/// A `warning: ...` line on stderr that never panics (see `say!`).
+macro_rules! warning {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), "warning: {}", format_args!($($arg)*));
+    }};
+}
+
 /// Refuses an output path without the extension the command writes (`wanted`), or equal
 /// to the input, so a slip of `--out` cannot overwrite the recording it learns from.
 fn check_output(out: &std::path::Path, data: &std::path::Path, wanted: &str) -> anyhow::Result<()> {
@@ -87,6 +95,12 @@ enum Command {
     /// Learn the constraint matrix Lambda of each constraint set in a data file.
     LearnConstraint(learn_constraint::Args),
     /// Learn an unconstrained policy (CPL or CCL) from null-space observations.
+    ///
+    /// The fit is judged by how much data each local model got: no training sample in any
+    /// receptive field (a --width far too small) is an error and writes nothing; a warning
+    /// line on stderr says when most local models got no samples or fewer effective samples
+    /// than their coefficients (--width too small, or too many --models), or when every
+    /// field covers all samples so the models coincide (--width too large).
     LearnPolicy(policy::LearnArgs),
     /// Predict the unconstrained policy on the states of a data file.
     Predict(policy::PredictArgs),

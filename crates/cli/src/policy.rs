@@ -37,13 +37,21 @@ pub struct LearnArgs {
     /// Learned constraints (JSON written by `learn-constraint`); required for cpl.
     #[arg(long)]
     pub constraints: Option<PathBuf>,
-    /// Fixed number of local models (default: the coverage rule of Section V-B).
+    /// Fixed number of local models (default: the coverage rule of Section V-B, which adds
+    /// models until every training sample has weight >= 0.7 from one of them). With a
+    /// fixed number nothing guarantees coverage: too many models, or a small --width,
+    /// leave models without samples (warned, or an error when no model has any).
     #[arg(long)]
     pub models: Option<usize>,
-    /// Training samples per k-means centre before the coverage pass.
-    #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL)]
+    /// Training samples per k-means centre before the coverage pass (coverage rule only;
+    /// refused with --models, which it would not affect).
+    #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL, conflicts_with = "models")]
     pub samples_per_model: f64,
-    /// Receptive-field width h, in standard deviations of each state dimension.
+    /// Receptive-field width h, in standard deviations of each state dimension, between
+    /// 1e-150 and 1e150. Too small: local models get few or no samples (with the coverage
+    /// rule, about one model per sample); too large: every field covers all samples and
+    /// the policy is one global linear model. Both are warned about; a width that leaves
+    /// every model without samples is an error.
     #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_WIDTH)]
     pub width: f64,
     /// Ridge, relative to the mean diagonal of each local normal matrix (default: 0.1 for
@@ -179,6 +187,13 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             PolicyMethod::Ccl => Ok(()),
         })
         .with_context(|| args.data.display().to_string())?;
+    // Outside this range h^2 or 1/h^2 of the weights (eq. 19) under- or overflows.
+    ensure!(
+        (1e-150..=1e150).contains(&args.width),
+        "--width {}: must be between 1e-150 and 1e150 standard deviations (default {})",
+        number(args.width),
+        nullspace_policy::fields::DEFAULT_WIDTH
+    );
     let allocation = match args.models {
         Some(models) => Allocation::Fixed { models },
         None => Allocation::Coverage { samples_per_model: args.samples_per_model, threshold: 0.7 },
@@ -208,6 +223,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         PolicyMethod::Ccl => fit(view(&data.x), view(&data.u), Projection::Ccl, &fields, &fit_params),
     }
     .context("fitting the local models")?;
+    let warnings = judge_fields(&policy, &args, field_params.cutoff, data.len())?;
     policy.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let r = policy.report();
     let fr = policy.fields().report();
@@ -220,8 +236,83 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         r.pairs
     );
     let worst = r.models.iter().map(|m| m.condition_estimate).fold(0.0, f64::max);
+    let mut samples: Vec<usize> = r.models.iter().map(|m| m.samples).collect();
+    let mut effective: Vec<f64> = r.models.iter().map(|m| m.effective_samples).collect();
+    samples.sort_unstable();
+    effective.sort_unstable_by(f64::total_cmp);
+    say!(
+        "samples per local model: min {}, median {}, max {}; effective samples: median {:.1}; {} without samples",
+        samples[0],
+        samples[samples.len() / 2],
+        samples[samples.len() - 1],
+        effective[effective.len() / 2],
+        samples.iter().filter(|&&s| s == 0).count()
+    );
     say!("worst local condition estimate {worst:.3e}; wrote {}", args.out.display());
+    warnings.iter().for_each(|w| warning!("{w}"));
     Ok(())
+}
+
+/// `v` as typed on a command line: plain for ordinary magnitudes, `1e-9` style otherwise.
+fn number(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// What the data each local model got say about the field options (`--width`,
+/// `--models`): an error when the policy would be untrained (no training sample has a
+/// weight of at least `cutoff` in any receptive field, so every model predicts zero), and
+/// warnings when it is degenerate; `n` is the number of training samples.
+fn judge_fields(
+    policy: &Policy,
+    args: &LearnArgs,
+    cutoff: f64,
+    n: usize,
+) -> anyhow::Result<Vec<String>> {
+    let models = &policy.report().models;
+    let k = models.len();
+    let options = match args.models {
+        Some(m) => format!("--width {} with --models {m}", number(args.width)),
+        None => format!("--width {}", number(args.width)),
+    };
+    let default_width = nullspace_policy::fields::DEFAULT_WIDTH;
+    let empty = models.iter().filter(|m| m.samples == 0).count();
+    ensure!(
+        empty < k,
+        "{options}: no training sample has weight >= {cutoff} in any of the {k} receptive \
+         fields, so every local model is untrained and the policy would predict zero \
+         everywhere; use a larger --width (default {default_width})"
+    );
+    let mut warnings = Vec::new();
+    // A local linear model has n + 1 coefficients per action dimension.
+    let p = policy.state_dim() + 1;
+    let starved = models.iter().filter(|m| m.effective_samples < p as f64).count();
+    let fewer = if args.models.is_some() { " or fewer --models" } else { "" };
+    if 2 * empty > k {
+        warnings.push(format!(
+            "{empty} of {k} local models have no training sample in their receptive field \
+             ({options}): they are untrained and pull the predictions near their centres \
+             towards zero; use a larger --width{fewer}"
+        ));
+    } else if 2 * starved > k {
+        warnings.push(format!(
+            "{starved} of {k} local models rest on fewer effective samples than the {p} \
+             coefficients of a local linear model ({options}): their slopes come from the \
+             ridge, not from the data; use a larger --width{fewer}"
+        ));
+    }
+    // With a single model a global fit is what was asked for.
+    if k > 1 && models.iter().all(|m| m.weight_sum > 0.99 * n as f64) {
+        warnings.push(format!(
+            "all {k} receptive fields weigh the {n} training samples by more than 0.99 on \
+             average ({options}): the local models coincide and the policy is one global \
+             linear model; use a smaller --width (default {default_width})"
+        ));
+    }
+    Ok(warnings)
 }
 
 /// `nullspace predict`.

@@ -254,3 +254,69 @@ fn predict_writes_its_output_even_when_the_ground_truth_cannot_be_scored() {
     assert!(stdout.contains("not computed"), "{stdout}");
     assert!(nullspace_data::read(&out_file).unwrap().pi_hat.is_some());
 }
+
+/// `learn-policy --method ccl` on `train` with extra options: (success, stdout, stderr).
+fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> (bool, String, String) {
+    let res = bin()
+        .args(["learn-policy", "--method", "ccl"])
+        .args(options)
+        .arg("--data")
+        .arg(train)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
+    (res.status.success(), text(res.stdout), text(res.stderr))
+}
+
+#[test]
+fn degenerate_field_options_are_refused_or_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(100, 0)).unwrap();
+    let pol = dir.path().join("p.bin");
+    // No sample in any receptive field: the policy would be zero everywhere; nothing written.
+    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "1e-9", "--models", "10"]);
+    assert!(!ok && err.contains("--width 1e-9") && err.contains("no training sample"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!pol.exists());
+    // Widths whose square under- or overflows are refused by name.
+    for width in ["1e-200", "1e200", "0"] {
+        let (ok, _, err) = learn_ccl(&train, &pol, &["--width", width]);
+        assert!(!ok && err.contains("--width") && err.contains("between"), "{width}: {err}");
+        assert!(!pol.exists());
+    }
+    // Tiny fields under the coverage rule: about one model per sample, written but warned.
+    let (ok, stdout, err) = learn_ccl(&train, &pol, &["--width", "1e-9"]);
+    assert!(ok, "{err}");
+    assert!(err.starts_with("warning: ") && err.contains("--width 1e-9"), "{err}");
+    assert!(err.contains("fewer effective samples than the 4 coefficients"), "{err}");
+    assert!(stdout.contains("effective samples: median 1.0"), "{stdout}");
+    assert!(pol.exists());
+    // Fixed models with small fields: most of them get no sample at all.
+    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "0.02", "--models", "40"]);
+    assert!(ok, "{err}");
+    assert!(err.contains("local models have no training sample") && err.contains("--models 40"));
+    // Huge fields: every model sees every sample alike, one global linear model.
+    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "1e9", "--models", "10"]);
+    assert!(ok, "{err}");
+    assert!(err.contains("one global linear model") && err.contains("--width 1e9"), "{err}");
+    // The defaults warn about nothing.
+    let (ok, stdout, err) = learn_ccl(&train, &pol, &[]);
+    assert!(ok && err.is_empty(), "{err}");
+    assert!(stdout.contains("samples per local model"), "{stdout}");
+    // --samples-per-model only steers the coverage rule: with --models it is refused.
+    let (ok, _, err) = learn_ccl(&train, &pol, &["--models", "5", "--samples-per-model", "3"]);
+    assert!(!ok && err.contains("--samples-per-model"), "{err}");
+}
+
+#[test]
+fn learn_policy_help_explains_the_degenerate_fields() {
+    let out = bin().args(["learn-policy", "--help"]).output().unwrap();
+    let help = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success());
+    for needle in ["no training sample in any", "warning line", "one global linear model"] {
+        assert!(help.contains(needle), "{needle:?} not in\n{help}");
+    }
+}
