@@ -168,14 +168,81 @@ pub struct ReceptiveFields {
     pub(crate) width: f64,
     pub(crate) cutoff: f64,
     pub(crate) report: FieldReport,
-    /// The centres again, dimension-major (`by_dim[j K + m]`), for the distance scan.
-    /// Derived from `centres`: not stored in files, rebuilt by [`Self::rebuild`].
+    /// The centres again, in blocks of [`LANES`] centres stored dimension-major
+    /// (`lanes[(b d + j) LANES + l]` is dimension `j` of centre `b LANES + l`; the last
+    /// block is padded with infinitely distant centres), for the distance scan. Derived
+    /// from `centres`: not stored in files, rebuilt by [`Self::rebuild`].
     #[serde(skip)]
-    pub(crate) by_dim: Vec<f64>,
+    pub(crate) lanes: Vec<f64>,
 }
 
-/// Centres per block of the distance scan (a stack buffer of this many distances).
-const SCAN: usize = 256;
+/// Centres per lane block of the distance scan: one block's distances stay in registers
+/// while the dimensions are summed.
+const LANES: usize = 16;
+/// Lane blocks per cache block of [`ReceptiveFields::scan_many`] (256 centres, 18 KiB of
+/// centres for the 9-dimensional wiping state, within L1).
+const SCAN_BLOCKS: usize = 16;
+/// States per cache block of [`ReceptiveFields::scan_many`].
+const SCAN_ROWS: usize = 64;
+
+/// One state against all centres (the body of [`ReceptiveFields::scan`]). A `WithSimd`
+/// implementation rather than a closure, so that the loop is inlined into, and compiled
+/// for, the instruction set `pulp` dispatches to.
+struct ScanOne<'a, F> {
+    fields: &'a ReceptiveFields,
+    z: &'a [f64],
+    r2: f64,
+    f: F,
+}
+
+impl<F: FnMut(usize, f64)> pulp::WithSimd for ScanOne<'_, F> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        let Self { fields, z, r2, mut f } = self;
+        let mut dmin = f64::INFINITY;
+        for b in 0..fields.lane_blocks() {
+            let acc = fields.lane_distances(z, b);
+            for v in acc {
+                dmin = dmin.min(v);
+            }
+            fields.emit(b, &acc, r2, &mut f);
+        }
+        dmin
+    }
+}
+
+/// Many states against all centres (the body of [`ReceptiveFields::scan_many`]).
+struct ScanMany<'a, F> {
+    fields: &'a ReceptiveFields,
+    zs: &'a [f64],
+    r2: f64,
+    f: F,
+}
+
+impl<F: FnMut(usize, usize, f64)> pulp::WithSimd for ScanMany<'_, F> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { fields, zs, r2, mut f } = self;
+        let d = fields.dim;
+        let n = zs.len() / d;
+        let nb = fields.lane_blocks();
+        for i0 in (0..n).step_by(SCAN_ROWS) {
+            let i1 = (i0 + SCAN_ROWS).min(n);
+            for b0 in (0..nb).step_by(SCAN_BLOCKS) {
+                let b1 = (b0 + SCAN_BLOCKS).min(nb);
+                for i in i0..i1 {
+                    let z = &zs[i * d..(i + 1) * d];
+                    for b in b0..b1 {
+                        let acc = fields.lane_distances(z, b);
+                        fields.emit(b, &acc, r2, |m, v| f(i, m, v));
+                    }
+                }
+            }
+        }
+    }
+}
 
 /// Non-negligible weights, grouped by model (compressed rows).
 #[derive(Debug, Clone, PartialEq)]
@@ -274,7 +341,7 @@ impl ReceptiveFields {
             width,
             cutoff: params.cutoff,
             report,
-            by_dim: Vec::new(),
+            lanes: Vec::new(),
         };
         fields.rebuild();
         Ok(fields)
@@ -283,10 +350,12 @@ impl ReceptiveFields {
     /// Rebuilds the derived dimension-major copy of the centres (after deserialisation).
     pub(crate) fn rebuild(&mut self) {
         let (d, k) = (self.dim, self.len());
-        self.by_dim = vec![0.0; d * k];
+        let blocks = k.div_ceil(LANES);
+        self.lanes = vec![f64::INFINITY; blocks * d * LANES];
         for m in 0..k {
+            let (b, l) = (m / LANES, m % LANES);
             for j in 0..d {
-                self.by_dim[j * k + m] = self.centres[m * d + j];
+                self.lanes[(b * d + j) * LANES + l] = self.centres[m * d + j];
             }
         }
     }
@@ -294,36 +363,64 @@ impl ReceptiveFields {
     /// Calls `f(m, |z - c_m|^2)` for every centre with squared distance below `r2`, in
     /// increasing `m`, and returns the smallest squared distance. No allocation.
     ///
-    /// A brute-force scan over the dimension-major centres: the inner loop runs over
-    /// centres, so it vectorises, and it beats a k-d tree in 9 dimensions, where the
+    /// A brute-force scan over blocks of [`LANES`] centres: the inner loop runs over the
+    /// centres of a block, so it vectorises, and it beats a k-d tree in 9 dimensions, where the
     /// radius of a receptive field is a large part of the data's extent. Each distance is
     /// summed over dimensions in order, so it equals [`dist2`] bit for bit.
+    ///
+    /// The loop is compiled for the best instruction set the processor offers (AVX2 on
+    /// most x86-64 machines, chosen at run time through `pulp`); the arithmetic is the
+    /// same IEEE operations in the same order whatever the width.
     #[inline]
-    pub(crate) fn scan(&self, z: &[f64], r2: f64, mut f: impl FnMut(usize, f64)) -> f64 {
-        let (d, k) = (self.dim, self.len());
-        let mut buf = [0.0f64; SCAN];
-        let mut dmin = f64::INFINITY;
-        let mut start = 0;
-        while start < k {
-            let len = SCAN.min(k - start);
-            let acc = &mut buf[..len];
-            acc.fill(0.0);
-            for (j, &zj) in z.iter().enumerate().take(d) {
-                let col = &self.by_dim[j * k + start..j * k + start + len];
-                for (a, c) in acc.iter_mut().zip(col) {
-                    let t = zj - c;
-                    *a += t * t;
-                }
+    pub(crate) fn scan(&self, z: &[f64], r2: f64, f: impl FnMut(usize, f64)) -> f64 {
+        pulp::Arch::new().dispatch(ScanOne { fields: self, z, r2, f })
+    }
+
+    /// [`Self::scan`] for many standardised states `zs` (row-major): calls `f(i, m, v)`
+    /// for every pair with `v < r2`. For each model the states come in increasing order.
+    /// Blocked so that a block of centres stays in the L1 cache while a block of states
+    /// passes over it.
+    pub(crate) fn scan_many(&self, zs: &[f64], r2: f64, f: impl FnMut(usize, usize, f64)) {
+        pulp::Arch::new().dispatch(ScanMany { fields: self, zs, r2, f });
+    }
+
+    /// Number of lane blocks of the distance scan.
+    #[inline(always)]
+    fn lane_blocks(&self) -> usize {
+        self.lanes.len() / (self.dim * LANES)
+    }
+
+    /// Squared distances from `z` to the centres of lane block `b`, summed over the
+    /// dimensions in order (so each equals [`dist2`] bit for bit).
+    #[inline(always)]
+    fn lane_distances(&self, z: &[f64], b: usize) -> [f64; LANES] {
+        let d = self.dim;
+        let block = &self.lanes[b * d * LANES..(b + 1) * d * LANES];
+        let mut acc = [0.0f64; LANES];
+        for (zj, c) in z.iter().zip(block.chunks_exact(LANES)) {
+            for (a, cl) in acc.iter_mut().zip(c) {
+                let t = zj - cl;
+                *a += t * t;
             }
-            for (i, &v) in acc.iter().enumerate() {
-                dmin = dmin.min(v);
-                if v < r2 {
-                    f(start + i, v);
-                }
-            }
-            start += len;
         }
-        dmin
+        acc
+    }
+
+    /// Calls `f(m, v)` for the centres of lane block `b` with `v < r2`, in order.
+    #[inline(always)]
+    fn emit(&self, b: usize, acc: &[f64; LANES], r2: f64, mut f: impl FnMut(usize, f64)) {
+        let mut any = false;
+        for v in acc {
+            any |= *v < r2;
+        }
+        if any {
+            for (l, &v) in acc.iter().enumerate() {
+                // Padding lanes are infinitely far, so they never pass.
+                if v < r2 {
+                    f(b * LANES + l, v);
+                }
+            }
+        }
     }
 
     /// Number of local models `K`.
@@ -399,22 +496,19 @@ impl ReceptiveFields {
         let k = self.len();
         let r2 = self.radius2();
         let inv = -0.5 / (self.width * self.width);
-        let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
-        let mut z = vec![0.0; d];
         let n = raw.len() / d;
+        let z = standardise_all(raw, d, &self.offset, &self.scale);
+        let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
         let mut max_weight = vec![0.0; n];
-        for (i, x) in raw.chunks_exact(d).enumerate() {
-            self.standardise_into(x, &mut z);
-            self.scan(&z, r2, |m, v| {
-                let w = (inv * v).exp();
-                if w >= self.cutoff {
-                    pairs.push((m as u32, i as u32, w));
-                    if w > max_weight[i] {
-                        max_weight[i] = w;
-                    }
+        self.scan_many(&z, r2, |i, m, v| {
+            let w = (inv * v).exp();
+            if w >= self.cutoff {
+                pairs.push((m as u32, i as u32, w));
+                if w > max_weight[i] {
+                    max_weight[i] = w;
                 }
-            });
-        }
+            }
+        });
         // Counting sort by model keeps samples in increasing order within a model.
         let mut offsets = vec![0usize; k + 1];
         for &(m, _, _) in &pairs {
@@ -454,7 +548,7 @@ impl ReceptiveFields {
         {
             return Err("non-finite field parameters".into());
         }
-        if self.by_dim.len() != self.centres.len() {
+        if self.lanes.len() != self.len().div_ceil(LANES) * d * LANES {
             return Err("centre index not built".into());
         }
         Ok(())
@@ -679,7 +773,7 @@ mod tests {
         // More centres than one scan block, so the block boundaries are exercised.
         let x = cloud(2000, 9, 4);
         let p = FieldParams {
-            allocation: Allocation::Fixed { models: 3 * SCAN + 17 },
+            allocation: Allocation::Fixed { models: 3 * SCAN_BLOCKS * LANES + 17 },
             kmeans: KMeansParams { max_iterations: 1, ..FieldParams::default().kmeans },
             ..Default::default()
         };
