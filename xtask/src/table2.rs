@@ -156,6 +156,10 @@ pub struct Trial {
     pub noise: f64,
     pub models: usize,
     pub resimulated: usize,
+    /// nUPE of `pî = N pi` (the noise-free null-space component, nothing else): the
+    /// error of a learner that recovers `N pi` exactly and predicts zero in the
+    /// constrained directions, which no training constraint lets through.
+    pub nupe_null_space_only: f64,
     pub cpl: Scores,
     pub ccl: Scores,
     pub timing: Timing,
@@ -343,11 +347,16 @@ pub fn run_trial(
     let ccl_pred = ccl.predict(view(&test.x))?;
     timing.predict = t2.elapsed().as_secs_f64();
     let true_n = projectors(&test, |g| true_model(&test, g))?;
+    let nupe_null_space_only = nullspace_eval::nupe(
+        view(test.pi.as_ref().context("test data without pi")?),
+        view(test.ns_u.as_ref().context("test data without ns_u")?),
+    )?;
     let trial = Trial {
         nc,
         noise,
         models: fields.len(),
         resimulated,
+        nupe_null_space_only,
         cpl: scores(&test, &true_n, cpl_pred.as_ref())?,
         ccl: scores(&test, &true_n, ccl_pred.as_ref())?,
         timing,
@@ -480,6 +489,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             p[5]
         ));
     }
+    md.push_str("\nnUPE of `pî = N pi` (the exact null-space component and nothing in the constrained directions, which no training orientation lets through; see docs/policy.md):");
+    for &nc in &ncs {
+        let v: Vec<f64> =
+            all.iter().filter(|t| t.nc == nc).map(|t| t.nupe_null_space_only).collect();
+        md.push_str(&format!(" Nc = {nc}: {};", milli(MeanStd::of(&v))));
+    }
+    md.pop();
+    md.push_str(".\n");
     let mean = |f: &dyn Fn(&Timing) -> f64| {
         all.iter().map(|t| f(&t.timing)).sum::<f64>() / all.len() as f64
     };
@@ -579,14 +596,15 @@ mod tests {
     }
 
     /// The paper's qualitative claims on a reduced protocol (8 configurations x Nc
-    /// orientations x 150 points, 5 trials per Nc (3 tuned at Nc = 12), noise U[2%, 20%]); about two minutes
-    /// in a debug build.
+    /// orientations x 150 points, 5 trials per Nc (3 tuned at Nc = 12), noise
+    /// U[2%, 20%]); about 10 s in the test profile.
     ///
     /// With the same ridge for both learners (the paper's setting: same fields, same
     /// regression) LWCPL beats LWCCL on nUPE and nCPE by a wide margin, and more
     /// orientations lower LWCPL's nCPE. With each learner at its own best ridge LWCPL
-    /// still wins on nCPE. LWCCL's nCCE <= LWCPL's is not asserted: it does not hold
-    /// reliably on our generator (about half the trials; see docs/policy.md).
+    /// still wins on nCPE, and its nUPE is at the floor that the never-observed
+    /// constrained directions leave. LWCCL's nCCE <= LWCPL's is not asserted: it does not
+    /// hold reliably on our generator (about half the trials; see docs/policy.md).
     #[test]
     fn paper_claims_hold_on_a_reduced_protocol() {
         let protocol = Protocol { configs: 8, points: 150 };
@@ -614,5 +632,9 @@ mod tests {
             run_trials(&[12], 3, table2_noise, protocol, Learner::default(), 4, "test").unwrap();
         let (cpl_c, ccl_c) = (pick(&tuned, 12, &|t| t.cpl.ncpe), pick(&tuned, 12, &|t| t.ccl.ncpe));
         assert!(ccl_c > 1.3 * cpl_c, "tuned nCPE cpl {cpl_c} ccl {ccl_c}");
+        // Tuned LWCPL's nUPE is at the floor left by the constrained directions, which no
+        // training orientation lets through (docs/policy.md).
+        let ratio = pick(&tuned, 12, &|t| t.cpl.nupe / t.nupe_null_space_only);
+        assert!(ratio < 1.05, "tuned LWCPL nUPE / floor {ratio}");
     }
 }

@@ -243,3 +243,35 @@ fn report_agrees_with_the_data_and_the_documented_quality() {
         assert!(task < 3e-3, "task part {task}");
     }
 }
+
+/// On the surface the tool's z axis points into it (`z_ee = -n`), so `A = Lambda(n) J(q)`
+/// equals `-Lambda(z_ee(q)) J(q)` up to the tilt: the constraint is a function of the
+/// configuration alone, the same for every orientation (docs/policy.md: why nUPE has a
+/// floor). Rows: `z_eeᵀ J_pos`, and the tool's rotation rates about its y and x axes.
+#[test]
+fn constraint_is_a_function_of_the_configuration_alone() {
+    let chain = Chain::iiwa7();
+    let d = &small(0.0).dataset;
+    let lam = d.lambda.as_ref().unwrap();
+    let mut worst: f64 = 0.0;
+    for n in (0..d.len()).step_by(5) {
+        let q = &d.x.row(n)[..DOF];
+        let r = chain.forward(q).unwrap().rotation;
+        let z = [r[0][2], r[1][2], r[2][2]];
+        let j = d.jacobian.matrix(n);
+        let l = lam.matrix(usize::try_from(d.group_of(n)).unwrap());
+        let l_tool = lambda([-z[0], -z[1], -z[2]]);
+        let scale = j.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for k in 0..DOF {
+            let e: Vec<f64> = (0..DOF).map(|i| f64::from(u8::from(i == k))).collect();
+            let a = matvec_a(l, j, &e);
+            let b = matvec_a(&l_tool.concat(), j, &e);
+            for s in 0..3 {
+                worst = worst.max((a[s] - b[s]).abs() / scale);
+            }
+        }
+    }
+    // |n - z_ee| <= sqrt(2) x tilt (<= SURFACE_BOUND), and |Lambda| rows are unit.
+    assert!(worst <= 3.0 * SURFACE_BOUND, "worst relative difference {worst}");
+    assert!(worst > 0.0);
+}
