@@ -760,11 +760,19 @@ impl Policy {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        let mut tmp = tempfile::Builder::new()
-            .prefix(".nullspace-policy-")
-            .suffix(".tmp")
-            .tempfile_in(folder)
-            .map_err(io)?;
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(".nullspace-policy-").suffix(".tmp");
+        // Temporary files are private (0600); the policy gets what `File::create` gives
+        // (0666 less the umask), or keeps the permissions of the file it replaces.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(std::fs::Permissions::from_mode(0o666));
+        }
+        let mut tmp = builder.tempfile_in(folder).map_err(io)?;
+        if let Ok(old) = std::fs::metadata(path) {
+            tmp.as_file().set_permissions(old.permissions()).map_err(io)?;
+        }
         tmp.write_all(&bytes).map_err(io)?;
         tmp.as_file().sync_all().map_err(io)?;
         tmp.persist(path).map_err(|e| io(e.error))?;

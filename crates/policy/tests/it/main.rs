@@ -234,6 +234,16 @@ fn save_and_load_round_trip() {
     policy.save(&path).unwrap();
     let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names, vec![std::ffi::OsString::from("policy.bin")]);
+    // Not the temporary file's private 0600: what File::create would give.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let plain = dir.join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&path), mode(&plain));
+        std::fs::remove_file(&plain).unwrap();
+    }
     assert!(matches!(policy.save(&dir.join("no-such-folder/p.bin")), Err(Error::Io { .. })));
     let back = Policy::load(&path).unwrap();
     assert_eq!(policy, back);
