@@ -51,6 +51,24 @@ pub struct Problem {
 /// Samples per block of the accumulation (naive sums inside a block, compensated across).
 const CHUNK: usize = 128;
 
+/// [`Problem::accumulate_fixed`] as a `pulp::WithSimd` (a struct, not a closure, so that
+/// the inlined kernel is compiled for the instruction set `pulp` dispatches to).
+struct FixedKernel<'a, const T: usize, const Q: usize> {
+    problem: &'a mut Problem,
+    jc: &'a [f64],
+    uc: &'a [f64],
+    check: bool,
+}
+
+impl<const T: usize, const Q: usize> pulp::WithSimd for FixedKernel<'_, T, Q> {
+    type Output = bool;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+        let Self { problem, jc, uc, check } = self;
+        problem.accumulate_fixed_body::<T, Q>(jc, uc, check)
+    }
+}
+
 impl Problem {
     /// An empty problem for a task space of dimension `t` (rows of `J`); keeps only `M`
     /// and `G` (`O(t^2)` memory whatever the number of samples).
@@ -244,8 +262,29 @@ impl Problem {
         dispatch!((9, 7), (6, 7), (3, 7), (9, 6), (6, 6), (3, 6), (12, 7))
     }
 
-    /// [`Problem::accumulate_chunk`] with `T x Q` known at compile time.
+    /// [`Problem::accumulate_chunk`] with `T x Q` known at compile time, compiled for the
+    /// instruction set `pulp` finds at run time (AVX2 on most x86-64 machines).
     fn accumulate_fixed<const T: usize, const Q: usize>(
+        &mut self,
+        jc: &[f64],
+        uc: &[f64],
+        check: bool,
+    ) -> bool {
+        pulp::Arch::new().dispatch(FixedKernel::<T, Q> { problem: self, jc, uc, check })
+    }
+
+    /// The body of [`Problem::accumulate_fixed`]. Per block, a first pass over the samples
+    /// computes `v_n`, `M` and the sums of `u` exactly as the general kernel does (same
+    /// operations in the same order, so `M` is bit for bit the same). `G` is not summed
+    /// over `k` per sample (a horizontal reduction LLVM does not vectorise): for each row
+    /// offset `d`, `G_{b+d,b} = sum_k S_d[bQ + k]` with `S_d[i] = sum_n J_n[i] J_n[i + dQ]`
+    /// (`J_n` flat row-major, `i < (T - d) Q`: 315 contiguous, elementwise multiply-adds
+    /// for 9 x 7, which vectorise). A second pass over the block (in cache by then) adds
+    /// the products of four samples per update of the in-memory `S_d`, which divides the
+    /// accumulators' loads and stores by four; a tail of fewer than four samples is added
+    /// one sample at a time.
+    #[inline(always)]
+    fn accumulate_fixed_body<const T: usize, const Q: usize>(
         &mut self,
         jc: &[f64],
         uc: &[f64],
@@ -256,7 +295,6 @@ impl Problem {
         }
         for (jb, ub) in jc.chunks(T * Q * CHUNK).zip(uc.chunks(Q * CHUNK)) {
             let mut bm = [[0.0f64; T]; T];
-            let mut bg = [[0.0f64; T]; T];
             let mut bs = [0.0f64; Q];
             let mut bsq = [0.0f64; Q];
             for (jn, un) in jb.chunks_exact(T * Q).zip(ub.chunks_exact(Q)) {
@@ -277,11 +315,6 @@ impl Problem {
                 for a in 0..T {
                     for b in 0..=a {
                         bm[a][b] += v[a] * v[b];
-                        let mut acc = 0.0;
-                        for k in 0..Q {
-                            acc += j[a][k] * j[b][k];
-                        }
-                        bg[a][b] += acc;
                     }
                 }
                 for k in 0..Q {
@@ -290,6 +323,39 @@ impl Problem {
                 }
                 if let Some(store) = self.v.as_mut() {
                     store.extend_from_slice(&v);
+                }
+            }
+            // shifted[d] = S_d (entries (T - d) Q.. unused), four samples per update of the
+            // accumulators (they live in memory: 315 of them for 9 x 7)
+            let mut shifted = [[[0.0f64; Q]; T]; T];
+            let mut quads = jb.chunks_exact(4 * T * Q);
+            for x in quads.by_ref() {
+                let (x0, x1, x2, x3) =
+                    (&x[..T * Q], &x[T * Q..2 * T * Q], &x[2 * T * Q..3 * T * Q], &x[3 * T * Q..]);
+                for (d, sd) in shifted.iter_mut().enumerate() {
+                    let (n, o) = ((T - d) * Q, d * Q);
+                    for (i, s) in sd.as_flattened_mut()[..n].iter_mut().enumerate() {
+                        *s += (x0[i] * x0[i + o] + x1[i] * x1[i + o])
+                            + (x2[i] * x2[i + o] + x3[i] * x3[i + o]);
+                    }
+                }
+            }
+            for x in quads.remainder().chunks_exact(T * Q) {
+                for (d, sd) in shifted.iter_mut().enumerate() {
+                    let (n, o) = ((T - d) * Q, d * Q);
+                    for (i, s) in sd.as_flattened_mut()[..n].iter_mut().enumerate() {
+                        *s += x[i] * x[i + o];
+                    }
+                }
+            }
+            let mut bg = [[0.0f64; T]; T];
+            for (d, sd) in shifted.iter().enumerate() {
+                for b in 0..T - d {
+                    let mut g = 0.0;
+                    for k in 0..Q {
+                        g += sd[b][k];
+                    }
+                    bg[b + d][b] = g;
                 }
             }
             if check && !(bsq.iter().all(|x| x.is_finite()) && (0..T).all(|a| bg[a][a].is_finite()))
@@ -601,6 +667,44 @@ mod tests {
             })
             .sum();
         assert!((g[(5, 2)] - want).abs() < 1e-12 && (g[(2, 5)] - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fixed_size_kernel_equals_reference_sums() {
+        // a straightforward accumulation (per sample v = J u, M += v v^T, G += J J^T) on
+        // random data: one full block and a tail that is not a multiple of the four samples
+        // per G update, for each compile-time size with its own kernel
+        for (t, q) in [(9, 7), (6, 7), (3, 7), (9, 6), (6, 6), (3, 6), (12, 7)] {
+            for n in [CHUNK + 7, 3, 1] {
+                let (j, u) = lcg_data(n, t, q);
+                let mut p = Problem::new(t).unwrap();
+                p.extend_row_major(q, &j[..t * q], &u[..q]).unwrap();
+                p.extend_row_major(q, &j[t * q..], &u[q..]).unwrap();
+                let (mut m, mut g) = (vec![0.0; t * t], vec![0.0; t * t]);
+                for s in 0..n {
+                    let js = &j[s * t * q..(s + 1) * t * q];
+                    let v: Vec<f64> = (0..t)
+                        .map(|a| (0..q).map(|k| js[a * q + k] * u[s * q + k]).sum())
+                        .collect();
+                    for a in 0..t {
+                        for b in 0..t {
+                            m[a * t + b] += v[a] * v[b];
+                            g[a * t + b] +=
+                                (0..q).map(|k| js[a * q + k] * js[b * q + k]).sum::<f64>();
+                        }
+                    }
+                }
+                let (pm, pg) = (p.m(), p.reach());
+                let scale = |x: &[f64]| x.iter().fold(0.0f64, |acc, y| acc.max(y.abs()));
+                let (sm, sg) = (scale(&m), scale(&g));
+                for a in 0..t {
+                    for b in 0..t {
+                        assert!((pm[(a, b)] - m[a * t + b]).abs() <= 1e-13 * sm, "M {t}x{q} n={n}");
+                        assert!((pg[(a, b)] - g[a * t + b]).abs() <= 1e-13 * sg, "G {t}x{q} n={n}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
