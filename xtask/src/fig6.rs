@@ -19,6 +19,9 @@ struct Point {
     nupe: MeanStd,
     ncpe: MeanStd,
     ncce: MeanStd,
+    /// nUPE of `pî = N pi` on the same test data: the floor left by the directions no
+    /// training orientation lets through (the same for both methods).
+    nupe_floor: MeanStd,
 }
 
 /// Runs the noise sweep.
@@ -39,6 +42,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let seed = crate::common::derive_seed(o.seed, 600 + level);
         let label = format!("noise {:.0}%", 100.0 * noise);
         let t = run_trials(&[nc], trials, |_| noise, protocol, a.learner(), seed, &label)?;
+        let floor = MeanStd::of(&t.iter().map(|t| t.nupe_null_space_only).collect::<Vec<_>>());
         for r in aggregate(&t, &[nc]) {
             points.push(Point {
                 noise,
@@ -46,25 +50,27 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                 nupe: r.nupe,
                 ncpe: r.ncpe,
                 ncce: r.ncce,
+                nupe_floor: floor,
             });
         }
     }
     let mut md = format!(
-        "## Fig. 6: policy errors against noise (Nc = 12, {} configurations x {} points, {trials} trials per level; units 1e-3)\n\n| noise | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE |\n|---|---|---|---|---|---|---|\n",
+        "## Fig. 6: policy errors against noise (Nc = 12, {} configurations x {} points, {trials} trials per level; units 1e-3)\n\n| noise | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE | nUPE of N pi (floor) |\n|---|---|---|---|---|---|---|---|\n",
         protocol.configs, protocol.points
     );
     let f = |m: MeanStd| format!("{:.1} ± {:.1}", 1e3 * m.mean, 1e3 * m.std);
     for pair in points.chunks(2) {
         let (ccl, cpl) = (&pair[0], &pair[1]);
         md.push_str(&format!(
-            "| {:.0}% | {} | {} | {} | {} | {} | {} |\n",
+            "| {:.0}% | {} | {} | {} | {} | {} | {} | {} |\n",
             100.0 * cpl.noise,
             f(cpl.nupe),
             f(cpl.ncpe),
             f(cpl.ncce),
             f(ccl.nupe),
             f(ccl.ncpe),
-            f(ccl.ncce)
+            f(ccl.ncce),
+            f(cpl.nupe_floor)
         ));
     }
     let name = if o.quick { "fig6_quick" } else { "fig6" };
@@ -124,6 +130,17 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
                 .map_err(|x| e(&x))?;
         }
     }
+    let floor: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.method == "lwcpl")
+        .map(|p| (100.0 * p.noise, p.nupe_floor.mean.max(1e-4)))
+        .collect();
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(DashedLineSeries::new(floor, 6, 4, grey.stroke_width(1)))
+        .map_err(|x| e(&x))?
+        .label("nUPE of N pi (floor)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(1)));
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
