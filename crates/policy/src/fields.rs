@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{to_row_major, Error, Result};
 use crate::kdtree::KdTree;
 use crate::kmeans::{dist2, kmeans_row_major, KMeansParams};
+use crate::lanes::{block_dist2, blocks, to_lanes, LANES};
 
 /// How many local models to use.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -176,9 +177,6 @@ pub struct ReceptiveFields {
     pub(crate) lanes: Vec<f64>,
 }
 
-/// Centres per lane block of the distance scan: one block's distances stay in registers
-/// while the dimensions are summed.
-const LANES: usize = 16;
 /// Lane blocks per cache block of [`ReceptiveFields::scan_many`] (256 centres, 18 KiB of
 /// centres for the 9-dimensional wiping state, within L1).
 const SCAN_BLOCKS: usize = 16;
@@ -202,7 +200,7 @@ impl<F: FnMut(usize, f64)> pulp::WithSimd for ScanOne<'_, F> {
         let Self { fields, z, r2, mut f } = self;
         let mut dmin = f64::INFINITY;
         for b in 0..fields.lane_blocks() {
-            let acc = fields.lane_distances(z, b);
+            let acc = block_dist2(&fields.lanes, fields.dim, b, z);
             for v in acc {
                 dmin = dmin.min(v);
             }
@@ -235,7 +233,7 @@ impl<F: FnMut(usize, usize, f64)> pulp::WithSimd for ScanMany<'_, F> {
                 for i in i0..i1 {
                     let z = &zs[i * d..(i + 1) * d];
                     for b in b0..b1 {
-                        let acc = fields.lane_distances(z, b);
+                        let acc = block_dist2(&fields.lanes, d, b, z);
                         fields.emit(b, &acc, r2, |m, v| f(i, m, v));
                     }
                 }
@@ -349,15 +347,7 @@ impl ReceptiveFields {
 
     /// Rebuilds the derived dimension-major copy of the centres (after deserialisation).
     pub(crate) fn rebuild(&mut self) {
-        let (d, k) = (self.dim, self.len());
-        let blocks = k.div_ceil(LANES);
-        self.lanes = vec![f64::INFINITY; blocks * d * LANES];
-        for m in 0..k {
-            let (b, l) = (m / LANES, m % LANES);
-            for j in 0..d {
-                self.lanes[(b * d + j) * LANES + l] = self.centres[m * d + j];
-            }
-        }
+        self.lanes = to_lanes(&self.centres, self.dim);
     }
 
     /// Calls `f(m, |z - c_m|^2)` for every centre with squared distance below `r2`, in
@@ -387,23 +377,7 @@ impl ReceptiveFields {
     /// Number of lane blocks of the distance scan.
     #[inline(always)]
     fn lane_blocks(&self) -> usize {
-        self.lanes.len() / (self.dim * LANES)
-    }
-
-    /// Squared distances from `z` to the centres of lane block `b`, summed over the
-    /// dimensions in order (so each equals [`dist2`] bit for bit).
-    #[inline(always)]
-    fn lane_distances(&self, z: &[f64], b: usize) -> [f64; LANES] {
-        let d = self.dim;
-        let block = &self.lanes[b * d * LANES..(b + 1) * d * LANES];
-        let mut acc = [0.0f64; LANES];
-        for (zj, c) in z.iter().zip(block.chunks_exact(LANES)) {
-            for (a, cl) in acc.iter_mut().zip(c) {
-                let t = zj - cl;
-                *a += t * t;
-            }
-        }
-        acc
+        blocks(&self.lanes, self.dim)
     }
 
     /// Calls `f(m, v)` for the centres of lane block `b` with `v < r2`, in order.

@@ -28,6 +28,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{to_row_major, Error, Result};
+use crate::lanes::{block_dist2, blocks, fill_lanes, to_lanes, LANES};
 
 /// Parameters of [`kmeans`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -173,7 +174,9 @@ fn seed_plus_plus(points: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> V
     let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
     centres.extend_from_slice(&points[first * d..(first + 1) * d]);
-    let mut nearest: Vec<f64> = points.chunks_exact(d).map(|p| dist2(p, &centres[0..d])).collect();
+    let point_lanes = to_lanes(points, d);
+    let mut nearest = vec![f64::INFINITY; n];
+    lower_nearest(&point_lanes, d, &centres[0..d], &mut nearest);
     for c in 1..k {
         let total: f64 = nearest.iter().sum();
         let pick = if total > 0.0 {
@@ -193,15 +196,35 @@ fn seed_plus_plus(points: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> V
             rng.random_range(0..n)
         };
         centres.extend_from_slice(&points[pick * d..(pick + 1) * d]);
-        let cnew = &centres[c * d..(c + 1) * d];
-        for (p, near) in points.chunks_exact(d).zip(nearest.iter_mut()) {
-            let v = dist2(p, cnew);
-            if v < *near {
-                *near = v;
+        lower_nearest(&point_lanes, d, &centres[c * d..(c + 1) * d], &mut nearest);
+    }
+    centres
+}
+
+/// `nearest[i] = min(nearest[i], |p_i - c|^2)` over the points in lane layout.
+fn lower_nearest(point_lanes: &[f64], d: usize, c: &[f64], nearest: &mut [f64]) {
+    struct Lower<'a> {
+        lanes: &'a [f64],
+        d: usize,
+        c: &'a [f64],
+        nearest: &'a mut [f64],
+    }
+    impl pulp::WithSimd for Lower<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Self { lanes, d, c, nearest } = self;
+            for (b, near) in nearest.chunks_mut(LANES).enumerate() {
+                let acc = block_dist2(lanes, d, b, c);
+                for (v, a) in near.iter_mut().zip(acc) {
+                    if a < *v {
+                        *v = a;
+                    }
+                }
             }
         }
     }
-    centres
+    pulp::Arch::new().dispatch(Lower { lanes: point_lanes, d, c, nearest });
 }
 
 #[derive(Clone, Copy)]
@@ -211,26 +234,58 @@ struct PointState {
     lower: f64,
 }
 
-/// Nearest and second-nearest centre of `p`: (index, distance, second distance).
+/// Nearest and second-nearest centre of `p` among the `k` centres in lane layout:
+/// (index, distance, second distance); ties go to the lower index.
 #[inline]
-fn scan(p: &[f64], centres: &[f64], d: usize) -> (usize, f64, f64) {
-    let (mut best, mut b1, mut b2) = (0, f64::INFINITY, f64::INFINITY);
-    for (c, centre) in centres.chunks_exact(d).enumerate() {
-        let v = dist2(p, centre);
-        if v < b1 {
-            b2 = b1;
-            b1 = v;
-            best = c;
-        } else if v < b2 {
-            b2 = v;
+fn scan(p: &[f64], centre_lanes: &[f64], k: usize, d: usize) -> (usize, f64, f64) {
+    struct Nearest<'a> {
+        p: &'a [f64],
+        lanes: &'a [f64],
+        k: usize,
+        d: usize,
+    }
+    impl pulp::WithSimd for Nearest<'_> {
+        type Output = (usize, f64, f64);
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+            let Self { p, lanes, k, d } = self;
+            let (mut best, mut b1, mut b2) = (0, f64::INFINITY, f64::INFINITY);
+            for b in 0..blocks(lanes, d) {
+                let acc = block_dist2(lanes, d, b, p);
+                // The block's smallest distance decides whether any lane can matter.
+                let mut lo = f64::INFINITY;
+                for &v in &acc {
+                    lo = lo.min(v);
+                }
+                if lo >= b2 {
+                    continue;
+                }
+                for (l, &v) in acc.iter().enumerate().take(k - b * LANES) {
+                    if v < b1 {
+                        b2 = b1;
+                        b1 = v;
+                        best = b * LANES + l;
+                    } else if v < b2 {
+                        b2 = v;
+                    }
+                }
+            }
+            (best, b1.sqrt(), b2.sqrt())
         }
     }
-    (best, b1.sqrt(), b2.sqrt())
+    pulp::Arch::new().dispatch(Nearest { p, lanes: centre_lanes, k, d })
 }
 
 /// One Hamerly assignment of one point; returns whether its label changed.
 #[inline]
-fn assign(p: &[f64], st: &mut PointState, centres: &[f64], half_sep: &[f64], d: usize) -> bool {
+fn assign(
+    p: &[f64],
+    st: &mut PointState,
+    centres: &[f64],
+    centre_lanes: &[f64],
+    half_sep: &[f64],
+    d: usize,
+) -> bool {
     let bound = half_sep[st.label].max(st.lower);
     if st.upper <= bound {
         return false;
@@ -239,7 +294,7 @@ fn assign(p: &[f64], st: &mut PointState, centres: &[f64], half_sep: &[f64], d: 
     if st.upper <= bound {
         return false;
     }
-    let (best, b1, b2) = scan(p, centres, d);
+    let (best, b1, b2) = scan(p, centre_lanes, half_sep.len(), d);
     let changed = best != st.label;
     *st = PointState { label: best, upper: b1, lower: b2 };
     changed
@@ -249,10 +304,11 @@ fn lloyd_hamerly(points: &[f64], d: usize, params: &KMeansParams, rng: &mut ChaC
     let n = points.len() / d;
     let k = params.clusters;
     let mut centres = seed_plus_plus(points, d, k, rng);
+    let mut centre_lanes = to_lanes(&centres, d);
     let mut states: Vec<PointState> = points
         .chunks_exact(d)
         .map(|p| {
-            let (label, upper, lower) = scan(p, &centres, d);
+            let (label, upper, lower) = scan(p, &centre_lanes, k, d);
             PointState { label, upper, lower }
         })
         .collect();
@@ -317,17 +373,18 @@ fn lloyd_hamerly(points: &[f64], d: usize, params: &KMeansParams, rng: &mut ChaC
             }
             half_sep[c] = 0.5 * best.sqrt();
         }
+        fill_lanes(&centres, d, &mut centre_lanes);
         let changed: usize = if params.parallel {
             states
                 .par_iter_mut()
                 .zip(points.par_chunks_exact(d))
-                .map(|(st, p)| usize::from(assign(p, st, &centres, &half_sep, d)))
+                .map(|(st, p)| usize::from(assign(p, st, &centres, &centre_lanes, &half_sep, d)))
                 .sum()
         } else {
             states
                 .iter_mut()
                 .zip(points.chunks_exact(d))
-                .map(|(st, p)| usize::from(assign(p, st, &centres, &half_sep, d)))
+                .map(|(st, p)| usize::from(assign(p, st, &centres, &centre_lanes, &half_sep, d)))
                 .sum()
         };
         let inertia = inertia_of(points, d, &centres, &states);
@@ -458,11 +515,77 @@ mod tests {
                 .flat_map(|c| (0..3).map(move |j| (c, j)))
                 .map(|(c, j)| fit.centres[(c, j)])
                 .collect();
-            let (best, _, _) = scan(&p, &cs, 3);
+            let db = cs.chunks_exact(3).map(|c| dist2(&p, c)).fold(f64::INFINITY, f64::min);
             let dl = dist2(&p, &cs[fit.labels[i] * 3..fit.labels[i] * 3 + 3]);
-            let db = dist2(&p, &cs[best * 3..best * 3 + 3]);
             assert!(dl <= db + 1e-12);
         }
+    }
+
+    /// The scalar nearest / second-nearest scan the lane version replaced.
+    fn scalar_scan(p: &[f64], centres: &[f64], d: usize) -> (usize, f64, f64) {
+        let (mut best, mut b1, mut b2) = (0, f64::INFINITY, f64::INFINITY);
+        for (c, centre) in centres.chunks_exact(d).enumerate() {
+            let v = dist2(p, centre);
+            if v < b1 {
+                b2 = b1;
+                b1 = v;
+                best = c;
+            } else if v < b2 {
+                b2 = v;
+            }
+        }
+        (best, b1.sqrt(), b2.sqrt())
+    }
+
+    #[test]
+    fn lane_scan_equals_the_scalar_scan_bit_for_bit_with_ties() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let d = 9;
+        for k in [1, 2, 15, 16, 17, 50] {
+            // Every centre twice (a tie for nearest and second nearest), on a coarse grid
+            // so that exact ties between different centres occur too.
+            let mut cs: Vec<f64> =
+                (0..k.div_ceil(2) * d).map(|_| f64::from(rng.random_range(0..3u8))).collect();
+            cs.extend_from_within(..);
+            cs.truncate(k * d);
+            let lanes = to_lanes(&cs, d);
+            for _ in 0..40 {
+                let p: Vec<f64> = (0..d).map(|_| f64::from(rng.random_range(0..3u8))).collect();
+                let (a, a1, a2) = scan(&p, &lanes, k, d);
+                let (b, b1, b2) = scalar_scan(&p, &cs, d);
+                assert_eq!((a, a1.to_bits(), a2.to_bits()), (b, b1.to_bits(), b2.to_bits()));
+            }
+        }
+    }
+
+    #[test]
+    fn seeding_is_unchanged_by_the_lane_layout() {
+        // k-means++ against a straightforward scalar version of the same draws.
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (n, d, k) = (1000, 9, 40);
+        let pts: Vec<f64> = (0..n * d).map(|_| rng.random::<f64>()).collect();
+        let got = seed_plus_plus(&pts, d, k, &mut ChaCha8Rng::seed_from_u64(1));
+        let mut r = ChaCha8Rng::seed_from_u64(1);
+        let first = r.random_range(0..n);
+        let mut want = pts[first * d..(first + 1) * d].to_vec();
+        let mut near: Vec<f64> = pts.chunks_exact(d).map(|p| dist2(p, &want[..d])).collect();
+        for c in 1..k {
+            let total: f64 = near.iter().sum();
+            let target = r.random::<f64>() * total;
+            let (mut acc, mut pick) = (0.0, n - 1);
+            for (i, &w) in near.iter().enumerate() {
+                acc += w;
+                if acc > target && w > 0.0 {
+                    pick = i;
+                    break;
+                }
+            }
+            want.extend_from_slice(&pts[pick * d..(pick + 1) * d]);
+            for (p, v) in pts.chunks_exact(d).zip(near.iter_mut()) {
+                *v = v.min(dist2(p, &want[c * d..(c + 1) * d]));
+            }
+        }
+        assert_eq!(got, want);
     }
 
     #[test]

@@ -70,6 +70,7 @@ mod error;
 pub mod fields;
 mod kdtree;
 pub mod kmeans;
+mod lanes;
 pub mod policy;
 
 pub use error::{Error, Result};
