@@ -212,9 +212,10 @@ pub fn learn_lambda(data: &Dataset, idx: &[usize], seed: u64) -> anyhow::Result<
     let q = data.action_dim();
     let t = data.jacobian.rows();
     let mut problem = Problem::new(t)?;
-    for &i in idx {
-        problem.push(MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q), data.u.row(i))?;
-    }
+    // One bulk call: the accumulation kernel works on blocks of samples.
+    let jac: Vec<f64> = idx.iter().flat_map(|&i| data.jacobian.matrix(i).iter().copied()).collect();
+    let u: Vec<f64> = idx.iter().flat_map(|&i| data.u.row(i).iter().copied()).collect();
+    problem.extend_row_major(q, &jac, &u)?;
     let params = LambdaParams {
         method: LambdaMethod::AlNewton,
         rows: Some(nullspace_sim::CONSTRAINT_ROWS),
