@@ -541,7 +541,7 @@ mod tests {
     fn lane_scan_equals_the_scalar_scan_bit_for_bit_with_ties() {
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let d = 9;
-        for k in [1, 2, 15, 16, 17, 50] {
+        for k in [1usize, 2, 15, 16, 17, 50] {
             // Every centre twice (a tie for nearest and second nearest), on a coarse grid
             // so that exact ties between different centres occur too.
             let mut cs: Vec<f64> =
