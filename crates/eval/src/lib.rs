@@ -77,6 +77,14 @@ pub enum Error {
         /// Which argument.
         what: &'static str,
     },
+    /// The entries are finite but a sum of their squares is not: the values are too large
+    /// for f64 (about 1e154 and above), and a metric would come out infinite, NaN, or a
+    /// spurious 0 (an infinite variance in the denominator).
+    #[error("{what}: values too large (overflow): a sum of squares exceeds the largest f64")]
+    Overflow {
+        /// Which argument (for a distance, the second of the two compared).
+        what: &'static str,
+    },
 }
 
 fn check_finite(what: &'static str, m: MatRef<'_, f64>) -> Result<(), Error> {
@@ -115,7 +123,11 @@ pub fn total_variance(data: MatRef<'_, f64>) -> Result<f64, Error> {
         return Err(Error::TooFewSamples { what: "variance data", found: n });
     }
     check_finite("variance data", data)?;
-    Ok(total_variance_unchecked(data))
+    let var = total_variance_unchecked(data);
+    if !var.is_finite() {
+        return Err(Error::Overflow { what: "variance data" });
+    }
+    Ok(var)
 }
 
 /// [`total_variance`] for data already checked (finite, N >= 2).
@@ -137,7 +149,11 @@ pub fn mean_squared_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f
     }
     check_finite("first argument", a)?;
     check_same_shape("second argument", a, b)?;
-    Ok(mean_squared_distance_unchecked(a, b))
+    let msd = mean_squared_distance_unchecked(a, b);
+    if !msd.is_finite() {
+        return Err(Error::Overflow { what: "second argument" });
+    }
+    Ok(msd)
 }
 
 /// [`mean_squared_distance`] for arguments already checked (same shape, finite, N > 0).
@@ -166,11 +182,18 @@ fn normalised(
     check_same_shape(names[1], a, b)?;
     check_same_shape(names[2], a, normaliser)?;
     let var = total_variance_unchecked(normaliser);
+    if !var.is_finite() {
+        return Err(Error::Overflow { what: names[2] });
+    }
     if var == 0.0 {
         return Err(Error::ZeroVariance { what: names[2] });
     }
     // Every argument is checked above; do not scan them a second time.
-    Ok(mean_squared_distance_unchecked(a, b) / var)
+    let msd = mean_squared_distance_unchecked(a, b);
+    if !msd.is_finite() {
+        return Err(Error::Overflow { what: names[1] });
+    }
+    Ok(msd / var)
 }
 
 /// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
@@ -331,5 +354,30 @@ mod tests {
             nupe(one.as_ref(), one.as_ref()),
             Err(Error::TooFewSamples { found: 1, .. })
         ));
+    }
+
+    #[test]
+    fn overflow_is_an_error_not_a_spurious_score() {
+        // Finite entries whose squares overflow: the variance is infinite, so the old
+        // code returned msd / inf = 0, a "perfect" score.
+        let huge = mat![[1e300, 0.0], [-1e300, 1.0]];
+        let small = mat![[0.0, 0.0], [1.0, 1.0]];
+        assert!(matches!(nupe(huge.as_ref(), huge.as_ref()), Err(Error::Overflow { what: "pi" })));
+        // A finite variance but an overflowing distance.
+        let far = mat![[1e300, 0.0], [1.0, -1e300]];
+        assert!(matches!(
+            nupe(small.as_ref(), far.as_ref()),
+            Err(Error::Overflow { what: "pi_hat" })
+        ));
+        assert!(matches!(total_variance(huge.as_ref()), Err(Error::Overflow { .. })));
+        assert!(matches!(
+            mean_squared_distance(small.as_ref(), far.as_ref()),
+            Err(Error::Overflow { what: "second argument" })
+        ));
+        let text = Error::Overflow { what: "pi" }.to_string();
+        assert!(text.contains("pi") && text.contains("overflow"), "{text}");
+        // Large but representable values still give a number.
+        let big = mat![[1e150, 0.0], [-1e150, 1.0]];
+        assert!(nupe(big.as_ref(), big.as_ref()).unwrap() == 0.0);
     }
 }
