@@ -37,6 +37,15 @@ pub enum Error {
         /// Number of samples seen.
         samples: usize,
     },
+    /// The inputs are finite but a sum of their squares is not (values around 1e154
+    /// and above): `M` or `G` overflowed f64.
+    #[error(
+        "{what}: values too large (overflow): the sum exceeds the largest f64; rescale the data"
+    )]
+    Overflow {
+        /// Which accumulated matrix.
+        what: &'static str,
+    },
     /// Fewer samples than needed to pin down the constraint subspace.
     #[error("too few samples: {found}, need at least {needed}")]
     TooFewSamples {

@@ -107,10 +107,19 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
             return Err(Error::InvalidRows { rows: s, t });
         }
     }
+    // The inputs were checked finite, so a non-finite entry (inf, or NaN from inf - inf)
+    // means a sum of squares overflowed. `norm_max` would skip a NaN: scan every entry.
+    let all_finite = |a: &Mat<f64>| (0..a.ncols()).all(|j| a.col(j).iter().all(|v| v.is_finite()));
     let m = problem.m();
+    if !all_finite(&m) {
+        return Err(Error::Overflow { what: "M = sum v v^T (v = J u)" });
+    }
     let m_max = m.norm_max();
-    if m_max == 0.0 || !m_max.is_finite() {
+    if m_max == 0.0 {
         return Err(Error::AllZeroActions { samples: n });
+    }
+    if !all_finite(&problem.reach()) {
+        return Err(Error::Overflow { what: "G = sum J J^T" });
     }
     if p.method == Method::SphericalLm && problem.samples().is_none() {
         return Err(Error::SamplesRequired { method: Method::SphericalLm.name() });

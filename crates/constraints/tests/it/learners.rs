@@ -143,6 +143,22 @@ fn bad_inputs_are_typed_errors() {
         fit(&zeros, &params(Method::AlNewton, 0)),
         Err(Error::AllZeroActions { samples: 5 })
     ));
+    // Finite inputs whose squares overflow: named as overflow, not as zero actions.
+    let mut u_huge = data.u[..35].to_vec();
+    u_huge[3] = 1e300;
+    let huge = Problem::from_row_major(9, 7, &data.jacobians[..63 * 5], &u_huge, false).unwrap();
+    let err = fit(&huge, &params(Method::AlNewton, 0)).unwrap_err();
+    assert!(matches!(err, Error::Overflow { what } if what.starts_with("M ")), "{err:?}");
+    assert!(err.to_string().contains("overflow"));
+    let mut j_huge = data.jacobians[..63 * 5].to_vec();
+    j_huge[10] = 1e300;
+    let mut u_zero_there = data.u[..35].to_vec();
+    u_zero_there[..7].iter_mut().for_each(|v| *v = 0.0);
+    let huge_j = Problem::from_row_major(9, 7, &j_huge, &u_zero_there, false).unwrap();
+    assert!(matches!(
+        fit(&huge_j, &params(Method::Eigen, 0)),
+        Err(Error::Overflow { what: "G = sum J J^T" })
+    ));
     let few =
         Problem::from_row_major(9, 7, &data.jacobians[..63 * 2], &data.u[..14], false).unwrap();
     assert!(matches!(
