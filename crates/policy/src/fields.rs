@@ -159,7 +159,11 @@ pub struct FieldReport {
 }
 
 /// The receptive fields: centres and a shared diagonal width.
+///
+/// Deserialising checks the fields for consistency and rebuilds the derived lane layout
+/// of the centres, so a deserialised value is always ready to use (or an error).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredFields")]
 pub struct ReceptiveFields {
     pub(crate) dim: usize,
     pub(crate) offset: Vec<f64>,
@@ -175,6 +179,31 @@ pub struct ReceptiveFields {
     /// from `centres`: not stored in files, rebuilt by [`Self::rebuild`].
     #[serde(skip)]
     pub(crate) lanes: Vec<f64>,
+}
+
+/// The stored form of [`ReceptiveFields`]: the same fields in the same order, without
+/// the derived lane layout.
+#[derive(Deserialize)]
+struct StoredFields {
+    dim: usize,
+    offset: Vec<f64>,
+    scale: Vec<f64>,
+    centres: Vec<f64>,
+    width: f64,
+    cutoff: f64,
+    report: FieldReport,
+}
+
+impl TryFrom<StoredFields> for ReceptiveFields {
+    type Error = String;
+    fn try_from(s: StoredFields) -> std::result::Result<Self, String> {
+        let StoredFields { dim, offset, scale, centres, width, cutoff, report } = s;
+        let mut f = Self { dim, offset, scale, centres, width, cutoff, report, lanes: Vec::new() };
+        // Check before rebuilding: the lane layout divides by the dimension.
+        f.validate_stored()?;
+        f.rebuild();
+        Ok(f)
+    }
 }
 
 /// Lane blocks per cache block of [`ReceptiveFields::scan_many`] (256 centres, 18 KiB of
@@ -345,7 +374,8 @@ impl ReceptiveFields {
         Ok(fields)
     }
 
-    /// Rebuilds the derived dimension-major copy of the centres (after deserialisation).
+    /// Rebuilds the derived lane layout of the centres (after construction and after
+    /// deserialisation).
     pub(crate) fn rebuild(&mut self) {
         self.lanes = to_lanes(&self.centres, self.dim);
     }
@@ -505,6 +535,15 @@ impl ReceptiveFields {
 
     /// Checks a deserialised value for consistency.
     pub(crate) fn validate(&self) -> std::result::Result<(), String> {
+        self.validate_stored()?;
+        if self.lanes.len() != self.len().div_ceil(LANES) * self.dim * LANES {
+            return Err("centre index not built".into());
+        }
+        Ok(())
+    }
+
+    /// [`Self::validate`] without the derived lane layout.
+    fn validate_stored(&self) -> std::result::Result<(), String> {
         let d = self.dim;
         if d == 0 || self.offset.len() != d || self.scale.len() != d {
             return Err("field dimensions disagree".into());
@@ -521,9 +560,6 @@ impl ReceptiveFields {
             || !self.scale.iter().all(|s| *s > 0.0 && s.is_finite())
         {
             return Err("non-finite field parameters".into());
-        }
-        if self.lanes.len() != self.len().div_ceil(LANES) * d * LANES {
-            return Err("centre index not built".into());
         }
         Ok(())
     }
@@ -773,6 +809,25 @@ mod tests {
                 want.iter().copied().fold(f64::INFINITY, f64::min).to_bits()
             );
         }
+    }
+
+    #[test]
+    fn deserialised_fields_are_checked_and_ready_to_use() {
+        let x = cloud(500, 3, 6);
+        let p = FieldParams { allocation: Allocation::Fixed { models: 40 }, ..Default::default() };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        let cfg = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(&f, cfg).unwrap();
+        let (back, _): (ReceptiveFields, usize) =
+            bincode::serde::decode_from_slice(&bytes, cfg).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(back.weights(x.as_ref()).unwrap(), f.weights(x.as_ref()).unwrap());
+        // A corrupt stored value is a decoding error, not fields that fail later.
+        let mut bad = f.clone();
+        bad.width = 0.0;
+        let bytes = bincode::serde::encode_to_vec(&bad, cfg).unwrap();
+        let r: Result<(ReceptiveFields, usize), _> = bincode::serde::decode_from_slice(&bytes, cfg);
+        assert!(r.is_err());
     }
 
     #[test]

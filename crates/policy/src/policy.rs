@@ -720,13 +720,12 @@ impl Policy {
         if found != sum {
             return Err(Error::ChecksumMismatch { expected: sum, found });
         }
-        let (mut policy, used): (Policy, usize) =
+        let (policy, used): (Policy, usize) =
             bincode::serde::decode_from_slice(payload, bincode::config::standard())
                 .map_err(|e| Error::Corrupt { reason: e.to_string() })?;
         if used != payload.len() {
             return Err(Error::Corrupt { reason: "payload longer than the policy".into() });
         }
-        policy.fields.rebuild();
         policy.validate().map_err(|reason| Error::Corrupt { reason })?;
         Ok(policy)
     }
