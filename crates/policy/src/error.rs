@@ -103,6 +103,13 @@ pub enum Error {
         /// What is inconsistent.
         reason: String,
     },
+    /// A finite state so far from every receptive field (in units of the training spread)
+    /// that its squared distances, and so eq. 19, overflow f64.
+    #[error("state {row}: values too large (overflow): so far from every receptive field that eq. 19 has no finite value")]
+    StateTooFar {
+        /// Index of the state (0 for a single state).
+        row: usize,
+    },
     /// Encoding the policy failed.
     #[error("encoding the policy: {reason}")]
     Encode {

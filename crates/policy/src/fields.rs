@@ -123,10 +123,10 @@ impl FieldParams {
             _ => {}
         }
         let (WidthRule::Spread(h) | WidthRule::Spacing(h)) = self.width;
-        if !(h > 0.0 && h.is_finite()) {
+        if !(h > 0.0 && h.is_finite() && width_is_usable(h)) {
             return Err(Error::InvalidParameter {
                 name: "width",
-                reason: format!("must be > 0, got {h}"),
+                reason: format!("must be > 0 with h^2 a normal finite number, got {h}"),
             });
         }
         if !(self.cutoff > 0.0 && self.cutoff < 1.0) {
@@ -551,7 +551,12 @@ impl ReceptiveFields {
         if self.centres.is_empty() || self.centres.len() % d != 0 {
             return Err("centre array has the wrong length".into());
         }
-        if !(self.width > 0.0 && self.width.is_finite() && self.cutoff > 0.0 && self.cutoff < 1.0) {
+        if !(self.width > 0.0
+            && self.width.is_finite()
+            && width_is_usable(self.width)
+            && self.cutoff > 0.0
+            && self.cutoff < 1.0)
+        {
             return Err("bad width or cutoff".into());
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
@@ -563,6 +568,13 @@ impl ReceptiveFields {
         }
         Ok(())
     }
+}
+
+/// Whether the weights of width `h` can be computed: `h^2` and the cutoff radius `2 h^2
+/// ln(1/cutoff)` (at most `2 h^2 ln(1e300)`) are normal finite numbers.
+fn width_is_usable(h: f64) -> bool {
+    let h2 = h * h;
+    h2.is_normal() && (2.0 * h2 * 700.0).is_finite() && (1.0 / h2).is_finite()
 }
 
 /// The coverage pass: while some sample's squared distance to its nearest centre (`near`)

@@ -122,13 +122,36 @@ pub struct FitReport {
 }
 
 /// A fitted locally weighted linear policy.
+///
+/// Deserialising checks the policy for consistency (as [`Policy::from_bytes`] does), so a
+/// deserialised value is usable or an error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredPolicy")]
 pub struct Policy {
     fields: ReceptiveFields,
     actions: usize,
     /// `K` blocks of `q x (n+1)` row-major coefficient matrices `B_m`.
     coefficients: Vec<f64>,
     report: FitReport,
+}
+
+/// The stored form of [`Policy`]: the same fields in the same order, checked on the way in.
+#[derive(Deserialize)]
+struct StoredPolicy {
+    fields: ReceptiveFields,
+    actions: usize,
+    coefficients: Vec<f64>,
+    report: FitReport,
+}
+
+impl TryFrom<StoredPolicy> for Policy {
+    type Error = String;
+    fn try_from(s: StoredPolicy) -> std::result::Result<Self, String> {
+        let StoredPolicy { fields, actions, coefficients, report } = s;
+        let p = Self { fields, actions, coefficients, report };
+        p.validate()?;
+        Ok(p)
+    }
 }
 
 /// One local model's coefficients, report, and seconds in assembly and in the solve.
@@ -618,6 +641,12 @@ impl Policy {
             });
         }
         out.iter_mut().for_each(|o| *o /= wsum);
+        if !(wsum > 0.0) || !out.iter().all(|o| o.is_finite()) {
+            // The state's distance to every centre overflows (a state astronomically far
+            // from the training data): eq. 19 has no finite value.
+            out.iter_mut().for_each(|o| *o = 0.0);
+            return Err(Error::StateTooFar { row: 0 });
+        }
         Ok(())
     }
 
@@ -657,6 +686,7 @@ impl Policy {
             }
             self.predict_into(&xi, &mut yi).map_err(|e| match e {
                 Error::NonFinite { what, col, .. } => Error::NonFinite { what, row: i, col },
+                Error::StateTooFar { .. } => Error::StateTooFar { row: i },
                 e => e,
             })?;
             for (a, v) in yi.iter().enumerate() {
@@ -736,7 +766,11 @@ impl Policy {
         if self.actions == 0 {
             return Err("zero action dimension".into());
         }
-        if self.coefficients.len() != k * self.actions * (self.fields.dim() + 1) {
+        let expected = k
+            .checked_mul(self.actions)
+            .and_then(|v| v.checked_mul(self.fields.dim() + 1))
+            .ok_or("coefficient array size overflows")?;
+        if self.coefficients.len() != expected {
             return Err("coefficient array has the wrong length".into());
         }
         if self.report.models.len() != k {
@@ -783,5 +817,64 @@ impl Policy {
         let bytes =
             std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
         Self::from_bytes(&bytes)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::fields::{Allocation, FieldParams};
+
+    fn small() -> Policy {
+        let x = Mat::from_fn(60, 2, |i, j| ((i * (j + 3)) as f64 * 0.37).sin());
+        let u = Mat::from_fn(60, 2, |i, j| ((i + j) as f64 * 0.1).cos());
+        let p = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        fit(x.as_ref(), u.as_ref(), Projection::Ccl, &f, &FitParams::default()).unwrap()
+    }
+
+    /// Payloads that pass the checksum (to_bytes computes it) but describe an impossible
+    /// policy are `Corrupt`, never a panic later.
+    #[test]
+    fn inconsistent_payloads_with_valid_checksums_are_corrupt() {
+        let good = small();
+        assert_eq!(Policy::from_bytes(&good.to_bytes().unwrap()).unwrap(), good);
+        let mut cases: Vec<Policy> = Vec::new();
+        let mut p = good.clone();
+        p.fields.dim = 0;
+        cases.push(p);
+        let mut p = good.clone();
+        p.actions = 0;
+        cases.push(p);
+        let mut p = good.clone();
+        p.actions = usize::MAX / 2;
+        cases.push(p);
+        let mut p = good.clone();
+        p.coefficients.pop();
+        cases.push(p);
+        let mut p = good.clone();
+        p.fields.width = 1e-170;
+        cases.push(p);
+        let mut p = good.clone();
+        p.fields.centres[0] = f64::NAN;
+        cases.push(p);
+        for (i, bad) in cases.iter().enumerate() {
+            let bytes = bad.to_bytes().unwrap();
+            assert!(matches!(Policy::from_bytes(&bytes), Err(Error::Corrupt { .. })), "case {i}");
+        }
+    }
+
+    #[test]
+    fn a_state_whose_distance_overflows_is_an_error_not_nan() {
+        let p = small();
+        let mut out = [0.0; 2];
+        assert!(matches!(
+            p.predict_into(&[1e300, -1e300], &mut out),
+            Err(Error::StateTooFar { row: 0 })
+        ));
+        // Far but representable: the fallback to the nearest model gives a finite value.
+        p.predict_into(&[1e3, -1e3], &mut out).unwrap();
+        assert!(out.iter().all(|v| v.is_finite()));
     }
 }
