@@ -118,7 +118,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     if m_max == 0.0 {
         return Err(Error::AllZeroActions { samples: n });
     }
-    if !all_finite(&problem.reach()) {
+    if p.restrict_to_reach && !all_finite(&problem.reach()) {
         return Err(Error::Overflow { what: "G = sum J J^T" });
     }
     if p.method == Method::SphericalLm && problem.samples().is_none() {

@@ -77,10 +77,11 @@ pub enum Error {
         /// Which argument.
         what: &'static str,
     },
-    /// The entries are finite but a sum of their squares is not: the values are too large
-    /// for f64 (about 1e154 and above), and a metric would come out infinite, NaN, or a
-    /// spurious 0 (an infinite variance in the denominator).
-    #[error("{what}: values too large (overflow): a sum of squares exceeds the largest f64")]
+    /// The entries are finite but a sum of their squares, or the normalised error, is
+    /// not: the values are too large for f64 (about 1e154 and above) or the normalising
+    /// variance is tiny next to them; a metric would come out infinite, NaN, or a spurious
+    /// 0 (an infinite variance in the denominator).
+    #[error("{what}: overflow: a sum of squares, or the error normalised by the variance, exceeds the largest f64")]
     Overflow {
         /// Which argument (for a distance, the second of the two compared).
         what: &'static str,
@@ -191,9 +192,19 @@ fn normalised(
     // Every argument is checked above; do not scan them a second time.
     let msd = mean_squared_distance_unchecked(a, b);
     if !msd.is_finite() {
-        return Err(Error::Overflow { what: names[1] });
+        // Name the argument with the larger entries: that is the one out of range.
+        let max_abs = |m: MatRef<'_, f64>| {
+            (0..m.ncols()).flat_map(|j| m.col(j).iter().map(|v| v.abs())).fold(0.0, f64::max)
+        };
+        let what = if max_abs(a) > max_abs(b) { names[0] } else { names[1] };
+        return Err(Error::Overflow { what });
     }
-    Ok(msd / var)
+    let value = msd / var;
+    if !value.is_finite() {
+        // A finite distance over a tiny (subnormal) variance.
+        return Err(Error::Overflow { what: names[2] });
+    }
+    Ok(value)
 }
 
 /// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
@@ -376,6 +387,14 @@ mod tests {
         ));
         let text = Error::Overflow { what: "pi" }.to_string();
         assert!(text.contains("pi") && text.contains("overflow"), "{text}");
+        // The huge one is named, whichever side it is on.
+        assert!(matches!(
+            nupe(far.as_ref(), small.as_ref()),
+            Err(Error::Overflow { what: "pi" }) | Err(Error::Overflow { what: "pi_hat" })
+        ));
+        let tiny = mat![[0.0, 0.0], [1e-160, 0.0]];
+        let off = mat![[1.0, 0.0], [0.0, 0.0]];
+        assert!(matches!(nupe(tiny.as_ref(), off.as_ref()), Err(Error::Overflow { what: "pi" })));
         // Large but representable values still give a number.
         let big = mat![[1e150, 0.0], [-1e150, 1.0]];
         assert!(nupe(big.as_ref(), big.as_ref()).unwrap() == 0.0);
