@@ -165,7 +165,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let doc = ModelOut { method: args.method.name().to_owned(), groups };
     let mut text = serde_json::to_string_pretty(&doc).context("serialising the model")?;
     text.push('\n');
-    crate::write_atomic(&args.out, text.as_bytes())
+    nullspace_data::write_bytes_atomic(&args.out, text.as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
     say!("wrote {}", args.out.display());
     Ok(())

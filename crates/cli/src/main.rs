@@ -41,36 +41,6 @@ fn check_output(out: &std::path::Path, data: &std::path::Path, wanted: &str) -> 
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically: readers see the old file or the complete new one.
-///
-/// The temporary file is uniquely named in the target's folder (so the final rename never
-/// crosses file systems and two runs writing outputs with the same stem cannot collide)
-/// and removed if anything fails, like `nullspace_data::write` and `Policy::save`.
-fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write as _;
-    let folder = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => std::path::Path::new("."),
-    };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".nullspace-").suffix(".tmp");
-    // Temporary files are private (0600); the output should get the permissions
-    // `File::create` would give (0666 less the umask), or keep those of the file it replaces.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let mut tmp = builder.tempfile_in(folder)?;
-    if let Ok(old) = std::fs::metadata(path) {
-        tmp.as_file().set_permissions(old.permissions())?;
-    }
-    tmp.write_all(bytes)?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    Ok(())
-}
-
 mod fk;
 mod learn_constraint;
 mod policy;

@@ -119,6 +119,22 @@ pub fn write(path: &Path, data: &Dataset) -> Result<(), Error> {
     write_as(path, data, Format::from_path(path)?)
 }
 
+/// Write any bytes to `path` atomically, the way [`write`](fn@crate::write) writes data
+/// sets: a uniquely named temporary file in the target's folder (permissions as
+/// `File::create` gives them, or those of the file it replaces), then a rename. For other
+/// outputs next to the data (model JSON, results, figures).
+///
+/// # Errors
+/// An [`Error::File`] naming `path`.
+pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    atomic::write_atomic(path, |w| {
+        use std::io::Write;
+        w.write_all(bytes)?;
+        Ok(())
+    })
+    .map_err(|e| e.in_file(path))
+}
+
 /// Write a data set atomically in `format` whatever the file's extension.
 ///
 /// # Errors

@@ -78,3 +78,17 @@ fn writing_into_a_missing_folder_is_an_io_error_naming_the_file() {
     assert!(matches!(e.problem(), Error::Io { .. }));
     assert!(e.to_string().contains("d.bin"));
 }
+
+#[test]
+fn byte_outputs_are_written_atomically_and_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.json");
+    nullspace_data::write_bytes_atomic(&path, b"{}\n").unwrap();
+    nullspace_data::write_bytes_atomic(&path, b"{\"a\": 1}\n").unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), b"{\"a\": 1}\n");
+    assert_eq!(leftovers(dir.path()), vec!["model.json".to_owned()]);
+    let missing = dir.path().join("no-such-folder/x.json");
+    let err = nullspace_data::write_bytes_atomic(&missing, b"x").unwrap_err();
+    assert!(matches!(err, Error::File { .. }), "{err:?}");
+    assert!(err.to_string().contains("x.json"), "{err}");
+}
