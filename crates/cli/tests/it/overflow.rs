@@ -7,7 +7,7 @@ use std::process::Output;
 
 use nullspace_data::Dataset;
 
-use crate::policy::{bin, run, toy, write_constraints};
+use crate::policy::{bin, path, run, toy, write_constraints};
 
 fn scaled(d: &Dataset, pick: impl Fn(&mut Dataset) -> &mut [f64], factor: f64) -> Dataset {
     let mut d = d.clone();
@@ -40,15 +40,8 @@ fn learn_constraint(data: &Path, dir: &Path) -> Output {
 fn learn_policy(data: &Path, dir: &Path, method: &str) -> Output {
     let model = dir.join("truth.json");
     write_constraints(&model);
-    bin()
-        .args(["learn-policy", "--models", "8", "--method", method, "--constraints"])
-        .arg(&model)
-        .arg("--data")
-        .arg(data)
-        .arg("--out")
-        .arg(dir.join("p.bin"))
-        .output()
-        .unwrap()
+    let options = ["--models", "8", "--method", method, "--constraints", path(&model)];
+    crate::policy::learn_policy(data, &dir.join("p.bin"), &options)
 }
 
 #[test]

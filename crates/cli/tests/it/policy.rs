@@ -2,7 +2,7 @@
 //! moving under a smooth policy, observed on four planes (one constraint row each).
 
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Output};
 
 use nullspace_data::{Dataset, Matrix, Stack};
 
@@ -133,14 +133,7 @@ fn learn_policy_errors_are_clear() {
     nullspace_data::write(&train, &toy(20, 0)).unwrap();
     let pol = dir.path().join("p.bin");
     // CPL without constraints.
-    let out = bin()
-        .args(["learn-policy", "--method", "cpl"])
-        .arg("--data")
-        .arg(&train)
-        .arg("--out")
-        .arg(&pol)
-        .output()
-        .unwrap();
+    let out = learn_policy(&train, &pol, &["--method", "cpl"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--constraints"));
     // A group without learned constraints.
@@ -150,27 +143,11 @@ fn learn_policy_errors_are_clear() {
         r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#,
     )
     .unwrap();
-    let out = bin()
-        .args(["learn-policy", "--method", "cpl"])
-        .arg("--data")
-        .arg(&train)
-        .arg("--constraints")
-        .arg(&model)
-        .arg("--out")
-        .arg(&pol)
-        .output()
-        .unwrap();
+    let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("group 1 has no learned constraints"));
     // More models than samples.
-    let out = bin()
-        .args(["learn-policy", "--method", "ccl", "--models", "1000"])
-        .arg("--data")
-        .arg(&train)
-        .arg("--out")
-        .arg(&pol)
-        .output()
-        .unwrap();
+    let out = learn_policy(&train, &pol, &["--method", "ccl", "--models", "1000"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("local models requested"));
     // A corrupt policy file.
@@ -210,16 +187,8 @@ fn constraint_files_that_are_not_orthonormal_constraints_are_refused() {
         (duplicate.to_owned(), "appears twice"),
     ] {
         std::fs::write(&model, &text).unwrap();
-        let out = bin()
-            .args(["learn-policy", "--method", "cpl"])
-            .arg("--data")
-            .arg(&train)
-            .arg("--constraints")
-            .arg(&model)
-            .arg("--out")
-            .arg(dir.path().join("p.bin"))
-            .output()
-            .unwrap();
+        let pol = dir.path().join("p.bin");
+        let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
         assert!(!out.status.success(), "{text} accepted");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{text}: {err}");
@@ -255,17 +224,27 @@ fn predict_writes_its_output_even_when_the_ground_truth_cannot_be_scored() {
     assert!(nullspace_data::read(&out_file).unwrap().pi_hat.is_some());
 }
 
-/// `learn-policy --method ccl` on `train` with extra options: (success, stdout, stderr).
-fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> (bool, String, String) {
-    let res = bin()
-        .args(["learn-policy", "--method", "ccl"])
+/// `learn-policy` on `train` with `options`, writing `out`.
+pub(crate) fn learn_policy(train: &Path, out: &Path, options: &[&str]) -> Output {
+    bin()
+        .arg("learn-policy")
         .args(options)
         .arg("--data")
         .arg(train)
         .arg("--out")
         .arg(out)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// A path as a command-line argument.
+pub(crate) fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// `learn-policy --method ccl` on `train` with extra options: (success, stdout, stderr).
+fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> (bool, String, String) {
+    let res = learn_policy(train, out, &[&["--method", "ccl"], options].concat());
     let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
     (res.status.success(), text(res.stdout), text(res.stderr))
 }
