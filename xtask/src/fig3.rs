@@ -21,6 +21,7 @@ use serde::Serialize;
 use crate::common::{
     derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options,
 };
+use crate::plot::{plot_err, swatch};
 use crate::table1::{errors, Set};
 
 /// Frame-space rows constrained first to last.
@@ -151,7 +152,7 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+        root.fill(&WHITE).map_err(plot_err)?;
         let lo = points
             .iter()
             .map(|p| p.log10_nppe.mean.min(p.log10_npoe.mean))
@@ -164,13 +165,8 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
             .x_label_area_size(35)
             .y_label_area_size(45)
             .build_cartesian_2d(0.5f64..6.5f64, lo..0.0f64)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        chart
-            .configure_mesh()
-            .x_desc("s")
-            .y_desc("log10 error")
-            .draw()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .map_err(plot_err)?;
+        chart.configure_mesh().x_desc("s").y_desc("log10 error").draw().map_err(plot_err)?;
         let colors = [RED, BLUE, GREEN];
         for (method, color) in Method::ALL.iter().zip(colors) {
             let mine: Vec<&Point> = points.iter().filter(|p| p.method == method.name()).collect();
@@ -180,23 +176,23 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
                 mine.iter().map(|p| (p.rows as f64, p.log10_npoe.mean)).collect();
             chart
                 .draw_series(LineSeries::new(nppe.clone(), color.stroke_width(2)))
-                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .map_err(plot_err)?
                 .label(method.name())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+                .legend(swatch(color.into(), 20));
             chart
                 .draw_series(nppe.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+                .map_err(plot_err)?;
             chart
                 .draw_series(DashedLineSeries::new(npoe, 6, 4, color.stroke_width(1)))
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+                .map_err(plot_err)?;
         }
         chart
             .configure_series_labels()
             .background_style(WHITE)
             .border_style(BLACK)
             .draw()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
     }
     Ok(svg)
 }

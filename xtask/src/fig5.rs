@@ -9,6 +9,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::common::{write_atomic, write_json, Options};
+use crate::plot::{draw_legend, plot_err, swatch};
 use crate::table2::{run_trial, Learner, Protocol, Scores};
 
 #[derive(Debug, Serialize)]
@@ -74,9 +75,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
 }
 
 fn plot(svg: &mut String, d: &Output) -> anyhow::Result<()> {
-    let e = |e: &dyn std::fmt::Display| anyhow!("{e}");
     let root = SVGBackend::with_string(svg, (1100, 760)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
+    root.fill(&WHITE).map_err(plot_err)?;
     let panels: [(&str, &Vec<Vec<f64>>); 4] = [
         ("(a) ground truth ns_u = N(x) pi(x)", &d.true_ns_u),
         ("(b) estimated N(x) pi_hat(x)", &d.learned_ns_u),
@@ -99,14 +99,14 @@ fn plot(svg: &mut String, d: &Output) -> anyhow::Result<()> {
             .x_label_area_size(35)
             .y_label_area_size(55)
             .build_cartesian_2d(0f64..d.points as f64, -lim..lim)
-            .map_err(|x| e(&x))?;
+            .map_err(plot_err)?;
         chart
             .configure_mesh()
             .light_line_style(TRANSPARENT)
             .x_desc("sample along the held-out trajectory")
             .y_desc("joint velocity (rad/s)")
             .draw()
-            .map_err(|x| e(&x))?;
+            .map_err(plot_err)?;
         for (j, col) in s.iter().enumerate() {
             let c = colours[j % colours.len()];
             chart
@@ -114,21 +114,14 @@ fn plot(svg: &mut String, d: &Output) -> anyhow::Result<()> {
                     col.iter().enumerate().map(|(i, v)| (i as f64, *v)),
                     c.stroke_width(2),
                 ))
-                .map_err(|x| e(&x))?
+                .map_err(plot_err)?
                 .label(format!("q{}", j + 1))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2))
-                });
+                .legend(swatch(c.stroke_width(2), 14));
         }
         if k == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|x| e(&x))?;
+            draw_legend(&mut chart)?;
         }
     }
-    root.present().map_err(|x| e(&x))?;
+    root.present().map_err(plot_err)?;
     Ok(())
 }

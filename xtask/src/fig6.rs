@@ -2,11 +2,11 @@
 //! Fig. 6): 25 configurations, 12 orientations, 11 noise levels 0..20%, the Table II
 //! protocol otherwise (held-out orientations, AL-Newton constraints).
 
-use anyhow::anyhow;
 use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::common::{write_atomic, write_json, write_markdown, MeanStd};
+use crate::plot::{draw_legend, plot_err, swatch};
 use crate::table2::{aggregate, run_trials, Args, Protocol};
 
 /// A metric of a point, its name and colour.
@@ -83,22 +83,21 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
 }
 
 fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
-    let e = |e: &dyn std::fmt::Display| anyhow!("{e}");
     let root = SVGBackend::with_string(svg, (720, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
+    root.fill(&WHITE).map_err(plot_err)?;
     let mut chart = ChartBuilder::on(&root)
         .caption("LWCPL errors vs policy noise (Nc = 12)", ("sans-serif", 18))
         .margin(14)
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d(-0.5f64..20.5f64, (1e-4f64..10f64).log_scale())
-        .map_err(|x| e(&x))?;
+        .map_err(plot_err)?;
     chart
         .configure_mesh()
         .x_desc("noise (% of the noise-free value)")
         .y_desc("normalised error")
         .draw()
-        .map_err(|x| e(&x))?;
+        .map_err(plot_err)?;
     let series: [Series; 3] =
         [("nUPE", |p| p.nupe, RED), ("nCPE", |p| p.ncpe, BLUE), ("nCCE", |p| p.ncce, GREEN)];
     for (name, get, colour) in series {
@@ -109,14 +108,12 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
             .collect();
         chart
             .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
-            .map_err(|x| e(&x))?
+            .map_err(plot_err)?
             .label(name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-            });
+            .legend(swatch(colour.stroke_width(2), 18));
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-            .map_err(|x| e(&x))?;
+            .map_err(plot_err)?;
         // Mean ± std as vertical bars (clipped at the axis floor).
         for p in points.iter().filter(|p| p.method == "lwcpl") {
             let m = get(p);
@@ -127,7 +124,7 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
                     vec![(100.0 * p.noise, lo), (100.0 * p.noise, hi)],
                     colour.stroke_width(1),
                 )))
-                .map_err(|x| e(&x))?;
+                .map_err(plot_err)?;
         }
     }
     let floor: Vec<(f64, f64)> = points
@@ -138,15 +135,10 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
     let grey = RGBColor(120, 120, 120);
     chart
         .draw_series(DashedLineSeries::new(floor, 6, 4, grey.stroke_width(1)))
-        .map_err(|x| e(&x))?
+        .map_err(plot_err)?
         .label("nUPE of N pi (floor)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(1)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
+        .legend(swatch(grey.stroke_width(1), 18));
+    draw_legend(&mut chart)?;
+    root.present().map_err(plot_err)?;
     Ok(())
 }

@@ -7,6 +7,7 @@ mod common;
 mod fig3;
 mod fig5;
 mod fig6;
+mod plot;
 mod plot_wiping;
 mod table1;
 mod table2;
