@@ -481,6 +481,11 @@ impl ReceptiveFields {
         }
     }
 
+    /// Standardises every state of `raw` (row-major, `dim` columns).
+    pub(crate) fn standardise_rows(&self, raw: &[f64]) -> Vec<f64> {
+        standardise_all(raw, self.dim, &self.offset, &self.scale)
+    }
+
     /// The non-negligible weights (>= cutoff) of every sample of `x` (`N x n`), grouped by
     /// model.
     pub fn weights(&self, x: MatRef<'_, f64>) -> Result<WeightTable> {
@@ -501,7 +506,7 @@ impl ReceptiveFields {
         let r2 = self.radius2();
         let inv = -0.5 / (self.width * self.width);
         let n = raw.len() / d;
-        let z = standardise_all(raw, d, &self.offset, &self.scale);
+        let z = self.standardise_rows(raw);
         let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
         let mut max_weight = vec![0.0; n];
         self.scan_many(&z, r2, |i, m, v| {

@@ -181,7 +181,6 @@ struct Workspace {
     r: Mat<f64>,
     a: Mat<f64>,
     b: Mat<f64>,
-    z: Vec<f64>,
     mem: MemBuffer,
 }
 
@@ -197,7 +196,6 @@ impl Workspace {
             r: Mat::zeros(q, p),
             a: Mat::zeros(q * p, q * p),
             b: Mat::zeros(q * p, 1),
-            z: vec![0.0; p - 1],
             mem: MemBuffer::new(cholesky_in_place_scratch::<f64>(
                 q * p,
                 Par::Seq,
@@ -374,12 +372,14 @@ fn fit_inner(
 ) -> Result<Policy> {
     let d = fields.dim();
     let tg = targets(us, q, &projection);
+    // Each sample appears in many local models: standardise it once.
+    let zs = fields.standardise_rows(xs);
 
     let p = d + 1;
     let k = fields.len();
     let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
         let (idx, w) = table.model(m);
-        fit_local(ws, fields, m, idx, w, xs, &tg, q, params.ridge)
+        fit_local(ws, fields, m, idx, w, &zs, &tg, q, params.ridge)
     };
     let results: Vec<Result<LocalFit>> = if params.parallel {
         (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
@@ -420,7 +420,7 @@ fn fit_local(
     m: usize,
     idx: &[u32],
     w: &[f64],
-    xs: &[f64],
+    zs: &[f64],
     tg: &Targets,
     q: usize,
     ridge: f64,
@@ -440,9 +440,8 @@ fn fit_local(
             let s = s as usize;
             wsum += wt;
             w2sum += wt * wt;
-            fields.standardise_into(&xs[s * d..(s + 1) * d], &mut ws.z);
             let phi = ws.phit.col_as_slice_mut(row);
-            for ((f, z), c) in phi.iter_mut().zip(&ws.z).zip(centre) {
+            for ((f, z), c) in phi.iter_mut().zip(&zs[s * d..(s + 1) * d]).zip(centre) {
                 *f = (z - c) * inv_h;
             }
             phi[d] = 1.0;
