@@ -233,15 +233,16 @@ pub fn scores(test: &Dataset, true_n: &[f64], pi_hat: MatRef<'_, f64>) -> anyhow
     let mut npi = vec![0.0; n * q];
     let mut ppi = vec![0.0; n * q];
     let mut h = vec![0.0; q];
+    let mut row = vec![0.0; q];
     for i in 0..n {
-        for (a, v) in h.iter_mut().enumerate() {
-            *v = pi_hat[(i, a)];
+        for a in 0..q {
+            h[a] = pi_hat[(i, a)];
+            row[a] = ns_u[(i, a)];
         }
         let p = &true_n[i * q * q..(i + 1) * q * q];
         for a in 0..q {
             npi[i * q + a] = (0..q).map(|b| p[a * q + b] * h[b]).sum();
         }
-        let row: Vec<f64> = (0..q).map(|a| ns_u[(i, a)]).collect();
         nullspace_eval::ccl_project(&row, &h, &mut ppi[i * q..(i + 1) * q]);
     }
     Ok(Scores {
