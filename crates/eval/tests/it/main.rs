@@ -1,7 +1,6 @@
 //! Integration tests: the metric orderings of SPEC section 2 on random constrained data.
 #![allow(clippy::unwrap_used)]
 
-use faer::prelude::Solve;
 use faer::{Mat, MatRef};
 use nullspace_eval::{ccl_project, ncce, ncpe, npoe, nppe, nupe};
 use proptest::prelude::*;
@@ -9,19 +8,26 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// `I - A^+ A` for a random full-rank `s x q` constraint.
+///
+/// Built as `I - Q Q^T` from a QR of `A^T`, so the projector is symmetric and idempotent
+/// to rounding whatever the conditioning of `A`: the orderings below are exact only for
+/// an exact projector, and a normal-equations construction (`A^T (A A^T)^-1 A`) breaks
+/// them by `cond(A A^T)` times machine epsilon.
 fn random_projector(rng: &mut ChaCha8Rng, s: usize, q: usize) -> Mat<f64> {
-    let a = Mat::<f64>::from_fn(s, q, |_, _| rng.random_range(-1.0..1.0));
-    // A^+ A = A^T (A A^T)^-1 A; s is small, solve by faer's Cholesky.
-    let aat = &a * a.transpose();
-    let llt = aat.llt(faer::Side::Lower).unwrap();
-    let x = llt.solve(&a);
-    let p = a.transpose() * x;
-    Mat::<f64>::identity(q, q) - p
+    let a_t = Mat::<f64>::from_fn(q, s, |_, _| rng.random_range(-1.0..1.0));
+    let basis = a_t.qr().compute_thin_Q();
+    Mat::<f64>::identity(q, q) - &basis * basis.transpose()
 }
 
 fn apply_rows(ps: &[Mat<f64>], v: MatRef<'_, f64>) -> Mat<f64> {
     let q = v.ncols();
     Mat::from_fn(v.nrows(), q, |i, j| (0..q).map(|k| ps[i][(j, k)] * v[(i, k)]).sum())
+}
+
+/// The largest `|pi_n| / |ns_u_n|` over the rows, at least 1.
+fn worst_amplification(pi: MatRef<'_, f64>, ns_u: MatRef<'_, f64>) -> f64 {
+    let norm = |m: MatRef<'_, f64>, i: usize| m.row(i).iter().map(|x| x * x).sum::<f64>().sqrt();
+    (0..pi.nrows()).map(|i| norm(pi, i) / norm(ns_u, i)).fold(1.0, f64::max)
 }
 
 proptest! {
@@ -49,7 +55,9 @@ proptest! {
         let upe = nupe(pi.as_ref(), pi_hat.as_ref()).unwrap();
         let cpe = ncpe(ns_u.as_ref(), n_pi_hat.as_ref(), pi.as_ref()).unwrap();
         let cce = ncce(ns_u.as_ref(), p_pi_hat.as_ref(), pi.as_ref()).unwrap();
-        let tol = 1e-12 * (1.0 + upe);
+        // The CCL projection onto a row of `ns_u` turns rounding in that row's direction
+        // into an error `|pi| / |ns_u|` times larger, so the tolerance carries that factor.
+        let tol = 1e-12 * (1.0 + upe) * worst_amplification(pi.as_ref(), ns_u.as_ref());
         prop_assert!(upe + tol >= cpe, "nUPE {upe} < nCPE {cpe}");
         prop_assert!(cpe + tol >= cce, "nCPE {cpe} < nCCE {cce}");
 
