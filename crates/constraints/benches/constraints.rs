@@ -103,7 +103,15 @@ fn profile(which: &str) {
                 .find(|m| m.name() == which)
                 .unwrap_or_else(|| panic!("unknown target {which}"));
             let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
-            acc += fit(&problem, &params).map(|f| f.report.rows).unwrap_or_else(|e| panic!("{e}"));
+            let f = fit(&problem, &params).unwrap_or_else(|e| panic!("{e}"));
+            if acc == 0 {
+                let r = &f.report;
+                println!(
+                    "{which}: {} outer, {} inner iterations, {} restarts",
+                    r.outer_iterations, r.inner_iterations, r.restarts
+                );
+            }
+            acc += f.report.rows;
         }
     }
     println!("{which}: {iters} iterations ({acc})");

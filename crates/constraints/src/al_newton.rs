@@ -21,13 +21,18 @@
 //! indefinite (far from the solution), and an Armijo backtracking line search on `L`
 //! globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
 //! when `max |c|` fails to shrink fourfold.
+//!
+//! The iteration works on row-major slices held in one [`Work`] (no allocation after set-up)
+//! and runs inside a `pulp` dispatch, so that its loops are compiled for the widest
+//! instruction set of the machine (AVX2 on most x86-64). No loop relies on fused
+//! multiply-adds or reordered sums for that, so every instruction set gives the same bits.
 
 use faer::{Mat, MatRef};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
-use crate::linalg::Cholesky;
+use crate::linalg::{dot, Cholesky};
 
 /// Outcome of one AL-Newton run on a (scaled) `r x r` matrix `M`.
 #[derive(Debug, Clone)]
@@ -48,83 +53,76 @@ pub(crate) struct AlSettings {
     pub rho: f64,
 }
 
-/// Entry `(i, j)` of the packed upper-triangle index of the pair `i <= j`.
-fn sym(a: &Mat<f64>, i: usize, j: usize) -> f64 {
-    if i <= j {
-        a[(i, j)]
-    } else {
-        a[(j, i)]
-    }
-}
-
-struct State {
+/// Sizes: `s` rows of length `r`, `n = s r` unknowns, `k = s(s-1)/2` rotations.
+#[derive(Debug, Clone, Copy)]
+struct Dims {
     s: usize,
     r: usize,
-    c: Mat<f64>,
-    z: Mat<f64>,
-    grad: Mat<f64>,
+    n: usize,
+    k: usize,
 }
 
-impl State {
-    /// c, Z and the gradient at `lam` for multipliers `mu` and penalty `rho`.
-    fn eval(&mut self, m: MatRef<'_, f64>, lam: &Mat<f64>, mu: &Mat<f64>, rho: f64) {
-        let (s, r) = (self.s, self.r);
-        for i in 0..s {
-            for j in i..s {
-                let mut d = 0.0;
-                for k in 0..r {
-                    d += lam[(i, k)] * lam[(j, k)];
-                }
-                let c = d - if i == j { 1.0 } else { 0.0 };
-                self.c[(i, j)] = c;
-                self.c[(j, i)] = c;
-                let y = mu[(i, j)] + rho * c;
-                let zz = if i == j { 2.0 * y } else { y };
-                self.z[(i, j)] = zz;
-                self.z[(j, i)] = zz;
+/// `c = Lambda Lambda^T - I`, `Z` and the gradient `Lambda M + Z Lambda` at `lam`
+/// (row-major `s x s`, `s x s`, `s x r`; `m` row-major `r x r`, `mu` row-major `s x s`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn eval(
+    d: Dims,
+    m: &[f64],
+    lam: &[f64],
+    mu: &[f64],
+    rho: f64,
+    c: &mut [f64],
+    z: &mut [f64],
+    grad: &mut [f64],
+) {
+    let (s, r) = (d.s, d.r);
+    for i in 0..s {
+        for j in i..s {
+            let cij = dot(&lam[i * r..(i + 1) * r], &lam[j * r..(j + 1) * r])
+                - if i == j { 1.0 } else { 0.0 };
+            c[i * s + j] = cij;
+            c[j * s + i] = cij;
+            let y = mu[i * s + j] + rho * cij;
+            let zz = if i == j { 2.0 * y } else { y };
+            z[i * s + j] = zz;
+            z[j * s + i] = zz;
+        }
+    }
+    for i in 0..s {
+        let g = &mut grad[i * r..(i + 1) * r];
+        g.fill(0.0);
+        for l in 0..r {
+            let a = lam[i * r + l];
+            for (gk, mk) in g.iter_mut().zip(&m[l * r..(l + 1) * r]) {
+                *gk += a * mk;
             }
         }
-        for i in 0..s {
-            for k in 0..r {
-                let mut g = 0.0;
-                for l in 0..r {
-                    g += lam[(i, l)] * m[(l, k)];
-                }
-                for j in 0..s {
-                    g += self.z[(i, j)] * lam[(j, k)];
-                }
-                self.grad[(i, k)] = g;
+        for j in 0..s {
+            let a = z[i * s + j];
+            for (gk, lk) in g.iter_mut().zip(&lam[j * r..(j + 1) * r]) {
+                *gk += a * lk;
             }
         }
     }
 }
 
 /// `L(lam; mu, rho)`.
-fn lagrangian(m: MatRef<'_, f64>, lam: &Mat<f64>, mu: &Mat<f64>, rho: f64) -> f64 {
-    let (s, r) = (lam.nrows(), lam.ncols());
+#[inline(always)]
+fn lagrangian(d: Dims, m: &[f64], lam: &[f64], mu: &[f64], rho: f64) -> f64 {
+    let (s, r) = (d.s, d.r);
     let mut f = 0.0;
     for i in 0..s {
+        let li = &lam[i * r..(i + 1) * r];
         for k in 0..r {
-            let mut mk = 0.0;
-            for l in 0..r {
-                mk += m[(k, l)] * lam[(i, l)];
-            }
-            f += 0.5 * lam[(i, k)] * mk;
+            f += 0.5 * li[k] * dot(&m[k * r..(k + 1) * r], li);
         }
         for j in i..s {
-            let mut d = 0.0;
-            for k in 0..r {
-                d += lam[(i, k)] * lam[(j, k)];
-            }
-            let c = d - if i == j { 1.0 } else { 0.0 };
-            f += mu[(i, j)] * c + 0.5 * rho * c * c;
+            let c = dot(li, &lam[j * r..(j + 1) * r]) - if i == j { 1.0 } else { 0.0 };
+            f += mu[i * s + j] * c + 0.5 * rho * c * c;
         }
     }
     f
-}
-
-fn max_abs(a: &Mat<f64>) -> f64 {
-    a.norm_max()
 }
 
 /// Random initial point: Gaussian rows scaled to unit norm.
@@ -141,24 +139,93 @@ pub(crate) fn random_start(s: usize, r: usize, seed: u64) -> Mat<f64> {
     lam
 }
 
+/// Every buffer of one run, allocated once.
+struct Work {
+    d: Dims,
+    /// `M`, row-major `r x r`.
+    m: Vec<f64>,
+    lam: Vec<f64>,
+    trial: Vec<f64>,
+    mu: Vec<f64>,
+    c: Vec<f64>,
+    z: Vec<f64>,
+    grad: Vec<f64>,
+    /// The Newton matrix, row-major `n x n`.
+    h: Vec<f64>,
+    step: Vec<f64>,
+    /// Orthonormal rotation directions, `k` columns of length `n` (column `c` at `c n`).
+    rot: Vec<f64>,
+    w: Vec<f64>,
+    u: Vec<f64>,
+    sm: Vec<f64>,
+    gbuf: Vec<f64>,
+    gram: Vec<f64>,
+    chol: Cholesky,
+}
+
+impl Work {
+    fn new(m: MatRef<'_, f64>, lam0: &Mat<f64>) -> Self {
+        let (s, r) = (lam0.nrows(), lam0.ncols());
+        let d = Dims { s, r, n: s * r, k: s * (s - 1) / 2 };
+        let (n, k) = (d.n, d.k);
+        Self {
+            d,
+            m: (0..r * r).map(|x| m[(x / r, x % r)]).collect(),
+            lam: (0..n).map(|x| lam0[(x / r, x % r)]).collect(),
+            trial: vec![0.0; n],
+            mu: vec![0.0; s * s],
+            c: vec![0.0; s * s],
+            z: vec![0.0; s * s],
+            grad: vec![0.0; n],
+            h: vec![0.0; n * n],
+            step: vec![0.0; n],
+            rot: vec![0.0; n * k],
+            w: vec![0.0; n * k],
+            u: vec![0.0; n * k],
+            sm: vec![0.0; k * k],
+            gbuf: vec![0.0; n],
+            gram: vec![0.0; r * r],
+            chol: Cholesky::new(n),
+        }
+    }
+
+    #[inline(always)]
+    fn eval(&mut self, rho: f64) {
+        eval(self.d, &self.m, &self.lam, &self.mu, rho, &mut self.c, &mut self.z, &mut self.grad);
+    }
+}
+
+/// The iteration as a `pulp::WithSimd` (a struct, not a closure, so that the inlined loops
+/// are compiled for the instruction set `pulp` dispatches to).
+struct Run<'a> {
+    work: &'a mut Work,
+    set: &'a AlSettings,
+}
+
+impl pulp::WithSimd for Run<'_> {
+    type Output = (usize, usize);
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> (usize, usize) {
+        iterate(self.work, self.set)
+    }
+}
+
 /// Runs AL-Newton from `lam0` on `m` (symmetric `r x r`, scaled to `max |m| = 1`).
 pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Result<AlOutcome> {
-    let (s, r) = (lam0.nrows(), lam0.ncols());
-    let n = s * r;
-    let mut lam = lam0;
-    let mut mu = Mat::<f64>::zeros(s, s);
+    let mut work = Work::new(m, &lam0);
+    let (outer, inner) = pulp::Arch::new().dispatch(Run { work: &mut work, set });
+    let Dims { s, r, .. } = work.d;
+    let lambda = Mat::from_fn(s, r, |i, k| work.lam[i * r + k]);
+    // Z of the Lagrangian (mu only)
+    let z = Mat::from_fn(s, s, |i, j| if i == j { 2.0 } else { 1.0 } * work.mu[i * s + j]);
+    Ok(AlOutcome { lambda, z, outer, inner })
+}
+
+/// The outer (multiplier) and inner (Newton) loops; returns their iteration counts.
+#[inline(always)]
+fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
+    let s = w.d.s;
     let mut rho = set.rho;
-    let mut st = State { s, r, c: Mat::zeros(s, s), z: Mat::zeros(s, s), grad: Mat::zeros(s, r) };
-    let mut h = vec![0.0f64; n * n];
-    let mut step = Mat::<f64>::zeros(n, 1);
-    let mut trial = Mat::<f64>::zeros(s, r);
-    let mut chol = Cholesky::new(n);
-    let mut rot = Mat::<f64>::zeros(n, s * (s - 1) / 2);
-    let mut wbuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
-    let mut sbuf = Mat::<f64>::zeros(s * (s - 1) / 2, s * (s - 1) / 2);
-    let mut ubuf = Mat::<f64>::zeros(n, s * (s - 1) / 2);
-    let mut gbuf = vec![0.0f64; n];
-    let mut gram = vec![0.0f64; r * r];
     let mut inner_total = 0;
     let mut outer = 0;
     let mut prev_c = f64::INFINITY;
@@ -169,47 +236,40 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
         outer += 1;
         let mut prev_step = f64::INFINITY;
         for _ in 0..set.max_inner {
-            st.eval(m, &lam, &mu, rho);
-            rotations(&lam, &mut rot);
-            let gnorm = projected_max(&st.grad, &rot, &mut gbuf);
+            w.eval(rho);
+            rotations(w.d, &w.lam, &mut w.rot);
+            let gnorm = projected_max(w.d, &w.grad, &w.rot, &mut w.gbuf);
             if gnorm <= set.gtol * 0.1 {
                 break;
             }
             inner_total += 1;
-            build_hessian_into(m, &lam, &st.z, rho, &mut h, &mut gram);
-            gauge_fix(&rot, GAUGE, &mut h, &mut wbuf, &mut sbuf, &mut ubuf);
-            let hscale = h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
+            build_hessian(w.d, &w.m, &w.lam, &w.z, rho, &mut w.h, &mut w.gram);
+            gauge_fix(w.d, &w.rot, GAUGE, &mut w.h, &mut w.w, &mut w.sm, &mut w.u);
+            let hscale = w.h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
             // shift only when H is not positive definite (descent direction)
             // warm start: the shift that worked last time, a hundredfold smaller
             let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
-            while !chol.factor(&h, tau) {
+            while !w.chol.factor(&w.h, tau) {
                 tau = (tau * 10.0).max(1e-8 * hscale);
                 if tau > 1e12 * hscale {
                     break;
                 }
             }
             last_tau = if tau > 1e-13 * hscale { tau } else { 0.0 };
-            for i in 0..s {
-                for k in 0..r {
-                    step[(i * r + k, 0)] = -st.grad[(i, k)];
-                }
+            for (x, g) in w.step.iter_mut().zip(&w.grad) {
+                *x = -g;
             }
-            project_out(&rot, &mut step);
-            chol.solve_in_place(step.as_mut());
-            let slope: f64 = (0..s)
-                .flat_map(|i| (0..r).map(move |k| (i, k)))
-                .map(|(i, k)| st.grad[(i, k)] * step[(i * r + k, 0)])
-                .sum();
-            let f0 = lagrangian(m, &lam, &mu, rho);
+            project_out(w.d, &w.rot, &mut w.step);
+            w.chol.solve_in_place(&mut w.step);
+            let slope = dot(&w.grad, &w.step);
+            let f0 = lagrangian(w.d, &w.m, &w.lam, &w.mu, rho);
             let mut alpha = 1.0;
             let mut accepted = false;
             for _ in 0..40 {
-                for i in 0..s {
-                    for k in 0..r {
-                        trial[(i, k)] = lam[(i, k)] + alpha * step[(i * r + k, 0)];
-                    }
+                for ((t, l), x) in w.trial.iter_mut().zip(&w.lam).zip(&w.step) {
+                    *t = l + alpha * x;
                 }
-                let f1 = lagrangian(m, &trial, &mu, rho);
+                let f1 = lagrangian(w.d, &w.m, &w.trial, &w.mu, rho);
                 // the slack of a few ulps lets quadratically convergent steps through when
                 // L no longer changes in floating point
                 if f1 <= f0 + 1e-4 * alpha * slope + 8.0 * f64::EPSILON * f0.abs().max(1.0) {
@@ -221,8 +281,8 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
             if !accepted {
                 break;
             }
-            let step_norm = max_abs(&step) * alpha;
-            std::mem::swap(&mut lam, &mut trial);
+            let step_norm = max_abs(&w.step) * alpha;
+            std::mem::swap(&mut w.lam, &mut w.trial);
             // After a Newton step this small the error is O(step^2): converged. A step that
             // no longer contracts means the iterate sits at the round-off floor (gradient
             // noise ~ eps max|M| divided by the smallest curvature): stop there too.
@@ -234,17 +294,17 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
             prev_step = step_norm;
         }
         // multiplier update mu += rho c
-        st.eval(m, &lam, &mu, rho);
+        w.eval(rho);
         for i in 0..s {
             for j in i..s {
-                let v = mu[(i, j)] + rho * st.c[(i, j)];
-                mu[(i, j)] = v;
-                mu[(j, i)] = v;
+                let v = w.mu[i * s + j] + rho * w.c[i * s + j];
+                w.mu[i * s + j] = v;
+                w.mu[j * s + i] = v;
             }
         }
-        let cmax = max_abs(&st.c);
+        let cmax = max_abs(&w.c);
         // stationarity of the Lagrangian with the updated multipliers = the AL gradient
-        let kkt = max_abs(&st.grad);
+        let kkt = max_abs(&w.grad);
         stalled = if cmax <= set.ctol && kkt >= 0.5 * prev_kkt { stalled + 1 } else { 0 };
         if cmax <= set.ctol && (kkt <= set.gtol || stalled >= 3) {
             // converged, or feasible with a stationarity that no longer improves (the
@@ -257,78 +317,63 @@ pub(crate) fn solve(m: MatRef<'_, f64>, lam0: Mat<f64>, set: &AlSettings) -> Res
         prev_c = cmax;
         prev_kkt = kkt;
     }
-    // Z of the Lagrangian (mu only)
-    let mut z = Mat::<f64>::zeros(s, s);
-    for i in 0..s {
-        for j in 0..s {
-            z[(i, j)] = if i == j { 2.0 * sym(&mu, i, j) } else { sym(&mu, i, j) };
-        }
-    }
-    Ok(AlOutcome { lambda: lam, z, outer, inner: inner_total })
+    (outer, inner_total)
+}
+
+#[inline(always)]
+fn max_abs(a: &[f64]) -> f64 {
+    a.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 /// Weight of the gauge term (the scaled `M` has `max |M| = 1`).
 const GAUGE: f64 = 1.0;
 
-/// Orthonormal basis (columns, `sr x s(s-1)/2`) of the rotation directions
+/// Orthonormal basis (`k` columns of length `n`) of the rotation directions
 /// `{Omega Lambda : Omega skew}` at `lam`, by Gram-Schmidt.
-fn rotations(lam: &Mat<f64>, rot: &mut Mat<f64>) {
-    let (s, r) = (lam.nrows(), lam.ncols());
+#[inline(always)]
+fn rotations(d: Dims, lam: &[f64], rot: &mut [f64]) {
+    let Dims { s, r, n, .. } = d;
     let mut col = 0;
     for i in 0..s {
         for j in i + 1..s {
-            for a in 0..s {
-                for k in 0..r {
-                    rot[(a * r + k, col)] = if a == i {
-                        lam[(j, k)]
-                    } else if a == j {
-                        -lam[(i, k)]
-                    } else {
-                        0.0
-                    };
-                }
+            let (done, rest) = rot.split_at_mut(col * n);
+            let cur = &mut rest[..n];
+            cur.fill(0.0);
+            cur[i * r..(i + 1) * r].copy_from_slice(&lam[j * r..(j + 1) * r]);
+            for (x, l) in cur[j * r..(j + 1) * r].iter_mut().zip(&lam[i * r..(i + 1) * r]) {
+                *x = -l;
             }
             for _ in 0..2 {
-                for prev in 0..col {
-                    let d: f64 = (0..s * r).map(|x| rot[(x, prev)] * rot[(x, col)]).sum();
-                    for x in 0..s * r {
-                        rot[(x, col)] -= d * rot[(x, prev)];
+                for prev in done.chunks_exact(n) {
+                    let dd = dot(prev, cur);
+                    for (x, p) in cur.iter_mut().zip(prev) {
+                        *x -= dd * p;
                     }
                 }
             }
-            let nrm: f64 = (0..s * r).map(|x| rot[(x, col)] * rot[(x, col)]).sum::<f64>().sqrt();
+            let nrm = dot(cur, cur).sqrt();
             let nrm = if nrm > 0.0 { nrm } else { 1.0 };
-            for x in 0..s * r {
-                rot[(x, col)] /= nrm;
-            }
+            cur.iter_mut().for_each(|x| *x /= nrm);
             col += 1;
         }
     }
 }
 
 /// `max |g - T T^T g|` (gradient without its rotation part).
-fn projected_max(grad: &Mat<f64>, rot: &Mat<f64>, g: &mut [f64]) -> f64 {
-    let (s, r) = (grad.nrows(), grad.ncols());
-    for (x, gx) in g.iter_mut().enumerate().take(s * r) {
-        *gx = grad[(x / r, x % r)];
-    }
-    let g = &mut g[..s * r];
-    for c in 0..rot.ncols() {
-        let d: f64 = (0..s * r).map(|x| rot[(x, c)] * g[x]).sum();
-        for (x, gx) in g.iter_mut().enumerate() {
-            *gx -= d * rot[(x, c)];
-        }
-    }
-    g.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+#[inline(always)]
+fn projected_max(d: Dims, grad: &[f64], rot: &[f64], g: &mut [f64]) -> f64 {
+    g.copy_from_slice(grad);
+    project_out(d, rot, g);
+    max_abs(g)
 }
 
-/// `step <- (I - T T^T) step`.
-fn project_out(rot: &Mat<f64>, step: &mut Mat<f64>) {
-    let n = step.nrows();
-    for c in 0..rot.ncols() {
-        let d: f64 = (0..n).map(|x| rot[(x, c)] * step[(x, 0)]).sum();
-        for x in 0..n {
-            step[(x, 0)] -= d * rot[(x, c)];
+/// `v <- (I - T T^T) v`.
+#[inline(always)]
+fn project_out(d: Dims, rot: &[f64], v: &mut [f64]) {
+    for t in rot.chunks_exact(d.n).take(d.k) {
+        let dd = dot(t, v);
+        for (x, tx) in v.iter_mut().zip(t) {
+            *x -= dd * tx;
         }
     }
 }
@@ -336,42 +381,40 @@ fn project_out(rot: &Mat<f64>, step: &mut Mat<f64>) {
 /// `H <- P H P + gamma T T^T` with `P = I - T T^T`: Newton restricted to the complement
 /// of the rotation directions (the solution of `(P H P + gamma T T^T) d = -P g` is
 /// orthogonal to every `t_k`), non-singular at the solution.
+#[inline(always)]
 fn gauge_fix(
-    rot: &Mat<f64>,
+    d: Dims,
+    rot: &[f64],
     gamma: f64,
     h: &mut [f64],
-    w: &mut Mat<f64>,
-    sm: &mut Mat<f64>,
-    u: &mut Mat<f64>,
+    w: &mut [f64],
+    sm: &mut [f64],
+    u: &mut [f64],
 ) {
     // P H P = H - W T^T - T W^T + T S T^T with W = H T, S = T^T H T (O(n^2 k), k rotations);
     // with U = T S - W + gamma T: P H P + gamma T T^T = H + U T^T - T W^T.
-    let (n, k) = (rot.nrows(), rot.ncols());
-    // columns of the (column-major) faer matrices as contiguous slices: no index checks,
-    // and the rank-2k update below vectorises along the rows of H
+    let Dims { n, k, .. } = d;
     for c in 0..k {
-        let rc = rot.col_as_slice(c);
-        let wc = w.col_as_slice_mut(c);
-        for (a, wa) in wc.iter_mut().enumerate() {
-            *wa = h[a * n..(a + 1) * n].iter().zip(rc).map(|(x, y)| x * y).sum();
+        let rc = &rot[c * n..(c + 1) * n];
+        for (a, wa) in w[c * n..(c + 1) * n].iter_mut().enumerate() {
+            *wa = dot(&h[a * n..(a + 1) * n], rc);
         }
     }
     for c in 0..k {
-        for d in 0..k {
-            sm[(c, d)] =
-                rot.col_as_slice(c).iter().zip(w.col_as_slice(d)).map(|(x, y)| x * y).sum();
-        }
-    }
-    for a in 0..n {
-        for c in 0..k {
-            let ts: f64 = (0..k).map(|d| rot[(a, d)] * sm[(d, c)]).sum();
-            u[(a, c)] = ts - w[(a, c)] + gamma * rot[(a, c)];
+        for e in 0..k {
+            sm[c * k + e] = dot(&rot[c * n..(c + 1) * n], &w[e * n..(e + 1) * n]);
         }
     }
     for c in 0..k {
-        let (uc, rc, wc) = (u.col_as_slice(c), rot.col_as_slice(c), w.col_as_slice(c));
-        for (a, row) in h.chunks_exact_mut(n).enumerate() {
-            let (ua, ra) = (uc[a], rc[a]);
+        for a in 0..n {
+            let ts: f64 = (0..k).map(|e| rot[e * n + a] * sm[e * k + c]).sum();
+            u[c * n + a] = ts - w[c * n + a] + gamma * rot[c * n + a];
+        }
+    }
+    for c in 0..k {
+        let (uc, rc, wc) =
+            (&u[c * n..(c + 1) * n], &rot[c * n..(c + 1) * n], &w[c * n..(c + 1) * n]);
+        for (row, (ua, ra)) in h.chunks_exact_mut(n).zip(uc.iter().zip(rc)) {
             for ((hv, rb), wb) in row.iter_mut().zip(rc).zip(wc) {
                 *hv += ua * rb - ra * wb;
             }
@@ -379,47 +422,48 @@ fn gauge_fix(
     }
 }
 
-#[cfg(test)]
-fn build_hessian(m: MatRef<'_, f64>, lam: &Mat<f64>, z: &Mat<f64>, rho: f64, h: &mut [f64]) {
-    let mut gram = vec![0.0f64; lam.ncols() * lam.ncols()];
-    build_hessian_into(m, lam, z, rho, h, &mut gram);
-}
-
-/// The Hessian of the augmented Lagrangian (row-major `sr x sr` into `h`); `gram` is an
+/// The Hessian of the augmented Lagrangian (row-major `n x n` into `h`); `gram` is an
 /// `r x r` buffer.
-fn build_hessian_into(
-    m: MatRef<'_, f64>,
-    lam: &Mat<f64>,
-    z: &Mat<f64>,
+#[inline(always)]
+fn build_hessian(
+    d: Dims,
+    m: &[f64],
+    lam: &[f64],
+    z: &[f64],
     rho: f64,
     h: &mut [f64],
     gram: &mut [f64],
 ) {
-    let (s, r) = (lam.nrows(), lam.ncols());
-    let n = s * r;
+    let Dims { s, r, n, .. } = d;
     // Gauss-Newton part of the Gram block: sum_j l_j l_j^T (+3 l_a l_a^T on the diagonal block)
-    gram.iter_mut().for_each(|x| *x = 0.0);
-    for j in 0..s {
-        for k in 0..r {
-            for l in 0..r {
-                gram[k * r + l] += lam[(j, k)] * lam[(j, l)];
+    gram.fill(0.0);
+    for lj in lam.chunks_exact(r) {
+        for (k, &ljk) in lj.iter().enumerate() {
+            for (g, ljl) in gram[k * r..(k + 1) * r].iter_mut().zip(lj) {
+                *g += ljk * ljl;
             }
         }
     }
     for a in 0..s {
+        let la = &lam[a * r..(a + 1) * r];
         for b in 0..s {
-            let zab = z[(a, b)];
+            let zab = z[a * s + b];
+            let lb = &lam[b * r..(b + 1) * r];
             for k in 0..r {
-                let row = &mut h[(a * r + k) * n + b * r..(a * r + k) * n + b * r + r];
-                for (l, hv) in row.iter_mut().enumerate() {
-                    let mut v = if k == l { zab } else { 0.0 };
-                    if a == b {
-                        v += m[(k, l)] + rho * (gram[k * r + l] + 3.0 * lam[(a, k)] * lam[(a, l)]);
-                    } else {
-                        v += rho * lam[(b, k)] * lam[(a, l)];
+                let start = (a * r + k) * n + b * r;
+                let row = &mut h[start..start + r];
+                if a == b {
+                    let (mk, gk, lak) = (&m[k * r..(k + 1) * r], &gram[k * r..(k + 1) * r], la[k]);
+                    for (((hv, mv), gv), lal) in row.iter_mut().zip(mk).zip(gk).zip(la) {
+                        *hv = mv + rho * (gv + 3.0 * lak * lal);
                     }
-                    *hv = v;
+                } else {
+                    let lbk = lb[k];
+                    for (hv, lal) in row.iter_mut().zip(la) {
+                        *hv = rho * lbk * lal;
+                    }
                 }
+                row[k] += zab;
             }
         }
     }
@@ -439,48 +483,64 @@ mod tests {
         &q * d * q.transpose()
     }
 
+    fn row_major(a: &Mat<f64>) -> Vec<f64> {
+        let c = a.ncols();
+        (0..a.nrows() * c).map(|x| a[(x / c, x % c)]).collect()
+    }
+
     /// Finite differences of the Lagrangian match the analytic gradient and Hessian.
     #[test]
     fn gradient_and_hessian_match_finite_differences() {
-        let m = test_m();
-        let lam = random_start(2, 5, 3);
-        let mu = Mat::from_fn(2, 2, |i, j| 0.1 * (i + j) as f64 + 0.05);
+        let d = Dims { s: 2, r: 5, n: 10, k: 1 };
+        let m = row_major(&test_m());
+        let lam = row_major(&random_start(2, 5, 3));
+        let mu = row_major(&Mat::from_fn(2, 2, |i, j| 0.1 * (i + j) as f64 + 0.05));
         let rho = 3.0;
-        let mut st =
-            State { s: 2, r: 5, c: Mat::zeros(2, 2), z: Mat::zeros(2, 2), grad: Mat::zeros(2, 5) };
-        st.eval(m.as_ref(), &lam, &mu, rho);
-        let mut hv = vec![0.0; 100];
-        build_hessian(m.as_ref(), &lam, &st.z, rho, &mut hv);
-        let h = Mat::from_fn(10, 10, |i, j| hv[i * 10 + j]);
+        let grad_at = |l: &[f64]| {
+            let (mut c, mut z, mut g) = (vec![0.0; 4], vec![0.0; 4], vec![0.0; 10]);
+            eval(d, &m, l, &mu, rho, &mut c, &mut z, &mut g);
+            (z, g)
+        };
+        let (z, grad) = grad_at(&lam);
+        let mut h = vec![0.0; 100];
+        build_hessian(d, &m, &lam, &z, rho, &mut h, &mut [0.0; 25]);
         let eps = 1e-6;
         for idx in 0..10 {
-            let (i, k) = (idx / 5, idx % 5);
             let mut p = lam.clone();
-            p[(i, k)] += eps;
+            p[idx] += eps;
             let mut q = lam.clone();
-            q[(i, k)] -= eps;
-            let fd = (lagrangian(m.as_ref(), &p, &mu, rho) - lagrangian(m.as_ref(), &q, &mu, rho))
-                / (2.0 * eps);
-            assert!((fd - st.grad[(i, k)]).abs() < 1e-8, "gradient {idx}");
-            let mut sp = State {
-                s: 2,
-                r: 5,
-                c: Mat::zeros(2, 2),
-                z: Mat::zeros(2, 2),
-                grad: Mat::zeros(2, 5),
-            };
-            let mut sq = State {
-                s: 2,
-                r: 5,
-                c: Mat::zeros(2, 2),
-                z: Mat::zeros(2, 2),
-                grad: Mat::zeros(2, 5),
-            };
-            sp.eval(m.as_ref(), &p, &mu, rho);
-            sq.eval(m.as_ref(), &q, &mu, rho);
+            q[idx] -= eps;
+            let fd =
+                (lagrangian(d, &m, &p, &mu, rho) - lagrangian(d, &m, &q, &mu, rho)) / (2.0 * eps);
+            assert!((fd - grad[idx]).abs() < 1e-8, "gradient {idx}");
+            let (gp, gq) = (grad_at(&p).1, grad_at(&q).1);
             for jdx in 0..10 {
-                let fdh = (sp.grad[(jdx / 5, jdx % 5)] - sq.grad[(jdx / 5, jdx % 5)]) / (2.0 * eps);
-                assert!((fdh - h[(jdx, idx)]).abs() < 1e-7, "hessian {jdx},{idx}");
+                let fdh = (gp[jdx] - gq[jdx]) / (2.0 * eps);
+                assert!((fdh - h[jdx * 10 + idx]).abs() < 1e-7, "hessian {jdx},{idx}");
+            }
+        }
+    }
+
+    /// The rotation basis `T` is orthonormal, and the gauge-fixed matrix equals
+    /// `P H P + gamma T T^T` formed densely.
+    #[test]
+    fn gauge_fix_matches_the_dense_formula() {
+        let d = Dims { s: 3, r: 4, n: 12, k: 3 };
+        let lam = row_major(&random_start(3, 4, 5));
+        let mut rot = vec![0.0; 36];
+        rotations(d, &lam, &mut rot);
+        let t = Mat::from_fn(12, 3, |a, c| rot[c * 12 + a]);
+        assert!((t.transpose() * &t - Mat::<f64>::identity(3, 3)).norm_max() < 1e-14);
+        let b = Mat::from_fn(12, 12, |i, j| ((i * 12 + j) as f64 * 0.37).sin());
+        let hm = &b + b.transpose();
+        let mut h = row_major(&hm);
+        let (mut w, mut sm, mut u) = (vec![0.0; 36], vec![0.0; 9], vec![0.0; 36]);
+        gauge_fix(d, &rot, 0.7, &mut h, &mut w, &mut sm, &mut u);
+        let p = Mat::<f64>::identity(12, 12) - &t * t.transpose();
+        let want = &p * &hm * &p + &t * t.transpose() * 0.7;
+        for i in 0..12 {
+            for j in 0..12 {
+                assert!((h[i * 12 + j] - want[(i, j)]).abs() < 1e-13, "({i}, {j})");
             }
         }
     }

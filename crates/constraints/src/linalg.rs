@@ -3,7 +3,7 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
-use faer::{Mat, MatMut, MatRef, Par};
+use faer::{Mat, MatRef, Par};
 
 use crate::error::{Error, Result};
 
@@ -110,6 +110,11 @@ pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
                     row[p] = c * vkp - s * vkq;
                     row[q] = s * vkp + c * vkq;
                 }
+                // The rotation annihilates (p, q) exactly; the computed entry is rounding
+                // residue of order eps max(|a_pp|, |a_qq|), which can sit above `tiny` for
+                // ever and keep every sweep running to the limit (Rutishauser sets it to 0).
+                m[p][q] = 0.0;
+                m[q][p] = 0.0;
             }
         }
     }
@@ -147,10 +152,14 @@ pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
 /// per-call set-up dominated the AL-Newton iteration (several microseconds per
 /// factorisation), while the plain `n^3/6` loop takes well under one. The unit test checks
 /// it against faer's `Llt`.
+///
+/// The factor is stored by columns and computed right-looking (outer products): every
+/// update is an `axpy` on a contiguous column, independent across elements, so it
+/// vectorises. A dot-product (left-looking) form spends its time in short, dependent sums.
 #[derive(Debug)]
 pub(crate) struct Cholesky {
     n: usize,
-    /// Row-major lower factor.
+    /// Column-major lower factor: `L[i, j]` at `j * n + i`.
     l: Vec<f64>,
 }
 
@@ -159,48 +168,82 @@ impl Cholesky {
         Self { n, l: vec![0.0; n * n] }
     }
 
-    /// Factors `h + shift I` (lower triangle of `h` read). Returns false when the matrix
-    /// is not numerically positive definite.
+    /// Factors `h + shift I` (`h` row-major `n x n`, lower triangle read). Returns false
+    /// when the matrix is not numerically positive definite.
+    #[inline(always)]
     pub(crate) fn factor(&mut self, h: &[f64], shift: f64) -> bool {
         let n = self.n;
         let l = &mut self.l;
-        for i in 0..n {
-            for j in 0..=i {
-                let (ri, rj) = (i * n, j * n);
-                let dot: f64 = l[ri..ri + j].iter().zip(&l[rj..rj + j]).map(|(x, y)| x * y).sum();
-                let acc = h[i * n + j] + if i == j { shift } else { 0.0 } - dot;
-                if i == j {
-                    if acc <= 0.0 || !acc.is_finite() {
-                        return false;
-                    }
-                    l[ri + i] = acc.sqrt();
-                } else {
-                    l[ri + j] = acc / l[rj + j];
+        for j in 0..n {
+            for i in j..n {
+                l[j * n + i] = h[i * n + j];
+            }
+            l[j * n + j] += shift;
+        }
+        for k in 0..n {
+            let (done, rest) = l.split_at_mut((k + 1) * n);
+            let col_k = &mut done[k * n..];
+            let d = col_k[k];
+            if d <= 0.0 || !d.is_finite() {
+                return false;
+            }
+            let lkk = d.sqrt();
+            col_k[k] = lkk;
+            let inv = 1.0 / lkk;
+            col_k[k + 1..].iter_mut().for_each(|x| *x *= inv);
+            // trailing update: column j (> k) loses L[j, k] * L[j.., k]
+            for (c, col_j) in rest.chunks_exact_mut(n).enumerate() {
+                let j = k + 1 + c;
+                let ljk = col_k[j];
+                for (x, lik) in col_j[j..].iter_mut().zip(&col_k[j..]) {
+                    *x -= ljk * lik;
                 }
             }
         }
         true
     }
 
-    /// Solves with the last successful factorisation, in place (`rhs` is `n x 1`).
-    pub(crate) fn solve_in_place(&mut self, mut rhs: MatMut<'_, f64>) {
+    /// Solves with the last successful factorisation, in place (`x` holds `n` values).
+    #[inline(always)]
+    pub(crate) fn solve_in_place(&self, x: &mut [f64]) {
         let n = self.n;
         let l = &self.l;
-        for i in 0..n {
-            let mut acc = rhs[(i, 0)];
-            for k in 0..i {
-                acc -= l[i * n + k] * rhs[(k, 0)];
+        // forward: L y = b, column by column (axpy updates on contiguous columns)
+        for k in 0..n {
+            let col = &l[k * n..(k + 1) * n];
+            let yk = x[k] / col[k];
+            x[k] = yk;
+            for (xi, lik) in x[k + 1..].iter_mut().zip(&col[k + 1..]) {
+                *xi -= yk * lik;
             }
-            rhs[(i, 0)] = acc / l[i * n + i];
         }
+        // backward: L^T x = y, each row of L^T is a contiguous column of L
         for i in (0..n).rev() {
-            let mut acc = rhs[(i, 0)];
-            for k in i + 1..n {
-                acc -= l[k * n + i] * rhs[(k, 0)];
-            }
-            rhs[(i, 0)] = acc / l[i * n + i];
+            let col = &l[i * n..(i + 1) * n];
+            let s: f64 = col[i + 1..].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
+            x[i] = (x[i] - s) / col[i];
         }
     }
+}
+
+/// `sum a_k b_k` over the shorter length, with eight partial sums: a single running sum
+/// makes every addition wait for the previous one (about four cycles each), so the many
+/// short dot products of an AL-Newton iteration were latency-bound; eight independent
+/// chains overlap and vectorise. The result differs from the sequential sum only by
+/// rounding.
+#[inline(always)]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    let mut acc = [0.0f64; 8];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 #[cfg(test)]
@@ -256,7 +299,7 @@ mod tests {
         let mut c = Cholesky::new(3);
         assert!(c.factor(&a_rm, 0.0));
         let mut x = Mat::from_fn(3, 1, |i, _| i as f64 + 1.0);
-        c.solve_in_place(x.as_mut());
+        c.solve_in_place(x.col_as_slice_mut(0));
         let r = &a * &x;
         for i in 0..3 {
             assert!((r[(i, 0)] - (i as f64 + 1.0)).abs() < 1e-14);
@@ -269,7 +312,7 @@ mod tests {
         let spd_rm: Vec<f64> = (0..441).map(|k| spd[(k / 21, k % 21)]).collect();
         assert!(c.factor(&spd_rm, 0.0));
         let mut x = Mat::from_fn(21, 1, |i, _| i as f64);
-        c.solve_in_place(x.as_mut());
+        c.solve_in_place(x.col_as_slice_mut(0));
         let mut y = Mat::from_fn(21, 1, |i, _| i as f64);
         use faer::linalg::solvers::SolveCore;
         spd.as_ref()
