@@ -95,26 +95,27 @@ pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..n {
+                // Rutishauser's update: the diagonal from t, (p, q) annihilated exactly (the
+                // two-sided rotation leaves rounding residue of order eps max(|a_pp|, |a_qq|)
+                // there, which can sit above `tiny` for ever and run every sweep to the
+                // limit), and rows and columns p, q rotated once, mirrored by symmetry.
+                m[p][p] = app - t * apq;
+                m[q][q] = aqq + t * apq;
+                m[p][q] = 0.0;
+                m[q][p] = 0.0;
+                for k in (0..n).filter(|&k| k != p && k != q) {
                     let (mkp, mkq) = (m[k][p], m[k][q]);
-                    m[k][p] = c * mkp - s * mkq;
-                    m[k][q] = s * mkp + c * mkq;
-                }
-                for k in 0..n {
-                    let (mpk, mqk) = (m[p][k], m[q][k]);
-                    m[p][k] = c * mpk - s * mqk;
-                    m[q][k] = s * mpk + c * mqk;
+                    let (np, nq) = (c * mkp - s * mkq, s * mkp + c * mkq);
+                    m[k][p] = np;
+                    m[p][k] = np;
+                    m[k][q] = nq;
+                    m[q][k] = nq;
                 }
                 for row in v.iter_mut().take(n) {
                     let (vkp, vkq) = (row[p], row[q]);
                     row[p] = c * vkp - s * vkq;
                     row[q] = s * vkp + c * vkq;
                 }
-                // The rotation annihilates (p, q) exactly; the computed entry is rounding
-                // residue of order eps max(|a_pp|, |a_qq|), which can sit above `tiny` for
-                // ever and keep every sweep running to the limit (Rutishauser sets it to 0).
-                m[p][q] = 0.0;
-                m[q][p] = 0.0;
             }
         }
     }
