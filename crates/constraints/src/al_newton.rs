@@ -125,18 +125,25 @@ fn lagrangian(d: Dims, m: &[f64], lam: &[f64], mu: &[f64], rho: f64) -> f64 {
     f
 }
 
-/// Random initial point: Gaussian rows scaled to unit norm.
+/// Random initial point: Gaussian rows, orthonormalised by Gram-Schmidt (twice, for
+/// orthogonality at round-off), so a uniformly random point of the feasible set.
 pub(crate) fn random_start(s: usize, r: usize, seed: u64) -> Mat<f64> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut lam = Mat::from_fn(s, r, |_, _| StandardNormal.sample(&mut rng));
+    let mut lam: Vec<f64> = (0..s * r).map(|_| StandardNormal.sample(&mut rng)).collect();
     for i in 0..s {
-        let n: f64 = (0..r).map(|k| lam[(i, k)] * lam[(i, k)]).sum::<f64>().sqrt();
-        let n = if n > 0.0 { n } else { 1.0 };
-        for k in 0..r {
-            lam[(i, k)] /= n;
+        let (done, rest) = lam.split_at_mut(i * r);
+        let row = &mut rest[..r];
+        for _ in 0..2 {
+            for prev in done.chunks_exact(r) {
+                let d = dot(prev, row);
+                row.iter_mut().zip(prev).for_each(|(x, p)| *x -= d * p);
+            }
         }
+        let n = dot(row, row).sqrt();
+        let n = if n > 0.0 { n } else { 1.0 };
+        row.iter_mut().for_each(|x| *x /= n);
     }
-    lam
+    Mat::from_fn(s, r, |i, k| lam[i * r + k])
 }
 
 /// Every buffer of one run, allocated once.
