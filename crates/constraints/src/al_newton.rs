@@ -132,18 +132,25 @@ pub(crate) fn random_start(s: usize, r: usize, seed: u64) -> Mat<f64> {
     let mut lam: Vec<f64> = (0..s * r).map(|_| StandardNormal.sample(&mut rng)).collect();
     for i in 0..s {
         let (done, rest) = lam.split_at_mut(i * r);
-        let row = &mut rest[..r];
-        for _ in 0..2 {
-            for prev in done.chunks_exact(r) {
-                let d = dot(prev, row);
-                row.iter_mut().zip(prev).for_each(|(x, p)| *x -= d * p);
-            }
-        }
-        let n = dot(row, row).sqrt();
-        let n = if n > 0.0 { n } else { 1.0 };
-        row.iter_mut().for_each(|x| *x /= n);
+        orthonormalise_against(done, &mut rest[..r]);
     }
     Mat::from_fn(s, r, |i, k| lam[i * r + k])
+}
+
+/// Gram-Schmidt step: `v` minus its components along the orthonormal vectors stored one
+/// after another in `basis` (two passes, for orthogonality at round-off), then normalised
+/// (a zero `v` stays zero).
+#[inline(always)]
+fn orthonormalise_against(basis: &[f64], v: &mut [f64]) {
+    for _ in 0..2 {
+        for b in basis.chunks_exact(v.len()) {
+            let d = dot(b, v);
+            v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+        }
+    }
+    let norm = dot(v, v).sqrt();
+    let norm = if norm > 0.0 { norm } else { 1.0 };
+    v.iter_mut().for_each(|x| *x /= norm);
 }
 
 /// Every buffer of one run, allocated once.
@@ -162,8 +169,10 @@ struct Work {
     step: Vec<f64>,
     /// Orthonormal rotation directions, `k` columns of length `n` (column `c` at `c n`).
     rot: Vec<f64>,
+    /// `W = H T` and `U` of [`gauge_fix`], laid out like `rot`.
     w: Vec<f64>,
     u: Vec<f64>,
+    /// `S = T^T H T`, row-major `k x k`.
     sm: Vec<f64>,
     gbuf: Vec<f64>,
     gram: Vec<f64>,
@@ -350,17 +359,7 @@ fn rotations(d: Dims, lam: &[f64], rot: &mut [f64]) {
             for (x, l) in cur[j * r..(j + 1) * r].iter_mut().zip(&lam[i * r..(i + 1) * r]) {
                 *x = -l;
             }
-            for _ in 0..2 {
-                for prev in done.chunks_exact(n) {
-                    let dd = dot(prev, cur);
-                    for (x, p) in cur.iter_mut().zip(prev) {
-                        *x -= dd * p;
-                    }
-                }
-            }
-            let nrm = dot(cur, cur).sqrt();
-            let nrm = if nrm > 0.0 { nrm } else { 1.0 };
-            cur.iter_mut().for_each(|x| *x /= nrm);
+            orthonormalise_against(done, cur);
             col += 1;
         }
     }

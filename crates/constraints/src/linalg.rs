@@ -46,8 +46,8 @@ pub(crate) fn sym_eigen(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
 /// Largest dimension solved by [`jacobi_eigen`] instead of faer's EVD.
 pub(crate) const JACOBI_MAX: usize = 16;
 
-/// Cyclic Jacobi eigendecomposition of a small symmetric matrix (row-major `n x n`
-/// lower triangle read), eigenvalues ascending, eigenvectors as columns of `u`.
+/// Cyclic Jacobi eigendecomposition of a small symmetric matrix (lower triangle read),
+/// eigenvalues ascending, eigenvectors as columns of `u`.
 ///
 /// Used for `n <= JACOBI_MAX` in place of faer's self-adjoint EVD, whose set-up costs
 /// ~10 µs at n = 9 on this project's machine (a fit needs two or three of them, against a
@@ -155,8 +155,8 @@ pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
 /// it against faer's `Llt`.
 ///
 /// The factor is stored by columns and computed right-looking (outer products): every
-/// update is an `axpy` on a contiguous column, independent across elements, so it
-/// vectorises. A dot-product (left-looking) form spends its time in short, dependent sums.
+/// update is an `axpy` on a contiguous column, independent across elements, which the
+/// compiler vectorises.
 #[derive(Debug)]
 pub(crate) struct Cholesky {
     n: usize,
@@ -221,17 +221,16 @@ impl Cholesky {
         // backward: L^T x = y, each row of L^T is a contiguous column of L
         for i in (0..n).rev() {
             let col = &l[i * n..(i + 1) * n];
-            let s: f64 = col[i + 1..].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
-            x[i] = (x[i] - s) / col[i];
+            x[i] = (x[i] - dot(&col[i + 1..], &x[i + 1..])) / col[i];
         }
     }
 }
 
-/// `sum a_k b_k` over the shorter length, with eight partial sums: a single running sum
-/// makes every addition wait for the previous one (about four cycles each), so the many
-/// short dot products of an AL-Newton iteration were latency-bound; eight independent
-/// chains overlap and vectorise. The result differs from the sequential sum only by
-/// rounding.
+/// `sum a_k b_k` over the shorter length, in eight partial sums added in a fixed order (the
+/// same bits on every instruction set). The compiler may not reorder a single running sum,
+/// so that form neither vectorises nor overlaps its additions; at the AL-Newton's lengths
+/// (7 to 27) the two measured the same, the partial sums pay off on longer vectors. The
+/// result differs from the sequential sum only by rounding.
 #[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
