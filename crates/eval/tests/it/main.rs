@@ -24,7 +24,26 @@ fn apply_rows(ps: &[Mat<f64>], v: MatRef<'_, f64>) -> Mat<f64> {
     Mat::from_fn(v.nrows(), q, |i, j| (0..q).map(|k| ps[i][(j, k)] * v[(i, k)]).sum())
 }
 
-/// The largest `|pi_n| / |ns_u_n|` over the rows, at least 1.
+/// A random policy, one row per projector, each row resampled until at least 1e-3 of it
+/// passes its projector: the CCL projection onto an almost-zero `ns_u` row is
+/// ill-conditioned, and one such row would widen the tolerance of the whole test.
+fn visible_policy(rng: &mut ChaCha8Rng, projectors: &[Mat<f64>]) -> Mat<f64> {
+    let q = projectors.first().map_or(0, |p| p.nrows());
+    let mut pi = Mat::<f64>::zeros(projectors.len(), q);
+    for (i, p) in projectors.iter().enumerate() {
+        loop {
+            let row = Mat::<f64>::from_fn(q, 1, |_, _| rng.random_range(-1.0..1.0));
+            if (p * &row).norm_l2() >= 1e-3 * row.norm_l2() {
+                pi.row_mut(i).copy_from(row.col(0).transpose());
+                break;
+            }
+        }
+    }
+    pi
+}
+
+/// The largest `|pi_n| / |ns_u_n|` over the rows, at least 1 (at most 1e3 with
+/// [`visible_policy`]).
 fn worst_amplification(pi: MatRef<'_, f64>, ns_u: MatRef<'_, f64>) -> f64 {
     let norm = |m: MatRef<'_, f64>, i: usize| m.row(i).iter().map(|x| x * x).sum::<f64>().sqrt();
     (0..pi.nrows()).map(|i| norm(pi, i) / norm(ns_u, i)).fold(1.0, f64::max)
@@ -40,7 +59,7 @@ proptest! {
         let s = rng.random_range(1..q);
         let projectors: Vec<_> = (0..n).map(|_| random_projector(&mut rng, s, q)).collect();
         let learned: Vec<_> = (0..n).map(|_| random_projector(&mut rng, s, q)).collect();
-        let pi = Mat::<f64>::from_fn(n, q, |_, _| rng.random_range(-1.0..1.0));
+        let pi = visible_policy(&mut rng, &projectors);
         let pi_hat = Mat::from_fn(n, q, |i, j| pi[(i, j)] + noise * rng.random_range(-1.0..1.0));
         let ns_u = apply_rows(&projectors, pi.as_ref());
         let n_pi_hat = apply_rows(&projectors, pi_hat.as_ref());
