@@ -265,11 +265,14 @@ fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
             // shift only when H is not positive definite (descent direction)
             // warm start: the shift that worked last time, a hundredfold smaller
             let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
-            while !w.chol.factor(&w.h, tau) {
+            let mut factored = w.chol.factor(&w.h, tau);
+            while !factored && tau <= 1e12 * hscale {
                 tau = (tau * 10.0).max(1e-8 * hscale);
-                if tau > 1e12 * hscale {
-                    break;
-                }
+                factored = w.chol.factor(&w.h, tau);
+            }
+            if !factored {
+                // only a non-finite H gets here; never step with a half-built factor
+                break;
             }
             last_tau = if tau > 1e-13 * hscale { tau } else { 0.0 };
             for (x, g) in w.step.iter_mut().zip(&w.grad) {
@@ -336,9 +339,11 @@ fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
     (outer, inner_total)
 }
 
+/// `max |a_i|`, NaN if any entry is NaN (`f64::max` would skip it and let a NaN gradient
+/// pass the convergence tests).
 #[inline(always)]
 fn max_abs(a: &[f64]) -> f64 {
-    a.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+    a.iter().fold(0.0f64, |m, x| if x.is_nan() || x.abs() > m { x.abs() } else { m })
 }
 
 /// Weight of the gauge term (the scaled `M` has `max |M| = 1`).
@@ -549,6 +554,20 @@ mod tests {
                 assert!((h[i * 12 + j] - want[(i, j)]).abs() < 1e-13, "({i}, {j})");
             }
         }
+    }
+
+    /// A Newton matrix that no shift makes positive definite (here: NaN in `M`) ends the
+    /// run where it started instead of stepping with a half-built factor.
+    #[test]
+    fn non_finite_newton_matrix_takes_no_step() {
+        let mut m = test_m();
+        m[(1, 2)] = f64::NAN;
+        m[(2, 1)] = f64::NAN;
+        let set = AlSettings { max_outer: 3, max_inner: 5, ctol: 1e-14, gtol: 1e-13, rho: 1.0 };
+        let start = random_start(2, 5, 7);
+        let out = solve(m.as_ref(), start.clone(), &set).unwrap();
+        assert_eq!(out.inner, 3, "one attempted step per outer iteration");
+        assert!((&out.lambda - &start).norm_max() == 0.0);
     }
 
     #[test]
