@@ -15,9 +15,14 @@
 //! Hessian is singular along the rotations `delta lambda_i = lambda_j`,
 //! `delta lambda_j = -lambda_i` (`i < j`). Left alone, Newton drifts along that flat
 //! manifold each time the multipliers change. The Newton matrix therefore gets the gauge
-//! term `gamma sum_k t_k t_k^T` over the normalised rotation directions `t_k`, and the
-//! inner iterations stop on the gradient with its rotation part projected out (that part
-//! is `O(|Z| |c|)` and vanishes with `c`). A shift `tau I` is added only when the matrix is
+//! term `gamma T T^T` over the orthonormalised rotation directions `T = [t_1 ...]`, the
+//! step is `d = -P (H + gamma T T^T)^-1 P g` with `P = I - T T^T` (no motion along the
+//! rotations), and the inner iterations stop on the gradient with its rotation part
+//! projected out (that part is `O(|Z| |c|)` and vanishes with `c`). At a minimiser the
+//! rotations are flat directions of a stationary point, so `H T = 0` there; near it this
+//! step differs from Newton's step restricted to the complement of `T` (the solution with
+//! `P H P + gamma T T^T`) by `O(|H T|)`, which keeps the quadratic convergence at a
+//! third of the cost (a rank-`k` update instead of `W = H T` and a rank-`2k` update). A shift `tau I` is added only when the matrix is
 //! indefinite (far from the solution), and an Armijo backtracking line search on `L`
 //! globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
 //! when `max |c|` fails to shrink fourfold.
@@ -169,11 +174,6 @@ struct Work {
     step: Vec<f64>,
     /// Orthonormal rotation directions, `k` columns of length `n` (column `c` at `c n`).
     rot: Vec<f64>,
-    /// `W = H T` and `U` of [`gauge_fix`], laid out like `rot`.
-    w: Vec<f64>,
-    u: Vec<f64>,
-    /// `S = T^T H T`, row-major `k x k`.
-    sm: Vec<f64>,
     gbuf: Vec<f64>,
     gram: Vec<f64>,
     chol: Cholesky,
@@ -196,9 +196,6 @@ impl Work {
             h: vec![0.0; n * n],
             step: vec![0.0; n],
             rot: vec![0.0; n * k],
-            w: vec![0.0; n * k],
-            u: vec![0.0; n * k],
-            sm: vec![0.0; k * k],
             gbuf: vec![0.0; n],
             gram: vec![0.0; r * r],
             chol: Cholesky::new(n),
@@ -259,27 +256,11 @@ fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
                 break;
             }
             inner_total += 1;
-            build_hessian(w.d, &w.m, &w.lam, &w.z, rho, &mut w.h, &mut w.gram);
-            gauge_fix(w.d, &w.rot, GAUGE, &mut w.h, &mut w.w, &mut w.sm, &mut w.u);
-            let hscale = w.h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
-            // shift only when H is not positive definite (descent direction)
-            // warm start: the shift that worked last time, a hundredfold smaller
-            let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
-            let mut factored = w.chol.factor(&w.h, tau);
-            while !factored && tau <= 1e12 * hscale {
-                tau = (tau * 10.0).max(1e-8 * hscale);
-                factored = w.chol.factor(&w.h, tau);
-            }
-            if !factored {
+            let Some(tau) = newton_step(w, rho, last_tau) else {
                 // only a non-finite H gets here; never step with a half-built factor
                 break;
-            }
-            last_tau = if tau > 1e-13 * hscale { tau } else { 0.0 };
-            for (x, g) in w.step.iter_mut().zip(&w.grad) {
-                *x = -g;
-            }
-            project_out(w.d, &w.rot, &mut w.step);
-            w.chol.solve_in_place(&mut w.step);
+            };
+            last_tau = tau;
             let slope = dot(&w.grad, &w.step);
             let f0 = lagrangian(w.d, &w.m, &w.lam, &w.mu, rho);
             let mut alpha = 1.0;
@@ -339,6 +320,34 @@ fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
     (outer, inner_total)
 }
 
+/// Sets `w.step` to the Newton direction `-P (H + gamma T T^T + tau I)^-1 P g` at the
+/// current point (its gradient, `Z` and rotation basis evaluated). The shift `tau` is added
+/// only when the matrix is not positive definite (far from the solution), warm-started at a
+/// hundredth of the last one; returns the shift to remember (0 when none was needed), or
+/// `None` when no shift up to `1e12 max|H|` makes the matrix factorise.
+#[inline(always)]
+fn newton_step(w: &mut Work, rho: f64, last_tau: f64) -> Option<f64> {
+    build_hessian(w.d, &w.m, &w.lam, &w.z, rho, &mut w.h, &mut w.gram);
+    add_gauge(w.d, &w.rot, GAUGE, &mut w.h);
+    let hscale = w.h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
+    let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
+    let mut factored = w.chol.factor(&w.h, tau);
+    while !factored && tau <= 1e12 * hscale {
+        tau = (tau * 10.0).max(1e-8 * hscale);
+        factored = w.chol.factor(&w.h, tau);
+    }
+    if !factored {
+        return None;
+    }
+    for (x, g) in w.step.iter_mut().zip(&w.grad) {
+        *x = -g;
+    }
+    project_out(w.d, &w.rot, &mut w.step);
+    w.chol.solve_in_place(&mut w.step);
+    project_out(w.d, &w.rot, &mut w.step);
+    Some(if tau > 1e-13 * hscale { tau } else { 0.0 })
+}
+
 /// `max |a_i|`, NaN if any entry is NaN (`f64::max` would skip it and let a NaN gradient
 /// pass the convergence tests).
 #[inline(always)]
@@ -389,45 +398,15 @@ fn project_out(d: Dims, rot: &[f64], v: &mut [f64]) {
     }
 }
 
-/// `H <- P H P + gamma T T^T` with `P = I - T T^T`: Newton restricted to the complement
-/// of the rotation directions (the solution of `(P H P + gamma T T^T) d = -P g` is
-/// orthogonal to every `t_k`), non-singular at the solution.
+/// `H <- H + gamma T T^T` (`T` the `k` orthonormal rotation directions): curvature along
+/// the flat rotations, so that the matrix is non-singular at the solution.
 #[inline(always)]
-fn gauge_fix(
-    d: Dims,
-    rot: &[f64],
-    gamma: f64,
-    h: &mut [f64],
-    w: &mut [f64],
-    sm: &mut [f64],
-    u: &mut [f64],
-) {
-    // P H P = H - W T^T - T W^T + T S T^T with W = H T, S = T^T H T (O(n^2 k), k rotations);
-    // with U = T S - W + gamma T: P H P + gamma T T^T = H + U T^T - T W^T.
-    let Dims { n, k, .. } = d;
-    for c in 0..k {
-        let rc = &rot[c * n..(c + 1) * n];
-        for (a, wa) in w[c * n..(c + 1) * n].iter_mut().enumerate() {
-            *wa = dot(&h[a * n..(a + 1) * n], rc);
-        }
-    }
-    for c in 0..k {
-        for e in 0..k {
-            sm[c * k + e] = dot(&rot[c * n..(c + 1) * n], &w[e * n..(e + 1) * n]);
-        }
-    }
-    for c in 0..k {
-        for a in 0..n {
-            let ts: f64 = (0..k).map(|e| rot[e * n + a] * sm[e * k + c]).sum();
-            u[c * n + a] = ts - w[c * n + a] + gamma * rot[c * n + a];
-        }
-    }
-    for c in 0..k {
-        let (uc, rc, wc) =
-            (&u[c * n..(c + 1) * n], &rot[c * n..(c + 1) * n], &w[c * n..(c + 1) * n]);
-        for (row, (ua, ra)) in h.chunks_exact_mut(n).zip(uc.iter().zip(rc)) {
-            for ((hv, rb), wb) in row.iter_mut().zip(rc).zip(wc) {
-                *hv += ua * rb - ra * wb;
+fn add_gauge(d: Dims, rot: &[f64], gamma: f64, h: &mut [f64]) {
+    for t in rot.chunks_exact(d.n).take(d.k) {
+        for (row, ta) in h.chunks_exact_mut(d.n).zip(t) {
+            let g = gamma * ta;
+            for (hv, tb) in row.iter_mut().zip(t) {
+                *hv += g * tb;
             }
         }
     }
@@ -532,28 +511,60 @@ mod tests {
         }
     }
 
-    /// The rotation basis `T` is orthonormal, and the gauge-fixed matrix equals
-    /// `P H P + gamma T T^T` formed densely.
+    /// The rotation basis `T` is orthonormal and spans the rotations `Omega Lambda`
+    /// (`Omega` skew), and the gauge term is `gamma T T^T`.
     #[test]
-    fn gauge_fix_matches_the_dense_formula() {
+    fn rotation_basis_and_gauge_term() {
         let d = Dims { s: 3, r: 4, n: 12, k: 3 };
         let lam = row_major(&random_start(3, 4, 5));
         let mut rot = vec![0.0; 36];
         rotations(d, &lam, &mut rot);
         let t = Mat::from_fn(12, 3, |a, c| rot[c * 12 + a]);
         assert!((t.transpose() * &t - Mat::<f64>::identity(3, 3)).norm_max() < 1e-14);
+        // every rotation direction lies in the span of T
+        let p = Mat::<f64>::identity(12, 12) - &t * t.transpose();
+        for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+            let dir = Mat::from_fn(12, 1, |x, _| {
+                let (a, k) = (x / 4, x % 4);
+                if a == i {
+                    lam[j * 4 + k]
+                } else if a == j {
+                    -lam[i * 4 + k]
+                } else {
+                    0.0
+                }
+            });
+            assert!((&p * &dir).norm_max() < 1e-14, "rotation ({i}, {j})");
+        }
         let b = Mat::from_fn(12, 12, |i, j| ((i * 12 + j) as f64 * 0.37).sin());
         let hm = &b + b.transpose();
         let mut h = row_major(&hm);
-        let (mut w, mut sm, mut u) = (vec![0.0; 36], vec![0.0; 9], vec![0.0; 36]);
-        gauge_fix(d, &rot, 0.7, &mut h, &mut w, &mut sm, &mut u);
-        let p = Mat::<f64>::identity(12, 12) - &t * t.transpose();
-        let want = &p * &hm * &p + &t * t.transpose() * 0.7;
+        add_gauge(d, &rot, 0.7, &mut h);
+        let want = &hm + &t * t.transpose() * 0.7;
         for i in 0..12 {
             for j in 0..12 {
-                assert!((h[i * 12 + j] - want[(i, j)]).abs() < 1e-13, "({i}, {j})");
+                assert!((h[i * 12 + j] - want[(i, j)]).abs() < 1e-14, "({i}, {j})");
             }
         }
+    }
+
+    /// Steps never move along the rotations: each is orthogonal to the rotation basis
+    /// at the point it starts from.
+    #[test]
+    fn steps_are_orthogonal_to_the_rotations() {
+        let m = row_major(&test_m());
+        let d = Dims { s: 2, r: 5, n: 10, k: 1 };
+        let start = random_start(2, 5, 9);
+        let mut w = Work::new(MatRef::from_row_major_slice(&m, 5, 5), &start);
+        // unit rows that are not orthogonal: an indefinite Newton matrix, a shifted step
+        for k in 0..5 {
+            w.lam[5 + k] = (w.lam[5 + k] + w.lam[k]) / std::f64::consts::SQRT_2;
+        }
+        w.eval(1.0);
+        rotations(d, &w.lam, &mut w.rot);
+        assert!(newton_step(&mut w, 1.0, 0.0).is_some());
+        assert!(dot(&w.rot, &w.step).abs() < 1e-15);
+        assert!(dot(&w.grad, &w.step) < 0.0, "a descent direction");
     }
 
     /// A Newton matrix that no shift makes positive definite (here: NaN in `M`) ends the
