@@ -151,7 +151,12 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         Some(b) => b.transpose() * &m * b,
         None => m.clone(),
     };
-    let (w_r, u_r) = sym_eigen(m_r.as_ref())?;
+    // eigenvectors only for the closed form (`u_r` is empty for the other methods)
+    let (w_r, u_r) = if p.method == Method::Eigen {
+        sym_eigen(m_r.as_ref())?
+    } else {
+        (sym_eigenvalues(m_r.as_ref())?, Mat::zeros(0, 0))
+    };
     // Spectrum of M: v_n lies in range(J_n), so M = B M_r B^T and its eigenvalues are those
     // of M_r plus exact zeros for the unreached directions (one EVD saved).
     let spectrum: Vec<f64> = if basis.is_some() {

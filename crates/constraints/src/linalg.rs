@@ -55,6 +55,12 @@ pub(crate) const JACOBI_MAX: usize = 16;
 /// positive semi-definite matrix to high relative accuracy (Demmel and Veselić 1992),
 /// which is what the null space of `M` needs. Checked against faer in the tests.
 pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
+    jacobi(a, true)
+}
+
+/// [`jacobi_eigen`] with the eigenvectors, or without them (`vectors` false: a `0 x 0`
+/// matrix). The eigenvalues are the same bits either way: the vectors never feed back.
+fn jacobi(a: MatRef<'_, f64>, vectors: bool) -> (Vec<f64>, Mat<f64>) {
     let n = a.nrows();
     let mut m = [[0.0f64; JACOBI_MAX]; JACOBI_MAX];
     let mut v = [[0.0f64; JACOBI_MAX]; JACOBI_MAX];
@@ -111,10 +117,12 @@ pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
                     m[k][q] = nq;
                     m[q][k] = nq;
                 }
-                for row in v.iter_mut().take(n) {
-                    let (vkp, vkq) = (row[p], row[q]);
-                    row[p] = c * vkp - s * vkq;
-                    row[q] = s * vkp + c * vkq;
+                if vectors {
+                    for row in v.iter_mut().take(n) {
+                        let (vkp, vkq) = (row[p], row[q]);
+                        row[p] = c * vkp - s * vkq;
+                        row[q] = s * vkp + c * vkq;
+                    }
                 }
             }
         }
@@ -122,7 +130,8 @@ pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&i, &j| m[i][i].total_cmp(&m[j][j]));
     let vals = order.iter().map(|&i| m[i][i]).collect();
-    let u = Mat::from_fn(n, n, |r, c| v[r][order[c]]);
+    let k = if vectors { n } else { 0 };
+    let u = Mat::from_fn(k, k, |r, c| v[r][order[c]]);
     (vals, u)
 }
 
@@ -130,7 +139,7 @@ pub(crate) fn jacobi_eigen(a: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
 pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     let n = a.nrows();
     if n <= JACOBI_MAX {
-        let (w, _) = jacobi_eigen(a);
+        let (w, _) = jacobi(a, false);
         if w.iter().all(|x| x.is_finite()) {
             return Ok(w);
         }
@@ -173,35 +182,17 @@ impl Cholesky {
     /// when the matrix is not numerically positive definite.
     #[inline(always)]
     pub(crate) fn factor(&mut self, h: &[f64], shift: f64) -> bool {
-        let n = self.n;
-        let l = &mut self.l;
-        for j in 0..n {
-            for i in j..n {
-                l[j * n + i] = h[i * n + j];
-            }
-            l[j * n + j] += shift;
-        }
-        for k in 0..n {
-            let (done, rest) = l.split_at_mut((k + 1) * n);
-            let col_k = &mut done[k * n..];
-            let d = col_k[k];
-            if d <= 0.0 || !d.is_finite() {
-                return false;
-            }
-            let lkk = d.sqrt();
-            col_k[k] = lkk;
-            let inv = 1.0 / lkk;
-            col_k[k + 1..].iter_mut().for_each(|x| *x *= inv);
-            // trailing update: column j (> k) loses L[j, k] * L[j.., k]
-            for (c, col_j) in rest.chunks_exact_mut(n).enumerate() {
-                let j = k + 1 + c;
-                let ljk = col_k[j];
-                for (x, lik) in col_j[j..].iter_mut().zip(&col_k[j..]) {
-                    *x -= ljk * lik;
+        // the sizes of s = 2, 3 rows in a 7- or 9-dimensional solved space get loops of
+        // compile-time length (the Table I fit: 21): 20% faster than the general loop
+        macro_rules! sizes {
+            ($($n:literal),*) => {
+                match self.n {
+                    $($n => factor_fixed::<$n>(&mut self.l, h, shift),)*
+                    n => factor_dyn(n, &mut self.l, h, shift),
                 }
-            }
+            };
         }
-        true
+        sizes!(14, 18, 21, 27)
     }
 
     /// Solves with the last successful factorisation, in place (`x` holds `n` values).
@@ -224,6 +215,73 @@ impl Cholesky {
             x[i] = (x[i] - dot(&col[i + 1..], &x[i + 1..])) / col[i];
         }
     }
+}
+
+/// [`Cholesky::factor`] for any size (column-major lower factor in `l`).
+#[inline(always)]
+fn factor_dyn(n: usize, l: &mut [f64], h: &[f64], shift: f64) -> bool {
+    for j in 0..n {
+        for i in j..n {
+            l[j * n + i] = h[i * n + j];
+        }
+        l[j * n + j] += shift;
+    }
+    for k in 0..n {
+        let (done, rest) = l.split_at_mut((k + 1) * n);
+        let col_k = &mut done[k * n..];
+        let d = col_k[k];
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let lkk = d.sqrt();
+        col_k[k] = lkk;
+        let inv = 1.0 / lkk;
+        col_k[k + 1..].iter_mut().for_each(|x| *x *= inv);
+        // trailing update: column j (> k) loses L[j, k] * L[j.., k]
+        for (c, col_j) in rest.chunks_exact_mut(n).enumerate() {
+            let j = k + 1 + c;
+            let ljk = col_k[j];
+            for (x, lik) in col_j[j..].iter_mut().zip(&col_k[j..]) {
+                *x -= ljk * lik;
+            }
+        }
+    }
+    true
+}
+
+/// [`Cholesky::factor`] with `n = N` known at compile time (same operations, same bits).
+#[inline(always)]
+fn factor_fixed<const N: usize>(l: &mut [f64], h: &[f64], shift: f64) -> bool {
+    // `l` and `h` hold `N x N` values (the caller's `n`); with these lengths known the
+    // index arithmetic below is constant and its bounds checks fold away
+    let (Some(l), Some(h)) = (l.get_mut(..N * N), h.get(..N * N)) else {
+        return false;
+    };
+    for j in 0..N {
+        for i in j..N {
+            l[j * N + i] = h[i * N + j];
+        }
+        l[j * N + j] += shift;
+    }
+    for k in 0..N {
+        let d = l[k * N + k];
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let lkk = d.sqrt();
+        l[k * N + k] = lkk;
+        let inv = 1.0 / lkk;
+        for i in k + 1..N {
+            l[k * N + i] *= inv;
+        }
+        for j in k + 1..N {
+            let ljk = l[k * N + j];
+            for i in j..N {
+                l[j * N + i] -= ljk * l[k * N + i];
+            }
+        }
+    }
+    true
 }
 
 /// `sum a_k b_k` over the shorter length, in eight partial sums added in a fixed order (the
@@ -290,6 +348,25 @@ mod tests {
         let b = Mat::from_fn(9, 4, |i, j| ((i * 4 + j) as f64 * 0.9).cos());
         let (w, _) = jacobi_eigen((&b * b.transpose()).as_ref());
         assert!(w[..5].iter().all(|x| x.abs() < 1e-14));
+    }
+
+    /// The compile-time sizes do exactly what the general loop does.
+    #[test]
+    fn fixed_size_cholesky_equals_the_general_one() {
+        for n in [14usize, 18, 21, 27] {
+            let b = Mat::from_fn(n, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
+            let spd = &b * b.transpose() + Mat::<f64>::identity(n, n) * 0.1;
+            let h: Vec<f64> = (0..n * n).map(|k| spd[(k / n, k % n)]).collect();
+            let mut fixed = Cholesky::new(n);
+            assert!(fixed.factor(&h, 1e-3));
+            let mut general = vec![0.0; n * n];
+            assert!(factor_dyn(n, &mut general, &h, 1e-3));
+            assert_eq!(fixed.l, general, "n = {n}");
+            let mut indefinite = h.clone();
+            indefinite[(n / 2) * n + n / 2] = -1.0;
+            assert!(!fixed.factor(&indefinite, 0.0));
+            assert!(!factor_dyn(n, &mut general, &indefinite, 0.0));
+        }
     }
 
     #[test]
