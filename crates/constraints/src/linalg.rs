@@ -155,6 +155,25 @@ pub(crate) fn sym_eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     Ok(vals)
 }
 
+/// Calls `$f(n)` with `n` a literal for the sizes of s = 2, 3 rows in a 7- or 9-dimensional
+/// solved space (the Table I fit: 21): the inlined loops then have compile-time lengths,
+/// which made the factorisation 20% faster; other sizes run the same code with `n` at
+/// run time.
+macro_rules! with_size {
+    ($n:expr, |$v:ident| $f:expr) => {
+        with_size!(@ $n, $v, $f, 14, 18, 21, 27)
+    };
+    (@ $n:expr, $v:ident, $f:expr, $($size:literal),*) => {
+        match $n {
+            $($size => {
+                let $v = $size;
+                $f
+            })*
+            $v => $f,
+        }
+    };
+}
+
 /// Reusable Cholesky solver for the small (`st <= ~60`) SPD Newton systems of AL-Newton;
 /// no allocation after construction.
 ///
@@ -182,44 +201,38 @@ impl Cholesky {
     /// when the matrix is not numerically positive definite.
     #[inline(always)]
     pub(crate) fn factor(&mut self, h: &[f64], shift: f64) -> bool {
-        // the sizes of s = 2, 3 rows in a 7- or 9-dimensional solved space get loops of
-        // compile-time length (the Table I fit: 21): 20% faster than the general loop
-        macro_rules! sizes {
-            ($($n:literal),*) => {
-                match self.n {
-                    $($n => factor_fixed::<$n>(&mut self.l, h, shift),)*
-                    n => factor_dyn(n, &mut self.l, h, shift),
-                }
-            };
-        }
-        sizes!(14, 18, 21, 27)
+        with_size!(self.n, |n| factor_n(n, &mut self.l, h, shift))
     }
 
     /// Solves with the last successful factorisation, in place (`x` holds `n` values).
     #[inline(always)]
     pub(crate) fn solve_in_place(&self, x: &mut [f64]) {
-        let n = self.n;
-        let l = &self.l;
-        // forward: L y = b, column by column (axpy updates on contiguous columns)
-        for k in 0..n {
-            let col = &l[k * n..(k + 1) * n];
-            let yk = x[k] / col[k];
-            x[k] = yk;
-            for (xi, lik) in x[k + 1..].iter_mut().zip(&col[k + 1..]) {
-                *xi -= yk * lik;
-            }
-        }
-        // backward: L^T x = y, each row of L^T is a contiguous column of L
-        for i in (0..n).rev() {
-            let col = &l[i * n..(i + 1) * n];
-            x[i] = (x[i] - dot(&col[i + 1..], &x[i + 1..])) / col[i];
-        }
+        with_size!(self.n, |n| solve_n(n, &self.l, x))
     }
 }
 
-/// [`Cholesky::factor`] for any size (column-major lower factor in `l`).
+/// [`Cholesky::solve_in_place`] with the factor `l` of size `n`.
 #[inline(always)]
-fn factor_dyn(n: usize, l: &mut [f64], h: &[f64], shift: f64) -> bool {
+fn solve_n(n: usize, l: &[f64], x: &mut [f64]) {
+    // forward: L y = b, column by column (axpy updates on contiguous columns)
+    for k in 0..n {
+        let col = &l[k * n..(k + 1) * n];
+        let yk = x[k] / col[k];
+        x[k] = yk;
+        for (xi, lik) in x[k + 1..].iter_mut().zip(&col[k + 1..]) {
+            *xi -= yk * lik;
+        }
+    }
+    // backward: L^T x = y, each row of L^T is a contiguous column of L
+    for i in (0..n).rev() {
+        let col = &l[i * n..(i + 1) * n];
+        x[i] = (x[i] - dot(&col[i + 1..], &x[i + 1..])) / col[i];
+    }
+}
+
+/// [`Cholesky::factor`] (column-major lower factor in `l`).
+#[inline(always)]
+fn factor_n(n: usize, l: &mut [f64], h: &[f64], shift: f64) -> bool {
     for j in 0..n {
         for i in j..n {
             l[j * n + i] = h[i * n + j];
@@ -243,41 +256,6 @@ fn factor_dyn(n: usize, l: &mut [f64], h: &[f64], shift: f64) -> bool {
             let ljk = col_k[j];
             for (x, lik) in col_j[j..].iter_mut().zip(&col_k[j..]) {
                 *x -= ljk * lik;
-            }
-        }
-    }
-    true
-}
-
-/// [`Cholesky::factor`] with `n = N` known at compile time (same operations, same bits).
-#[inline(always)]
-fn factor_fixed<const N: usize>(l: &mut [f64], h: &[f64], shift: f64) -> bool {
-    // `l` and `h` hold `N x N` values (the caller's `n`); with these lengths known the
-    // index arithmetic below is constant and its bounds checks fold away
-    let (Some(l), Some(h)) = (l.get_mut(..N * N), h.get(..N * N)) else {
-        return false;
-    };
-    for j in 0..N {
-        for i in j..N {
-            l[j * N + i] = h[i * N + j];
-        }
-        l[j * N + j] += shift;
-    }
-    for k in 0..N {
-        let d = l[k * N + k];
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let lkk = d.sqrt();
-        l[k * N + k] = lkk;
-        let inv = 1.0 / lkk;
-        for i in k + 1..N {
-            l[k * N + i] *= inv;
-        }
-        for j in k + 1..N {
-            let ljk = l[k * N + j];
-            for i in j..N {
-                l[j * N + i] -= ljk * l[k * N + i];
             }
         }
     }
@@ -350,22 +328,30 @@ mod tests {
         assert!(w[..5].iter().all(|x| x.abs() < 1e-14));
     }
 
-    /// The compile-time sizes do exactly what the general loop does.
+    /// Every size, those with compile-time lengths and the others, factors and solves as
+    /// faer's `Llt` does, and refuses an indefinite matrix.
     #[test]
-    fn fixed_size_cholesky_equals_the_general_one() {
-        for n in [14usize, 18, 21, 27] {
+    fn cholesky_agrees_with_faer_at_every_size() {
+        use faer::linalg::solvers::SolveCore;
+        for n in [1usize, 5, 14, 18, 20, 21, 27, 30] {
             let b = Mat::from_fn(n, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
-            let spd = &b * b.transpose() + Mat::<f64>::identity(n, n) * 0.1;
+            let spd = &b * b.transpose() + Mat::<f64>::identity(n, n);
             let h: Vec<f64> = (0..n * n).map(|k| spd[(k / n, k % n)]).collect();
-            let mut fixed = Cholesky::new(n);
-            assert!(fixed.factor(&h, 1e-3));
-            let mut general = vec![0.0; n * n];
-            assert!(factor_dyn(n, &mut general, &h, 1e-3));
-            assert_eq!(fixed.l, general, "n = {n}");
+            let mut c = Cholesky::new(n);
+            assert!(c.factor(&h, 0.0), "n = {n}");
+            let mut x: Vec<f64> = (0..n).map(|i| i as f64 - 2.0).collect();
+            c.solve_in_place(&mut x);
+            let mut y = Mat::from_fn(n, 1, |i, _| i as f64 - 2.0);
+            spd.as_ref()
+                .llt(faer::Side::Lower)
+                .unwrap()
+                .solve_in_place_with_conj(faer::Conj::No, y.as_mut());
+            for i in 0..n {
+                assert!((x[i] - y[(i, 0)]).abs() < 1e-10, "n = {n}, x[{i}]");
+            }
             let mut indefinite = h.clone();
-            indefinite[(n / 2) * n + n / 2] = -1.0;
-            assert!(!fixed.factor(&indefinite, 0.0));
-            assert!(!factor_dyn(n, &mut general, &indefinite, 0.0));
+            indefinite[(n / 2) * n + n / 2] = -1e3;
+            assert!(!c.factor(&indefinite, 0.0), "n = {n}");
         }
     }
 
