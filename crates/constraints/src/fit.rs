@@ -118,7 +118,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     if m_max == 0.0 {
         return Err(Error::AllZeroActions { samples: n });
     }
-    if p.restrict_to_reach && !all_finite(&problem.reach()) {
+    if p.restrict_to_reach && !problem.reach_is_finite() {
         return Err(Error::Overflow { what: "G = sum J J^T" });
     }
     if p.method == Method::SphericalLm && problem.samples().is_none() {
@@ -264,8 +264,8 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     let s = lam_r.nrows();
 
     // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
-    let c_solved = &lam_r * lam_r.transpose() - Mat::<f64>::identity(s, s);
-    let kkt = (&lam_r * &m_scaled + &z * &lam_r).norm_max();
+    let violation_solved = orthonormality_error(&lam_r);
+    let kkt = kkt_residual(m_scaled.as_ref(), &lam_r, &z);
     let two_e_solved = trace_quadratic(m_r.as_ref(), &lam_r);
     let trace_m: f64 = (0..t).map(|i| m[(i, i)]).sum();
     let floor: f64 = w_r[..s.min(rdim)].iter().sum();
@@ -282,7 +282,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         lambda = inv_sqrt * lambda;
         reorthonormalise(&mut lambda);
     }
-    let c = &lambda * lambda.transpose() - Mat::<f64>::identity(s, s);
+    let violation = orthonormality_error(&lambda);
     let two_e = trace_quadratic(m.as_ref(), &lambda);
     let relative_gap = if s < rdim { (w_r[s] - w_r[s - 1]) / w_max } else { 0.0 };
     let unique = near_zero_solved <= s;
@@ -319,7 +319,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         outer_iterations: outer,
         inner_iterations: inner,
         restarts,
-        max_constraint_violation: c.norm_max().max(c_solved.norm_max()),
+        max_constraint_violation: violation.max(violation_solved),
         kkt_residual: kkt,
         objective: 0.5 * two_e,
         normalised_error: two_e / trace_m,
@@ -332,16 +332,61 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     Ok(Fit { model: ConstraintModel::new(lambda)?, report })
 }
 
-/// `tr(Lambda M Lambda^T)`.
-fn trace_quadratic(m: MatRef<'_, f64>, lam: &Mat<f64>) -> f64 {
-    let lm = lam * m;
-    (0..lam.nrows()).map(|i| (0..lam.ncols()).map(|k| lm[(i, k)] * lam[(i, k)]).sum::<f64>()).sum()
+// The report's products of the small s x r `Lambda` are summed in place: as faer products
+// each allocated its result, and a dozen of them were a fifth of a closed-form fit.
+
+/// `lambda_i^T M lambda_j` (rows `i`, `j` of `lam`).
+fn row_form(m: MatRef<'_, f64>, lam: &Mat<f64>, i: usize, j: usize) -> f64 {
+    let r = lam.ncols();
+    (0..r).map(|k| lam[(i, k)] * (0..r).map(|l| m[(k, l)] * lam[(j, l)]).sum::<f64>()).sum()
 }
 
-/// Least-squares multipliers of a point with orthonormal rows: `Z = -Lambda M Lambda^T`.
+/// `tr(Lambda M Lambda^T)`.
+fn trace_quadratic(m: MatRef<'_, f64>, lam: &Mat<f64>) -> f64 {
+    (0..lam.nrows()).map(|i| row_form(m, lam, i, i)).sum()
+}
+
+/// Least-squares multipliers of a point with orthonormal rows: `Z = -Lambda M Lambda^T`
+/// (symmetrised).
 fn ls_multipliers(m: MatRef<'_, f64>, lam: &Mat<f64>) -> Mat<f64> {
-    let z = lam * m * lam.transpose();
-    Mat::from_fn(z.nrows(), z.ncols(), |i, j| -0.5 * (z[(i, j)] + z[(j, i)]))
+    let s = lam.nrows();
+    Mat::from_fn(s, s, |i, j| -0.5 * (row_form(m, lam, i, j) + row_form(m, lam, j, i)))
+}
+
+/// The larger of `|a|` and `worst`, NaN once either is NaN.
+fn worse(worst: f64, a: f64) -> f64 {
+    if a.is_nan() || a.abs() > worst {
+        a.abs()
+    } else {
+        worst
+    }
+}
+
+/// `max |Lambda Lambda^T - I|`.
+fn orthonormality_error(lam: &Mat<f64>) -> f64 {
+    let (s, r) = (lam.nrows(), lam.ncols());
+    let mut e = 0.0;
+    for i in 0..s {
+        for j in 0..=i {
+            let d: f64 = (0..r).map(|k| lam[(i, k)] * lam[(j, k)]).sum();
+            e = worse(e, d - if i == j { 1.0 } else { 0.0 });
+        }
+    }
+    e
+}
+
+/// `max |Lambda M + Z Lambda|`, the stationarity of the Lagrangian.
+fn kkt_residual(m: MatRef<'_, f64>, lam: &Mat<f64>, z: &Mat<f64>) -> f64 {
+    let (s, r) = (lam.nrows(), lam.ncols());
+    let mut e = 0.0;
+    for i in 0..s {
+        for k in 0..r {
+            let g = (0..r).map(|l| lam[(i, l)] * m[(l, k)]).sum::<f64>()
+                + (0..s).map(|j| z[(i, j)] * lam[(j, k)]).sum::<f64>();
+            e = worse(e, g);
+        }
+    }
+    e
 }
 
 /// `Lambda <- (I - c/2 + 3c^2/8) Lambda` with `c = Lambda Lambda^T - I`, twice: the

@@ -545,6 +545,11 @@ impl Problem {
         self.full(&self.g)
     }
 
+    /// Whether every entry of `G` is finite (false when a sum of squares overflowed).
+    pub(crate) fn reach_is_finite(&self) -> bool {
+        self.g.iter().all(|x| x.is_finite())
+    }
+
     /// Eigendecomposition of [`Problem::reach`] (eigenvalues ascending, eigenvectors as
     /// columns), cached until samples are added.
     pub(crate) fn reach_eigen(&self) -> Result<&(Vec<f64>, Mat<f64>)> {
