@@ -319,7 +319,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         outer_iterations: outer,
         inner_iterations: inner,
         restarts,
-        max_constraint_violation: violation.max(violation_solved),
+        max_constraint_violation: worse(violation, violation_solved),
         kkt_residual: kkt,
         objective: 0.5 * two_e,
         normalised_error: two_e / trace_m,
@@ -333,7 +333,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
 }
 
 // The report's products of the small s x r `Lambda` are summed in place: as faer products
-// each allocated its result, and a dozen of them were a fifth of a closed-form fit.
+// each allocated its result, and together they took 2.4 of a closed-form fit's 15.5 µs.
 
 /// `lambda_i^T M lambda_j` (rows `i`, `j` of `lam`).
 fn row_form(m: MatRef<'_, f64>, lam: &Mat<f64>, i: usize, j: usize) -> f64 {
