@@ -21,10 +21,10 @@
 //! projected out (that part is `O(|Z| |c|)` and vanishes with `c`). At a minimiser the
 //! rotations are flat directions of a stationary point, so `H T = 0` there; near it this
 //! step differs from Newton's step restricted to the complement of `T` (the solution with
-//! `P H P + gamma T T^T`) by `O(|H T|)`, which keeps the quadratic convergence at a
-//! third of the cost (a rank-`k` update instead of `W = H T` and a rank-`2k` update). A shift `tau I` is added only when the matrix is
-//! indefinite (far from the solution), and an Armijo backtracking line search on `L`
-//! globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
+//! `P H P + gamma T T^T`) by `O(|H T|)`, which keeps the quadratic convergence for a
+//! quarter of the cost (a rank-`k` update instead of `W = H T` and a rank-`2k` update).
+//! A shift `tau I` is added only when the matrix is indefinite (far from the solution),
+//! and an Armijo backtracking line search on `L` globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
 //! when `max |c|` fails to shrink fourfold.
 //!
 //! The iteration works on row-major slices held in one [`Work`] (no allocation after set-up)
