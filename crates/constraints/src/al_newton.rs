@@ -58,6 +58,28 @@ pub(crate) struct AlSettings {
     pub rho: f64,
 }
 
+/// Calls `$f(d)` with `d` a literal for the Table I sizes (s = 3 rows in a 7- or 9-dimensional
+/// solved space), so that the inlined loops have compile-time lengths; other sizes run the
+/// same code with `d` at run time.
+macro_rules! with_dims {
+    ($d:expr, |$v:ident| $f:expr) => {
+        match ($d.s, $d.r) {
+            (3, 7) => {
+                let $v = Dims { s: 3, r: 7, n: 21, k: 3 };
+                $f
+            }
+            (3, 9) => {
+                let $v = Dims { s: 3, r: 9, n: 27, k: 3 };
+                $f
+            }
+            _ => {
+                let $v = $d;
+                $f
+            }
+        }
+    };
+}
+
 /// Sizes: `s` rows of length `r`, `n = s r` unknowns, `k = s(s-1)/2` rotations.
 #[derive(Debug, Clone, Copy)]
 struct Dims {
@@ -204,7 +226,16 @@ impl Work {
 
     #[inline(always)]
     fn eval(&mut self, rho: f64) {
-        eval(self.d, &self.m, &self.lam, &self.mu, rho, &mut self.c, &mut self.z, &mut self.grad);
+        with_dims!(self.d, |d| eval(
+            d,
+            &self.m,
+            &self.lam,
+            &self.mu,
+            rho,
+            &mut self.c,
+            &mut self.z,
+            &mut self.grad
+        ));
     }
 }
 
@@ -327,7 +358,7 @@ fn iterate(w: &mut Work, set: &AlSettings) -> (usize, usize) {
 /// `None` when no shift up to `1e12 max|H|` makes the matrix factorise.
 #[inline(always)]
 fn newton_step(w: &mut Work, rho: f64, last_tau: f64) -> Option<f64> {
-    build_hessian(w.d, &w.m, &w.lam, &w.z, rho, &mut w.h, &mut w.gram);
+    with_dims!(w.d, |d| build_hessian(d, &w.m, &w.lam, &w.z, rho, &mut w.h, &mut w.gram));
     add_gauge(w.d, &w.rot, GAUGE, &mut w.h);
     let hscale = w.h.iter().fold(1.0f64, |a, b| a.max(b.abs()));
     let mut tau = (last_tau * 0.01).max(1e-14 * hscale);
