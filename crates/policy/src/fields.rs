@@ -200,7 +200,7 @@ impl TryFrom<StoredFields> for ReceptiveFields {
         let StoredFields { dim, offset, scale, centres, width, cutoff, report } = s;
         let mut f = Self { dim, offset, scale, centres, width, cutoff, report, lanes: Vec::new() };
         // Check before rebuilding: the lane layout divides by the dimension.
-        f.validate_stored()?;
+        f.validate()?;
         f.rebuild();
         Ok(f)
     }
@@ -538,17 +538,8 @@ impl ReceptiveFields {
         WeightTable { offsets, samples, weights, max_weight }
     }
 
-    /// Checks a deserialised value for consistency.
-    pub(crate) fn validate(&self) -> std::result::Result<(), String> {
-        self.validate_stored()?;
-        if self.lanes.len() != self.len().div_ceil(LANES) * self.dim * LANES {
-            return Err("centre index not built".into());
-        }
-        Ok(())
-    }
-
-    /// [`Self::validate`] without the derived lane layout.
-    fn validate_stored(&self) -> std::result::Result<(), String> {
+    /// Checks a deserialised value for consistency (before its lane layout is rebuilt).
+    fn validate(&self) -> std::result::Result<(), String> {
         let d = self.dim;
         if d == 0 || self.offset.len() != d || self.scale.len() != d {
             return Err("field dimensions disagree".into());

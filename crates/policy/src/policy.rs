@@ -755,12 +755,12 @@ impl Policy {
         if used != payload.len() {
             return Err(Error::Corrupt { reason: "payload longer than the policy".into() });
         }
-        policy.validate().map_err(|reason| Error::Corrupt { reason })?;
+        // decoding has already checked the policy (`TryFrom<StoredPolicy>`)
         Ok(policy)
     }
 
+    /// Checks a decoded policy; its fields were checked as they were decoded.
     fn validate(&self) -> std::result::Result<(), String> {
-        self.fields.validate()?;
         let k = self.fields.len();
         if self.actions == 0 {
             return Err("zero action dimension".into());
