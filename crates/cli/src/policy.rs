@@ -333,23 +333,18 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
     crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
         .with_context(|| args.data.display().to_string())?;
     // Finite states far enough from the training data overflow the standardised distances
-    // to the centres (eq. 19); the library says which.
-    let far = |i: usize| {
-        anyhow::anyhow!(
-            "{}: `x`: values too large (overflow) for this policy: sample {i} (largest |x| \
+    // to the centres (eq. 19); the library says which (and never returns a non-finite
+    // prediction).
+    let pred = match policy.predict(view(&data.x)) {
+        Err(nullspace_policy::Error::StateTooFar { row }) => bail!(
+            "{}: `x`: values too large (overflow) for this policy: sample {row} (largest |x| \
              {:.3e}) lies so far from the training states that its prediction overflows",
             args.data.display(),
-            crate::scale::largest(data.x.row(i)).1
-        )
-    };
-    let pred = match policy.predict(view(&data.x)) {
-        Err(nullspace_policy::Error::StateTooFar { row }) => return Err(far(row)),
+            crate::scale::largest(data.x.row(row)).1
+        ),
         r => r.context("predicting")?,
     };
     let (n, q) = (pred.nrows(), pred.ncols());
-    if let Some(i) = (0..n).find(|&i| (0..q).any(|j| !pred[(i, j)].is_finite())) {
-        return Err(far(i));
-    }
     let flat: Vec<f64> =
         (0..n).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| pred[(i, j)]).collect();
     data.pi_hat = Some(Matrix::new(n, q, flat).context("building pi_hat")?);
