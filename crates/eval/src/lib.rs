@@ -124,11 +124,16 @@ pub fn total_variance(data: MatRef<'_, f64>) -> Result<f64, Error> {
         return Err(Error::TooFewSamples { what: "variance data", found: n });
     }
     check_finite("variance data", data)?;
-    let var = total_variance_unchecked(data);
-    if !var.is_finite() {
-        return Err(Error::Overflow { what: "variance data" });
+    finite(total_variance_unchecked(data), "variance data")
+}
+
+/// `value`, or an overflow error naming `what` when it is not finite.
+fn finite(value: f64, what: &'static str) -> Result<f64, Error> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(Error::Overflow { what })
     }
-    Ok(var)
 }
 
 /// [`total_variance`] for data already checked (finite, N >= 2).
@@ -150,11 +155,7 @@ pub fn mean_squared_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f
     }
     check_finite("first argument", a)?;
     check_same_shape("second argument", a, b)?;
-    let msd = mean_squared_distance_unchecked(a, b);
-    if !msd.is_finite() {
-        return Err(Error::Overflow { what: "second argument" });
-    }
-    Ok(msd)
+    finite(mean_squared_distance_unchecked(a, b), "second argument")
 }
 
 /// [`mean_squared_distance`] for arguments already checked (same shape, finite, N > 0).
@@ -182,10 +183,7 @@ fn normalised(
     check_finite(names[0], a)?;
     check_same_shape(names[1], a, b)?;
     check_same_shape(names[2], a, normaliser)?;
-    let var = total_variance_unchecked(normaliser);
-    if !var.is_finite() {
-        return Err(Error::Overflow { what: names[2] });
-    }
+    let var = finite(total_variance_unchecked(normaliser), names[2])?;
     if var == 0.0 {
         return Err(Error::ZeroVariance { what: names[2] });
     }
@@ -199,12 +197,8 @@ fn normalised(
         let what = if max_abs(a) > max_abs(b) { names[0] } else { names[1] };
         return Err(Error::Overflow { what });
     }
-    let value = msd / var;
-    if !value.is_finite() {
-        // A finite distance over a tiny (subnormal) variance.
-        return Err(Error::Overflow { what: names[2] });
-    }
-    Ok(value)
+    // a finite distance over a tiny (subnormal) variance can still overflow
+    finite(msd / var, names[2])
 }
 
 /// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
@@ -388,10 +382,7 @@ mod tests {
         let text = Error::Overflow { what: "pi" }.to_string();
         assert!(text.contains("pi") && text.contains("overflow"), "{text}");
         // The huge one is named, whichever side it is on.
-        assert!(matches!(
-            nupe(far.as_ref(), small.as_ref()),
-            Err(Error::Overflow { what: "pi" }) | Err(Error::Overflow { what: "pi_hat" })
-        ));
+        assert!(matches!(nupe(far.as_ref(), small.as_ref()), Err(Error::Overflow { what: "pi" })));
         let tiny = mat![[0.0, 0.0], [1e-160, 0.0]];
         let off = mat![[1.0, 0.0], [0.0, 0.0]];
         assert!(matches!(nupe(tiny.as_ref(), off.as_ref()), Err(Error::Overflow { what: "pi" })));
