@@ -37,7 +37,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
-use crate::linalg::{dot, Cholesky};
+use crate::linalg::{dot, worse, Cholesky};
 
 /// Outcome of one AL-Newton run on a (scaled) `r x r` matrix `M`.
 #[derive(Debug, Clone)]
@@ -383,7 +383,7 @@ fn newton_step(w: &mut Work, rho: f64, last_tau: f64) -> Option<f64> {
 /// pass the convergence tests).
 #[inline(always)]
 fn max_abs(a: &[f64]) -> f64 {
-    a.iter().fold(0.0f64, |m, x| if x.is_nan() || x.abs() > m { x.abs() } else { m })
+    a.iter().fold(0.0f64, |m, &x| worse(m, x))
 }
 
 /// Weight of the gauge term (the scaled `M` has `max |M| = 1`).

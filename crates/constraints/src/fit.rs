@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::al_newton::{self, AlSettings};
 use crate::error::{Error, Result};
-use crate::linalg::{sym_eigen, sym_eigenvalues};
+use crate::linalg::{sym_eigen, sym_eigenvalues, worse};
 use crate::model::ConstraintModel;
 use crate::params::{FitParams, Method};
 use crate::problem::Problem;
@@ -351,15 +351,6 @@ fn trace_quadratic(m: MatRef<'_, f64>, lam: &Mat<f64>) -> f64 {
 fn ls_multipliers(m: MatRef<'_, f64>, lam: &Mat<f64>) -> Mat<f64> {
     let s = lam.nrows();
     Mat::from_fn(s, s, |i, j| -0.5 * (row_form(m, lam, i, j) + row_form(m, lam, j, i)))
-}
-
-/// The larger of `|a|` and `worst`, NaN once either is NaN.
-fn worse(worst: f64, a: f64) -> f64 {
-    if a.is_nan() || a.abs() > worst {
-        a.abs()
-    } else {
-        worst
-    }
 }
 
 /// `max |Lambda Lambda^T - I|`.

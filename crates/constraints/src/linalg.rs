@@ -262,6 +262,17 @@ fn factor_n(n: usize, l: &mut [f64], h: &[f64], shift: f64) -> bool {
     true
 }
 
+/// The larger of `|a|` and `worst`, NaN once either is NaN (`f64::max` skips NaN, so a
+/// residual folded with it can hide one).
+#[inline(always)]
+pub(crate) fn worse(worst: f64, a: f64) -> f64 {
+    if a.is_nan() || a.abs() > worst {
+        a.abs()
+    } else {
+        worst
+    }
+}
+
 /// `sum a_k b_k` over the shorter length, in eight partial sums added in a fixed order (the
 /// same bits on every instruction set). The compiler may not reorder a single running sum,
 /// so that form neither vectorises nor overlaps its additions; at the AL-Newton's lengths
