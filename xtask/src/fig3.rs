@@ -48,9 +48,9 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let sim =
         nullspace_sim::generate(&config, configs, 1, o.seed).context("simulating the states")?;
     let ds = &sim.dataset;
-    let (t, q, n) = (ds.jacobian.rows(), ds.jacobian.cols(), ds.len());
+    let (t, q, n) = (ds.jacobian()?.rows(), ds.jacobian()?.cols(), ds.len());
     let pi = ds.pi.as_ref().context("simulated data without pi")?.as_slice();
-    let jac = ds.jacobian.as_slice();
+    let jac = ds.jacobian()?.as_slice();
     // observations under each end-effector constraint
     let data: Vec<(usize, Vec<f64>)> = (1..=ROWS.len())
         .map(|s| -> anyhow::Result<(usize, Vec<f64>)> {

@@ -59,7 +59,7 @@ pub(crate) struct Set<'a> {
 /// Splits a data set into its constraint sets (samples of a set are contiguous in
 /// simulator output; checked).
 pub(crate) fn sets(ds: &Dataset) -> anyhow::Result<Vec<Set<'_>>> {
-    let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
     let pi = ds.pi.as_ref().context("simulated data without pi")?;
     let ns_u = ds.ns_u.as_ref().context("simulated data without ns_u")?;
     let mut out = Vec::new();
@@ -68,7 +68,7 @@ pub(crate) fn sets(ds: &Dataset) -> anyhow::Result<Vec<Set<'_>>> {
         let (a, b) = (idx[0], idx[idx.len() - 1] + 1);
         anyhow::ensure!(b - a == idx.len(), "constraint set {g} is not contiguous");
         out.push(Set {
-            jacobians: &ds.jacobian.as_slice()[a * t * q..b * t * q],
+            jacobians: &ds.jacobian()?.as_slice()[a * t * q..b * t * q],
             u: &ds.u.as_slice()[a * q..b * q],
             pi: &pi.as_slice()[a * q..b * q],
             ns_u: &ns_u.as_slice()[a * q..b * q],
@@ -147,7 +147,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         .context("simulating the wiping data")?;
     let gen_s = wall.elapsed().as_secs_f64();
     let ds = &sim.dataset;
-    let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
     let sets = sets(ds)?;
     let tasks: Vec<(Method, usize, usize)> = Method::ALL
         .iter()

@@ -174,7 +174,7 @@ pub fn projectors(
     data: &Dataset,
     model_of: impl Fn(i64) -> Option<ConstraintModel>,
 ) -> anyhow::Result<Vec<f64>> {
-    let (n, q, t) = (data.len(), data.action_dim(), data.jacobian.rows());
+    let (n, q, t) = (data.len(), data.action_dim(), data.jacobian()?.rows());
     let mut out = vec![0.0; n * q * q];
     let mut ws = ProjectorWorkspace::new();
     let mut cache: Vec<(i64, ConstraintModel)> = Vec::new();
@@ -186,7 +186,7 @@ pub fn projectors(
         }
         let model =
             cache.iter().find(|(id, _)| *id == g).map(|(_, m)| m).context("cached model")?;
-        let jac = MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q);
+        let jac = MatRef::from_row_major_slice(data.jacobian()?.matrix(i), t, q);
         model.null_space_projector_into(
             jac,
             MatMut::from_row_major_slice_mut(chunk, q, q),
@@ -210,10 +210,11 @@ pub fn true_model(data: &Dataset, g: i64) -> Option<ConstraintModel> {
 /// AL-Newton fit of `Lambda` (s = 3) on the samples of one group.
 pub fn learn_lambda(data: &Dataset, idx: &[usize], seed: u64) -> anyhow::Result<ConstraintModel> {
     let q = data.action_dim();
-    let t = data.jacobian.rows();
+    let t = data.jacobian()?.rows();
     let mut problem = Problem::new(t)?;
     // One bulk call: the accumulation kernel works on blocks of samples.
-    let jac: Vec<f64> = idx.iter().flat_map(|&i| data.jacobian.matrix(i).iter().copied()).collect();
+    let jacobian = data.jacobian()?;
+    let jac: Vec<f64> = idx.iter().flat_map(|&i| jacobian.matrix(i).iter().copied()).collect();
     let u: Vec<f64> = idx.iter().flat_map(|&i| data.u.row(i).iter().copied()).collect();
     problem.extend_row_major(q, &jac, &u)?;
     let params = LambdaParams {

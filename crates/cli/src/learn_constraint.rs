@@ -58,7 +58,7 @@ fn errors(
     model: &nullspace_constraints::ConstraintModel,
 ) -> anyhow::Result<Option<(f64, f64)>> {
     let (Some(pi), Some(ns_u)) = (&ds.pi, &ds.ns_u) else { return Ok(None) };
-    let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
     crate::scale::check_squares("pi", pi.as_slice(), q)?;
     crate::scale::check_squares("ns_u", ns_u.as_slice(), q)?;
     let n = idx.len();
@@ -67,7 +67,7 @@ fn errors(
         (vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q]);
     // the true N pi: with noise-free pi the file's ns_u; Lambda ground truth is not needed
     for (k, &i) in idx.iter().enumerate() {
-        let j = MatRef::from_row_major_slice(ds.jacobian.matrix(i), t, q);
+        let j = MatRef::from_row_major_slice(ds.jacobian()?.matrix(i), t, q);
         let row = k * q..(k + 1) * q;
         model.project_into(j, pi.row(i), &mut npi[row.clone()], &mut ws)?;
         model.project_into(j, ns_u.row(i), &mut nns[row.clone()], &mut ws)?;
@@ -88,9 +88,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ds = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
     ds.validate().with_context(|| format!("validating {}", args.data.display()))?;
-    let (t, q) = (ds.jacobian.rows(), ds.jacobian.cols());
+    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
     crate::scale::check_squares("u", ds.u.as_slice(), q)
-        .and_then(|()| crate::scale::check_squares("jacobian", ds.jacobian.as_slice(), t * q))
+        .and_then(|()| crate::scale::check_squares("jacobian", ds.jacobian()?.as_slice(), t * q))
         .with_context(|| args.data.display().to_string())?;
     let params =
         FitParams { method: args.method, rows: args.rows, seed: args.seed, ..Default::default() };
@@ -106,7 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("group {g}"))?;
         for &i in &idx {
             problem
-                .extend_row_major(q, ds.jacobian.matrix(i), ds.u.row(i))
+                .extend_row_major(q, ds.jacobian()?.matrix(i), ds.u.row(i))
                 .with_context(|| format!("group {g}, sample {i}"))?;
         }
         // Each array's squares are finite, but `v = J u` can still overflow `M`, which the
@@ -114,7 +114,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let m = problem.m();
         if (0..t).any(|a| (0..t).any(|b| !m[(a, b)].is_finite())) {
             let u: Vec<f64> = idx.iter().flat_map(|&i| ds.u.row(i)).copied().collect();
-            let j: Vec<f64> = idx.iter().flat_map(|&i| ds.jacobian.matrix(i)).copied().collect();
+            let jac = ds.jacobian()?;
+            let j: Vec<f64> = idx.iter().flat_map(|&i| jac.matrix(i)).copied().collect();
             bail!(
                 "{}: `jacobian` and `u` of group {g}: values too large together (overflow): \
                  M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \

@@ -154,7 +154,7 @@ pub(crate) fn projectors(
     models: &[(i64, ConstraintModel)],
 ) -> anyhow::Result<Vec<f64>> {
     let (n, q) = (data.len(), data.action_dim());
-    let t = data.jacobian.rows();
+    let t = data.jacobian()?.rows();
     let mut out = vec![0.0; n * q * q];
     let mut ws = ProjectorWorkspace::new();
     for (i, chunk) in out.chunks_exact_mut(q * q).enumerate() {
@@ -164,7 +164,7 @@ pub(crate) fn projectors(
             .find(|(id, _)| *id == g)
             .map(|(_, m)| m)
             .with_context(|| format!("sample {i}: group {g} has no learned constraints"))?;
-        let jac = MatRef::from_row_major_slice(data.jacobian.matrix(i), t, q);
+        let jac = MatRef::from_row_major_slice(data.jacobian()?.matrix(i), t, q);
         model
             .null_space_projector_into(jac, MatMut::from_row_major_slice_mut(chunk, q, q), &mut ws)
             .with_context(|| format!("projector of sample {i} (group {g})"))?;
@@ -177,12 +177,12 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     crate::check_output(&args.out, &args.data, "bin")?;
     let data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
-    let (q, t) = (data.action_dim(), data.jacobian.rows());
+    let (q, t) = (data.action_dim(), data.jacobian()?.rows());
     crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
         .and_then(|()| crate::scale::check_squares("u", data.u.as_slice(), q))
         .and_then(|()| match args.method {
             PolicyMethod::Cpl => {
-                crate::scale::check_squares("jacobian", data.jacobian.as_slice(), t * q)
+                crate::scale::check_squares("jacobian", data.jacobian()?.as_slice(), t * q)
             }
             PolicyMethod::Ccl => Ok(()),
         })

@@ -20,8 +20,10 @@ fn wiping_like(n: usize) -> Dataset {
     Dataset {
         x,
         u,
-        jacobian: Stack::new(n, 9, 7, (0..n * 63).map(|i| (i as f64 * 0.37).sin()).collect())
-            .unwrap(),
+        jacobian: Some(
+            Stack::new(n, 9, 7, (0..n * 63).map(|i| (i as f64 * 0.37).sin()).collect()).unwrap(),
+        ),
+        t: None,
         group: Some((0..n).map(|i| (i / 150 % 4) as i64).collect()),
         pi: Some(pi),
         ns_u: Some(ns_u),

@@ -40,7 +40,8 @@ pub fn to_bin_bytes(d: &Dataset) -> Result<Vec<u8>, Error> {
     // Encode straight after a placeholder header into a buffer of about the right size.
     let floats = d.x.as_slice().len()
         + d.u.as_slice().len()
-        + d.jacobian.as_slice().len()
+        + d.jacobian.as_ref().map_or(0, |j| j.as_slice().len())
+        + d.t.as_ref().map_or(0, Vec::len)
         + d.optional_matrices()
             .iter()
             .filter_map(|(_, m)| *m)

@@ -6,7 +6,8 @@ use crate::array::{Matrix, Stack};
 use crate::error::{Error, Shape};
 
 /// Version of the data layout written into [`Metadata::version`] and into the binary header.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version 2 made `jacobian` optional and added `t`.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Provenance of a data set: who made it, from which seed and configuration.
 ///
@@ -52,8 +53,11 @@ pub struct Dataset {
     /// `(N, q)` actions used for learning (for constraint learning: the null-space
     /// component `N(x_n) pi(x_n)`, possibly noisy).
     pub u: Matrix,
-    /// `(N, t, q)` known `J(x_n)` (eq. 9).
-    pub jacobian: Stack,
+    /// `(N, t, q)` known `J(x_n)` (eq. 9); absent in a recording before
+    /// `nullspace jacobians` adds it. Learners that need it ask [`Dataset::jacobian`].
+    pub jacobian: Option<Stack>,
+    /// `(N,)` time stamps in seconds (recordings and person-like demonstrations).
+    pub t: Option<Vec<f64>>,
     /// `(N,)` constraint set of each sample, 0-based; `None` means one set (group 0).
     pub group: Option<Vec<i64>>,
     /// `(N, q)` ground truth unconstrained policy `pi(x_n)`.
@@ -91,10 +95,23 @@ impl Dataset {
     /// # Errors
     /// As [`Dataset::validate`].
     pub fn new(x: Matrix, u: Matrix, jacobian: Stack) -> Result<Dataset, Error> {
+        let mut d = Dataset::from_states(x, u)?;
+        d.jacobian = Some(jacobian);
+        d.validate()?;
+        Ok(d)
+    }
+
+    /// A data set of states and actions only (a recording before its Jacobians are
+    /// computed), with default metadata.
+    ///
+    /// # Errors
+    /// As [`Dataset::validate`].
+    pub fn from_states(x: Matrix, u: Matrix) -> Result<Dataset, Error> {
         let d = Dataset {
             x,
             u,
-            jacobian,
+            jacobian: None,
+            t: None,
             group: None,
             pi: None,
             ns_u: None,
@@ -128,9 +145,17 @@ impl Dataset {
         self.u.cols()
     }
 
-    /// Rows `t` of the known Jacobian `J(x)`.
+    /// The known Jacobians `J(x_n)`, `(N, t, q)`.
+    ///
+    /// # Errors
+    /// [`Error::MissingArray`] naming `jacobian` when the data set has none.
+    pub fn jacobian(&self) -> Result<&Stack, Error> {
+        self.jacobian.as_ref().ok_or_else(|| Error::MissingArray { array: "jacobian".into() })
+    }
+
+    /// Rows `t` of the known Jacobian `J(x)`, 0 when the data set has no `jacobian`.
     pub fn jacobian_rows(&self) -> usize {
-        self.jacobian.rows()
+        self.jacobian.as_ref().map_or(0, Stack::rows)
     }
 
     /// Group (constraint set) of sample `i`: `group[i]`, or 0 when `group` is `None`.
@@ -177,7 +202,8 @@ impl Dataset {
         Dataset {
             x: self.x.select_rows(idx),
             u: self.u.select_rows(idx),
-            jacobian: self.jacobian.select(idx),
+            jacobian: self.jacobian.as_ref().map(|j| j.select(idx)),
+            t: self.t.as_ref().map(|t| idx.iter().map(|&i| t[i]).collect()),
             group: self.group.as_ref().map(|g| idx.iter().map(|&i| g[i]).collect()),
             pi: opt(&self.pi),
             ns_u: opt(&self.ns_u),
@@ -220,27 +246,22 @@ impl Dataset {
     /// Check that the arrays agree with each other and hold only finite values.
     ///
     /// With `N = x.rows()`, `q = u.cols()`, `t = jacobian.rows()`: `u` is `(N, q)`,
-    /// `jacobian` `(N, t, q)`, `group` `(N,)` with values `>= 0`; `pi`, `ns_u`, `u_obs`,
-    /// `ts_u`, `pi_hat` are `(N, q)`; `lambda` is `(G, s, t)` with `G > max(group)`.
+    /// `jacobian` `(N, t, q)`, `t` and `group` `(N,)` with group values `>= 0`; `pi`,
+    /// `ns_u`, `u_obs`, `ts_u`, `pi_hat` are `(N, q)`; `lambda` is `(G, s, t)` with
+    /// `G > max(group)` (and `t` the rows of `jacobian` when both are present).
     ///
     /// # Errors
     /// [`Error::ArrayShape`], [`Error::InvalidGroup`] or [`Error::NonFinite`], naming the array.
     pub fn validate(&self) -> Result<(), Error> {
         let n = self.len();
         let q = self.u.cols();
-        let t = self.jacobian.rows();
         // Zero-width arrays describe no state, action or task at all; refusing them here
         // spares every consumer a division by, or a chunking of, zero.
-        for (name, width, what) in [("x", self.x.cols(), "n"), ("u", q, "q"), ("jacobian", t, "t")]
-        {
-            if width == 0 {
-                let found = match name {
-                    "x" => self.x.shape().to_vec(),
-                    "u" => self.u.shape().to_vec(),
-                    _ => self.jacobian.shape().to_vec(),
-                };
-                return Err(shape_err(name, format!("{what} >= 1"), &found));
-            }
+        if self.x.cols() == 0 {
+            return Err(shape_err("x", "n >= 1".into(), &self.x.shape()));
+        }
+        if q == 0 {
+            return Err(shape_err("u", "q >= 1".into(), &self.u.shape()));
         }
         if self.u.rows() != n {
             return Err(shape_err(
@@ -249,12 +270,22 @@ impl Dataset {
                 &self.u.shape(),
             ));
         }
-        if self.jacobian.len() != n || self.jacobian.cols() != q {
-            return Err(shape_err(
-                "jacobian",
-                format!("(N, t, q) with N = {n} (rows of `x`), q = {q} (columns of `u`)"),
-                &self.jacobian.shape(),
-            ));
+        if let Some(jacobian) = &self.jacobian {
+            if jacobian.rows() == 0 {
+                return Err(shape_err("jacobian", "t >= 1".into(), &jacobian.shape()));
+            }
+            if jacobian.len() != n || jacobian.cols() != q {
+                return Err(shape_err(
+                    "jacobian",
+                    format!("(N, t, q) with N = {n} (rows of `x`), q = {q} (columns of `u`)"),
+                    &jacobian.shape(),
+                ));
+            }
+        }
+        if let Some(stamps) = &self.t {
+            if stamps.len() != n {
+                return Err(shape_err("t", format!("(N,) = ({n},)"), &[stamps.len()]));
+            }
         }
         for (name, m) in self.optional_matrices() {
             if let Some(m) = m {
@@ -280,6 +311,7 @@ impl Dataset {
             }
         }
         if let Some(l) = &self.lambda {
+            let t = self.jacobian.as_ref().map_or(l.cols(), Stack::rows);
             if l.cols() != t {
                 return Err(shape_err(
                     "lambda",
@@ -300,7 +332,12 @@ impl Dataset {
         }
         check_finite("x", self.x.as_slice())?;
         check_finite("u", self.u.as_slice())?;
-        check_finite("jacobian", self.jacobian.as_slice())?;
+        if let Some(jacobian) = &self.jacobian {
+            check_finite("jacobian", jacobian.as_slice())?;
+        }
+        if let Some(stamps) = &self.t {
+            check_finite("t", stamps)?;
+        }
         for (name, m) in self.optional_matrices() {
             if let Some(m) = m {
                 check_finite(name, m.as_slice())?;
@@ -357,7 +394,7 @@ mod tests {
         let s = d.subset(&[2, 0]);
         assert_eq!(s.len(), 2);
         assert_eq!(s.x.row(0), &[4., 5.]);
-        assert_eq!(s.jacobian.matrix(1), &[1., 0.]);
+        assert_eq!(s.jacobian.as_ref().unwrap().matrix(1), &[1., 0.]);
         assert_eq!(s.group, Some(vec![1, 1]));
         s.validate().unwrap();
         assert!(matches!(d.try_subset(&[0, 3]), Err(Error::IndexOutOfRange { index: 3, len: 3 })));
@@ -388,7 +425,7 @@ mod tests {
         let mut d = small();
         let n = d.len();
         d.u = Matrix::zeros(n, 0);
-        d.jacobian = Stack::zeros(n, d.jacobian.rows(), 0);
+        d.jacobian = Some(Stack::zeros(n, d.jacobian_rows(), 0));
         d.pi = None;
         d.ns_u = None;
         d.u_obs = None;
@@ -406,7 +443,7 @@ mod tests {
         d.pi = Some(Matrix::zeros(3, 2));
         assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "pi"));
         let mut d = small();
-        d.jacobian = Stack::zeros(2, 2, 1);
+        d.jacobian = Some(Stack::zeros(2, 2, 1));
         assert!(
             matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "jacobian")
         );
@@ -421,6 +458,26 @@ mod tests {
         let mut d = small();
         d.group = Some(vec![0, 1]);
         assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "group"));
+    }
+
+    #[test]
+    fn a_recording_has_stamps_and_no_jacobian_until_one_is_added() {
+        let mut d = Dataset::from_states(Matrix::zeros(3, 2), Matrix::zeros(3, 2)).unwrap();
+        assert!(matches!(d.jacobian(), Err(Error::MissingArray { array }) if array == "jacobian"));
+        assert_eq!(d.jacobian_rows(), 0);
+        d.t = Some(vec![0.0, 0.01, 0.02]);
+        d.validate().unwrap();
+        d.t = Some(vec![0.0, 0.01]);
+        assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "t"));
+        d.t = Some(vec![0.0, f64::NAN, 0.02]);
+        assert!(
+            matches!(d.validate(), Err(Error::NonFinite { array, index: 1, .. }) if array == "t")
+        );
+        d.t = None;
+        d.jacobian = Some(Stack::zeros(3, 0, 2));
+        assert!(
+            matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "jacobian")
+        );
     }
 
     #[test]

@@ -247,6 +247,18 @@ fn to_stack(array: &'static str, raw: RawArray, expected: &str) -> Result<Stack,
     Stack::new(shape[0], shape[1], shape[2], v)
 }
 
+fn to_vector(array: &'static str, raw: RawArray, expected: &str) -> Result<Vec<f64>, Error> {
+    let (shape, v) = float_values(array, raw)?;
+    if shape.len() != 1 {
+        return Err(Error::ArrayShape {
+            array: array.into(),
+            expected: expected.into(),
+            found: Shape(shape),
+        });
+    }
+    Ok(v)
+}
+
 fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
     if raw.shape.len() != 1 {
         return Err(Error::ArrayShape {
@@ -297,7 +309,12 @@ pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
     };
     let x = to_matrix("x", required("x")?, "(N, n)")?;
     let u = to_matrix("u", required("u")?, "(N, q)")?;
-    let jacobian = to_stack("jacobian", required("jacobian")?, "(N, t, q)")?;
+    let jacobian = read_member(&mut archive, bytes.len(), "jacobian")?
+        .map(|r| to_stack("jacobian", r, "(N, t, q)"))
+        .transpose()?;
+    let t = read_member(&mut archive, bytes.len(), "t")?
+        .map(|r| to_vector("t", r, "(N,)"))
+        .transpose()?;
     let mut optional_matrix = |name: &'static str| -> Result<Option<Matrix>, Error> {
         read_member(&mut archive, bytes.len(), name)?
             .map(|raw| to_matrix(name, raw, "(N, q)"))
@@ -325,7 +342,7 @@ pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
             })
         }
     };
-    let d = Dataset { x, u, jacobian, group, pi, ns_u, lambda, u_obs, ts_u, pi_hat, meta };
+    let d = Dataset { x, u, jacobian, t, group, pi, ns_u, lambda, u_obs, ts_u, pi_hat, meta };
     d.validate()?;
     Ok(d)
 }
@@ -403,7 +420,12 @@ pub fn write_npz_to<W: Write + Seek>(w: W, d: &Dataset) -> Result<W, Error> {
     let mut npz = NpzWriter::new(w);
     write_f64(&mut npz, "x", &d.x.shape(), d.x.as_slice())?;
     write_f64(&mut npz, "u", &d.u.shape(), d.u.as_slice())?;
-    write_f64(&mut npz, "jacobian", &d.jacobian.shape(), d.jacobian.as_slice())?;
+    if let Some(j) = &d.jacobian {
+        write_f64(&mut npz, "jacobian", &j.shape(), j.as_slice())?;
+    }
+    if let Some(t) = &d.t {
+        write_f64(&mut npz, "t", &[t.len()], t)?;
+    }
     if let Some(g) = &d.group {
         write_array::<_, i64>(&mut npz, "group", &[g.len()], g)?;
     }

@@ -84,7 +84,12 @@ fn problem() -> Problem {
         (0..data.len()).partition(|&i| data.group_of(i) < first_test);
     let train = data.try_subset(&train_idx).expect("training subset");
     let test = data.try_subset(&test_idx).expect("test subset");
-    let (n, d, q, t) = (train.len(), train.state_dim(), train.action_dim(), train.jacobian.rows());
+    let (n, d, q, t) = (
+        train.len(),
+        train.state_dim(),
+        train.action_dim(),
+        train.jacobian.as_ref().unwrap().rows(),
+    );
     let lambda = train.lambda.as_ref().expect("simulated data carry the true Lambda");
     let models: Vec<ConstraintModel> = (0..lambda.len())
         .map(|g| {
@@ -98,7 +103,7 @@ fn problem() -> Problem {
         let g = usize::try_from(train.group_of(i)).expect("simulated group ids are >= 0");
         models[g]
             .null_space_projector_into(
-                MatRef::from_row_major_slice(train.jacobian.matrix(i), t, q),
+                MatRef::from_row_major_slice(train.jacobian.as_ref().unwrap().matrix(i), t, q),
                 MatMut::from_row_major_slice_mut(block, q, q),
                 &mut ws,
             )

@@ -267,7 +267,8 @@ fn assemble(
     let dataset = Dataset {
         x: Matrix::new(n, STATE_DIM, concat(&samples, |s| &s.x))?,
         u: Matrix::new(n, DOF, concat(&samples, |s| &s.u))?,
-        jacobian: Stack::new(n, TASK_ROWS, DOF, concat(&samples, |s| &s.jacobian))?,
+        jacobian: Some(Stack::new(n, TASK_ROWS, DOF, concat(&samples, |s| &s.jacobian))?),
+        t: None,
         group: Some(group),
         pi: Some(Matrix::new(n, DOF, concat(&samples, |s| &s.pi))?),
         ns_u: Some(Matrix::new(n, DOF, concat(&samples, |s| &s.ns_u))?),

@@ -32,7 +32,7 @@
 //! // The observed action lies in the null space of A(x) = Lambda(n) J(x) (eq. 27).
 //! let lambda = sim.dataset.lambda.as_ref().map(|l| l.matrix(0).to_vec()).unwrap_or_default();
 //! assert_eq!(lambda.len(), 3 * 9); // Lambda(n) is 3 x 9 (eq. 28)
-//! let (j, u) = (sim.dataset.jacobian.matrix(0), sim.dataset.u.row(0));
+//! let (j, u) = (sim.dataset.jacobian()?.matrix(0), sim.dataset.u.row(0));
 //! for row in lambda.chunks(9) {
 //!     let au: f64 = (0..7).map(|k| (0..9).map(|t| row[t] * j[t * 7 + k]).sum::<f64>() * u[k]).sum();
 //!     assert!(au.abs() < 1e-12);

@@ -51,14 +51,17 @@ fn learn_constraint_names_the_array_that_overflows() {
     let base = toy(30, 0);
     for (d, array) in [
         (scaled(&base, |d| d.u.as_mut_slice(), 1e300), "u"),
-        (scaled(&base, |d| d.jacobian.as_mut_slice(), 1e300), "jacobian"),
+        (scaled(&base, |d| d.jacobian.as_mut().unwrap().as_mut_slice(), 1e300), "jacobian"),
     ] {
         nullspace_data::write(&data, &d).unwrap();
         fails_naming(&learn_constraint(&data, dir.path()), array);
     }
     // Each array alone is fine, but v = J u is 1e160 and M = sum v v^T overflows.
-    let both =
-        scaled(&scaled(&base, |d| d.u.as_mut_slice(), 1e80), |d| d.jacobian.as_mut_slice(), 1e80);
+    let both = scaled(
+        &scaled(&base, |d| d.u.as_mut_slice(), 1e80),
+        |d| d.jacobian.as_mut().unwrap().as_mut_slice(),
+        1e80,
+    );
     nullspace_data::write(&data, &both).unwrap();
     let out = learn_constraint(&data, dir.path());
     fails_naming(&out, "u");
@@ -89,7 +92,7 @@ fn learn_policy_names_the_array_that_overflows() {
         (scaled(&base, |d| d.x.as_mut_slice(), 1e300), "ccl", "x"),
         (scaled(&base, |d| d.u.as_mut_slice(), 1e300), "ccl", "u"),
         (scaled(&base, |d| d.u.as_mut_slice(), 1e300), "cpl", "u"),
-        (scaled(&base, |d| d.jacobian.as_mut_slice(), 1e300), "cpl", "jacobian"),
+        (scaled(&base, |d| d.jacobian.as_mut().unwrap().as_mut_slice(), 1e300), "cpl", "jacobian"),
     ] {
         nullspace_data::write(&data, &d).unwrap();
         fails_naming(&learn_policy(&data, dir.path(), method), array);

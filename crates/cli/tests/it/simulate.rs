@@ -21,7 +21,7 @@ fn wiping_writes_a_loadable_data_set_with_the_documented_arrays() {
     assert!(stdout.contains("80 samples") && stdout.contains("acceptance"), "{stdout}");
     let d = nullspace_data::read(&out).unwrap();
     assert_eq!([d.x.rows(), d.x.cols()], [80, 9]);
-    assert_eq!(d.jacobian.shape(), [80, 9, 7]);
+    assert_eq!(d.jacobian.as_ref().unwrap().shape(), [80, 9, 7]);
     assert_eq!(d.lambda.as_ref().map(|l| l.shape()), Some([2, 3, 9]));
     assert_eq!(d.groups(), vec![0, 1]);
     assert!(d.pi.is_some() && d.ns_u.is_some() && d.u_obs.is_some() && d.ts_u.is_some());

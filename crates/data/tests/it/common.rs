@@ -36,18 +36,30 @@ pub fn dataset() -> impl Strategy<Value = Dataset> {
         |(n, sn, q, t, s, groups)| {
             let opt = move || prop::option::of(matrix(n, q));
             (
-                (matrix(n, sn), matrix(n, q), stack(n, t, q)),
+                (
+                    matrix(n, sn),
+                    matrix(n, q),
+                    prop::option::of(stack(n, t, q)),
+                    prop::option::of(prop::collection::vec(finite(), n)),
+                ),
                 prop::option::of(prop::collection::vec(0..groups, n)),
                 (opt(), opt(), opt(), opt(), opt()),
                 prop::option::of(stack(groups as usize, s, t)),
                 metadata(),
             )
                 .prop_map(
-                    |((x, u, jacobian), group, (pi, ns_u, u_obs, ts_u, pi_hat), lambda, meta)| {
+                    |(
+                        (x, u, jacobian, t),
+                        group,
+                        (pi, ns_u, u_obs, ts_u, pi_hat),
+                        lambda,
+                        meta,
+                    )| {
                         Dataset {
                             x,
                             u,
                             jacobian,
+                            t,
                             group,
                             pi,
                             ns_u,
@@ -81,8 +93,10 @@ pub fn bitwise_eq(a: &Dataset, b: &Dataset) -> bool {
         && bits(a.x.as_slice()) == bits(b.x.as_slice())
         && a.u.shape() == b.u.shape()
         && bits(a.u.as_slice()) == bits(b.u.as_slice())
-        && a.jacobian.shape() == b.jacobian.shape()
-        && bits(a.jacobian.as_slice()) == bits(b.jacobian.as_slice())
+        && a.jacobian.as_ref().map(|j| j.shape()) == b.jacobian.as_ref().map(|j| j.shape())
+        && a.jacobian.as_ref().map(|j| bits(j.as_slice()))
+            == b.jacobian.as_ref().map(|j| bits(j.as_slice()))
+        && a.t.as_ref().map(|t| bits(t)) == b.t.as_ref().map(|t| bits(t))
         && a.group == b.group
         && m(&a.pi, &b.pi)
         && m(&a.ns_u, &b.ns_u)
@@ -114,6 +128,12 @@ pub fn equal_or_lost_optional(orig: &Dataset, got: &Dataset) -> bool {
     if got.lambda.is_none() {
         o.lambda = None;
     }
+    if got.jacobian.is_none() {
+        o.jacobian = None;
+    }
+    if got.t.is_none() {
+        o.t = None;
+    }
     if got.meta == Metadata::default() {
         o.meta = Metadata::default();
     }
@@ -128,7 +148,8 @@ pub fn fixture() -> Dataset {
     Dataset {
         x: Matrix::new(n, 2, seq(n * 2, 0.5)).unwrap(),
         u: Matrix::new(n, 3, seq(n * 3, 0.25)).unwrap(),
-        jacobian: Stack::new(n, 2, 3, seq(n * 6, -0.125)).unwrap(),
+        jacobian: Some(Stack::new(n, 2, 3, seq(n * 6, -0.125)).unwrap()),
+        t: Some(seq(n, 0.01)),
         group: Some(vec![0, 1, 1, 0]),
         pi: mq(1.0),
         ns_u: mq(2.0),

@@ -43,6 +43,7 @@ fn written_npz_is_a_zip_of_npy_members_with_the_documented_layout() {
         ("ts_u.npy", vec![4, 3]),
         ("pi_hat.npy", vec![4, 3]),
         ("lambda.npy", vec![2, 1, 2]),
+        ("t.npy", vec![4]),
     ] {
         let (_, descr, fortran, s) = find(name);
         assert_eq!(descr, "'<f8'", "{name}");
@@ -53,7 +54,7 @@ fn written_npz_is_a_zip_of_npy_members_with_the_documented_layout() {
     assert_eq!((descr.as_str(), s.as_slice()), ("'<i8'", &[4u64][..]));
     let (_, descr, _, _) = find("meta.npy");
     assert_eq!(descr, "'|u1'");
-    assert_eq!(m.len(), 11);
+    assert_eq!(m.len(), 12);
     // meta decodes as JSON, the way `json.loads(bytes(f["meta"]))` does in numpy.
     let mut zip = npyz::zip::ZipArchive::new(Cursor::new(&b[..])).unwrap();
     let mut raw = Vec::new();
@@ -145,7 +146,7 @@ fn user_files_in_fortran_order_float32_big_endian_with_extras_load() {
     let d = from_npz_bytes(&b).unwrap();
     assert_eq!(d.x.as_slice(), &[1., 2., 3., 4., 5., 6.]);
     assert_eq!(d.u.as_slice(), &[0.5, -0.5]);
-    assert_eq!(d.jacobian.as_slice(), &[1.5, 2.5]);
+    assert_eq!(d.jacobian.as_ref().unwrap().as_slice(), &[1.5, 2.5]);
     assert_eq!(d.group, Some(vec![1, 0]));
     assert_eq!(d.meta, Metadata::default());
 }
@@ -167,7 +168,7 @@ fn fortran_order_stack_is_reordered() {
         .f64("jacobian", &[2, 2, 2], &f, Order::Fortran, "<f8")
         .finish();
     let d = from_npz_bytes(&b).unwrap();
-    assert_eq!(d.jacobian.matrix(1), &[100., 101., 110., 111.]);
+    assert_eq!(d.jacobian.as_ref().unwrap().matrix(1), &[100., 101., 110., 111.]);
 }
 
 fn minimal() -> UserNpz {

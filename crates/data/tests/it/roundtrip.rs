@@ -29,7 +29,8 @@ proptest! {
         prop_assert_eq!(s.len(), idx.len());
         for (k, &i) in idx.iter().enumerate() {
             prop_assert_eq!(s.x.row(k), d.x.row(i));
-            prop_assert_eq!(s.jacobian.matrix(k), d.jacobian.matrix(i));
+            prop_assert_eq!(s.jacobian.as_ref().map(|j| j.matrix(k)), d.jacobian.as_ref().map(|j| j.matrix(i)));
+            prop_assert_eq!(s.t.as_ref().map(|t| t[k].to_bits()), d.t.as_ref().map(|t| t[i].to_bits()));
             prop_assert_eq!(s.group_of(k), d.group_of(i));
         }
     }

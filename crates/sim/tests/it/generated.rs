@@ -40,7 +40,14 @@ fn shapes_and_groups() {
     assert_eq!(d.len(), 3 * 2 * 60);
     assert_eq!([d.x.rows(), d.x.cols()], [360, 9]);
     assert_eq!([d.u.rows(), d.u.cols()], [360, 7]);
-    assert_eq!([d.jacobian.len(), d.jacobian.rows(), d.jacobian.cols()], [360, 9, 7]);
+    assert_eq!(
+        [
+            d.jacobian.as_ref().unwrap().len(),
+            d.jacobian.as_ref().unwrap().rows(),
+            d.jacobian.as_ref().unwrap().cols()
+        ],
+        [360, 9, 7]
+    );
     let l = d.lambda.as_ref().unwrap();
     assert_eq!([l.len(), l.rows(), l.cols()], [2, 3, 9]);
     assert_eq!(d.groups(), vec![0, 1]);
@@ -66,7 +73,7 @@ fn observed_null_space_action_satisfies_the_constraint() {
         let (ns_u, u_obs, ts_u) =
             (d.ns_u.as_ref().unwrap(), d.u_obs.as_ref().unwrap(), d.ts_u.as_ref().unwrap());
         for n in 0..d.len() {
-            let (lam, j) = (l.matrix(group[n] as usize), d.jacobian.matrix(n));
+            let (lam, j) = (l.matrix(group[n] as usize), d.jacobian.as_ref().unwrap().matrix(n));
             let scale = 1.0 + ns_u.row(n).iter().map(|v| v.abs()).sum::<f64>();
             for v in [ns_u.row(n), d.u.row(n)] {
                 let a = matvec_a(lam, j, v);
@@ -258,7 +265,7 @@ fn constraint_is_a_function_of_the_configuration_alone() {
         let q = &d.x.row(n)[..DOF];
         let r = chain.forward(q).unwrap().rotation;
         let z = [r[0][2], r[1][2], r[2][2]];
-        let j = d.jacobian.matrix(n);
+        let j = d.jacobian.as_ref().unwrap().matrix(n);
         let l = lam.matrix(usize::try_from(d.group_of(n)).unwrap());
         let l_tool = lambda([-z[0], -z[1], -z[2]]);
         let scale = j.iter().fold(0.0f64, |m, v| m.max(v.abs()));
