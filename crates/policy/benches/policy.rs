@@ -88,7 +88,7 @@ fn problem() -> Problem {
         train.len(),
         train.state_dim(),
         train.action_dim(),
-        train.jacobian.as_ref().unwrap().rows(),
+        train.jacobian.as_ref().expect("simulated data have Jacobians").rows(),
     );
     let lambda = train.lambda.as_ref().expect("simulated data carry the true Lambda");
     let models: Vec<ConstraintModel> = (0..lambda.len())
@@ -103,7 +103,11 @@ fn problem() -> Problem {
         let g = usize::try_from(train.group_of(i)).expect("simulated group ids are >= 0");
         models[g]
             .null_space_projector_into(
-                MatRef::from_row_major_slice(train.jacobian.as_ref().unwrap().matrix(i), t, q),
+                MatRef::from_row_major_slice(
+                    train.jacobian.as_ref().expect("simulated data have Jacobians").matrix(i),
+                    t,
+                    q,
+                ),
                 MatMut::from_row_major_slice_mut(block, q, q),
                 &mut ws,
             )
