@@ -1,5 +1,6 @@
 //! Dense row-major arrays: [`Matrix`] (2-D) and [`Stack`] (a run of equal-shape matrices, 3-D).
 
+use faer::MatRef;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Shape};
@@ -116,6 +117,12 @@ impl TryFrom<MatrixRepr> for Matrix {
 }
 
 impl Matrix {
+    /// The matrix as a faer view, without copying: the form matrices take across the
+    /// crates of this workspace.
+    pub fn view(&self) -> MatRef<'_, f64> {
+        MatRef::from_row_major_slice(&self.data, self.rows, self.cols)
+    }
+
     /// A `rows x cols` matrix from row-major `data`.
     ///
     /// # Errors
@@ -261,6 +268,12 @@ impl TryFrom<StackRepr> for Stack {
 }
 
 impl Stack {
+    /// The stack as a borrowed view, without copying: the form stacks of per-sample
+    /// matrices (Jacobians, projectors) take across the crates of this workspace.
+    pub fn view(&self) -> StackRef<'_> {
+        StackRef { len: self.len, rows: self.rows, cols: self.cols, data: &self.data }
+    }
+
     /// `len` matrices `rows x cols` from contiguous row-major `data`.
     ///
     /// # Errors
@@ -423,5 +436,75 @@ mod tests {
         let mut z = Stack::zeros(3, 2, 2);
         z.matrix_mut(2)[3] = 1.0;
         assert_eq!(z.as_slice()[11], 1.0);
+    }
+}
+
+/// A borrowed [`Stack`]: `len` row-major `rows x cols` matrices one after the other, e.g.
+/// the Jacobians `J(x_n)` of N samples or their projectors `N̂_n`. A numpy array of shape
+/// `(len, rows, cols)` in C order is one without a copy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StackRef<'a> {
+    len: usize,
+    rows: usize,
+    cols: usize,
+    data: &'a [f64],
+}
+
+impl<'a> StackRef<'a> {
+    /// `len` matrices `rows x cols` over contiguous row-major `data`.
+    ///
+    /// # Errors
+    /// [`Error::DataLength`] if `data.len() != len * rows * cols`, [`Error::ShapeOverflow`]
+    /// if the product overflows.
+    pub fn new(data: &'a [f64], len: usize, rows: usize, cols: usize) -> Result<Self, Error> {
+        check_len("StackRef", &[len, rows, cols], data.len())?;
+        Ok(StackRef { len, rows, cols, data })
+    }
+
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` if the stack holds no matrices.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Rows of each matrix.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns of each matrix.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// `[len, rows, cols]`.
+    pub fn shape(&self) -> [usize; 3] {
+        [self.len, self.rows, self.cols]
+    }
+
+    /// Matrix `k`, row-major.
+    ///
+    /// # Panics
+    /// If `k >= len()`.
+    pub fn block(&self, k: usize) -> &'a [f64] {
+        let size = self.rows * self.cols;
+        &self.data[k * size..(k + 1) * size]
+    }
+
+    /// Matrix `k` as a faer view.
+    ///
+    /// # Panics
+    /// If `k >= len()`.
+    pub fn matrix(&self, k: usize) -> MatRef<'a, f64> {
+        MatRef::from_row_major_slice(self.block(k), self.rows, self.cols)
+    }
+
+    /// All entries, row-major, matrix after matrix.
+    pub fn as_slice(&self) -> &'a [f64] {
+        self.data
     }
 }

@@ -1,4 +1,5 @@
-//! Atomic file replacement: write a temporary file in the target's folder, then rename it.
+//! Atomic file replacement: write a temporary file in the target's folder, sync it, rename
+//! it over the target, then sync the folder.
 
 use std::io::Write;
 use std::path::Path;
@@ -41,6 +42,20 @@ pub(crate) fn write_atomic(
     }
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| Error::Io { error: e.error })?;
+    sync_folder(folder_of(path))
+}
+
+/// Makes the rename itself durable: until the folder's entry is on disk, a power cut can
+/// leave the old file (or none) although the new one's bytes were synced.
+#[cfg(unix)]
+fn sync_folder(folder: &Path) -> Result<(), Error> {
+    std::fs::File::open(folder)?.sync_all()?;
+    Ok(())
+}
+
+/// Folders cannot be opened as files here; the rename is as durable as the platform makes it.
+#[cfg(not(unix))]
+fn sync_folder(_folder: &Path) -> Result<(), Error> {
     Ok(())
 }
 

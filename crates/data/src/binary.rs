@@ -1,18 +1,12 @@
-//! The fast binary form (`.bin`): a fixed header, then the [`Dataset`] encoded with bincode 2.
-//!
-//! Layout (all integers little-endian):
-//!
-//! | offset | size | field |
-//! |---|---|---|
-//! | 0 | 8 | magic `89 4E 53 44 0D 0A 1A 0A` (`\x89NSD\r\n\x1a\n`) |
-//! | 8 | 4 | format version (`u32`, [`FORMAT_VERSION`]) |
-//! | 12 | 4 | CRC-32 (IEEE) of the payload |
-//! | 16 | 8 | payload length in bytes (`u64`) |
-//! | 24 | ... | payload: `bincode::serde` encoding of [`Dataset`], `config::standard()` |
+//! The fast binary form (`.bin`): the shared [`container`](crate::container) header
+//! (magic `89 4E 53 44 0D 0A 1A 0A`, i.e. `\x89NSD\r\n\x1a\n`, format version
+//! [`FORMAT_VERSION`], CRC-32, payload length), then the [`Dataset`] encoded with
+//! `bincode::serde`, `config::standard()`.
 //!
 //! In the payload every float array is one length-prefixed block of little-endian `f64`
 //! bytes (not a sequence of varint-framed elements), so encoding is a copy.
 
+use crate::container::Kind;
 use crate::dataset::{Dataset, FORMAT_VERSION};
 use crate::error::Error;
 
@@ -20,8 +14,10 @@ use crate::error::Error;
 /// transfers (`\r\n`, `\x1a`) and is not valid UTF-8 (`\x89`).
 pub const MAGIC: [u8; 8] = *b"\x89NSD\r\n\x1a\n";
 
-/// Bytes before the payload.
-pub const HEADER_LEN: usize = 24;
+pub use crate::container::HEADER_LEN;
+
+/// The framing of data files in the shared [`container`](crate::container) layout.
+const KIND: Kind = Kind { name: "nullspace binary data", magic: MAGIC, version: FORMAT_VERSION };
 
 /// Upper bound the decoder may claim for containers: a corrupt length can never make it
 /// reserve more than this (the payload itself is bounded by the file size).
@@ -49,30 +45,10 @@ pub fn to_bin_bytes(d: &Dataset) -> Result<Vec<u8>, Error> {
             .sum::<usize>()
         + d.lambda.as_ref().map_or(0, |l| l.as_slice().len());
     let groups = d.group.as_ref().map_or(0, Vec::len);
-    let mut out = Vec::with_capacity(HEADER_LEN + 8 * floats + 9 * groups + 1024);
-    out.extend_from_slice(&[0u8; HEADER_LEN]);
+    let mut out = KIND.begin(8 * floats + 9 * groups + 1024);
     bincode::serde::encode_into_std_write(d, &mut out, bincode::config::standard())
         .map_err(|e| Error::Encode { message: e.to_string() })?;
-    let payload = &out[HEADER_LEN..];
-    let crc = crc32fast::hash(payload);
-    let len = payload.len() as u64;
-    out[..8].copy_from_slice(&MAGIC);
-    out[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out[12..16].copy_from_slice(&crc.to_le_bytes());
-    out[16..24].copy_from_slice(&len.to_le_bytes());
-    Ok(out)
-}
-
-fn le_u32(b: &[u8]) -> u32 {
-    let mut a = [0u8; 4];
-    a.copy_from_slice(&b[..4]);
-    u32::from_le_bytes(a)
-}
-
-fn le_u64(b: &[u8]) -> u64 {
-    let mut a = [0u8; 8];
-    a.copy_from_slice(&b[..8]);
-    u64::from_le_bytes(a)
+    Ok(KIND.seal(out))
 }
 
 /// Decode a data set from the bytes of a `.bin` file and [`validate`](Dataset::validate) it.
@@ -84,37 +60,7 @@ fn le_u64(b: &[u8]) -> u64 {
 /// [`Error::TrailingBytes`], [`Error::Checksum`], [`Error::Decode`], or any error of
 /// [`Dataset::validate`].
 pub fn from_bin_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
-    let head = &bytes[..bytes.len().min(MAGIC.len())];
-    if head != &MAGIC[..head.len()] || bytes.is_empty() {
-        return Err(Error::BadMagic { found: head.to_vec(), expected: MAGIC });
-    }
-    if bytes.len() < 12 {
-        return Err(Error::Truncated { expected: HEADER_LEN as u64, found: bytes.len() as u64 });
-    }
-    let version = le_u32(&bytes[8..12]);
-    if version != FORMAT_VERSION {
-        return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
-    }
-    if bytes.len() < HEADER_LEN {
-        return Err(Error::Truncated { expected: HEADER_LEN as u64, found: bytes.len() as u64 });
-    }
-    let crc = le_u32(&bytes[12..16]);
-    let declared = le_u64(&bytes[16..24]);
-    let payload = &bytes[HEADER_LEN..];
-    let found = payload.len() as u64;
-    if found < declared {
-        return Err(Error::Truncated {
-            expected: (HEADER_LEN as u64).saturating_add(declared),
-            found: bytes.len() as u64,
-        });
-    }
-    if found > declared {
-        return Err(Error::TrailingBytes { extra: found - declared });
-    }
-    let actual = crc32fast::hash(payload);
-    if actual != crc {
-        return Err(Error::Checksum { expected: crc, found: actual });
-    }
+    let payload = KIND.open(bytes)?;
     let (d, used): (Dataset, usize) = bincode::serde::borrow_decode_from_slice(payload, config())
         .map_err(|e| Error::Decode { message: e.to_string() })?;
     if used != payload.len() {
@@ -130,6 +76,7 @@ pub fn from_bin_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::container::{le_u32, le_u64};
     use crate::{Matrix, Stack};
 
     fn tiny() -> Dataset {

@@ -76,6 +76,15 @@ pub struct Dataset {
     pub meta: Metadata,
 }
 
+/// The two parts of [`Dataset::hold_out_groups`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Split {
+    /// Samples of the training constraint sets.
+    pub train: Dataset,
+    /// Samples of the held-out constraint sets.
+    pub test: Dataset,
+}
+
 fn shape_err(array: &str, expected: String, found: &[usize]) -> Error {
     Error::ArrayShape { array: array.to_string(), expected, found: Shape(found.to_vec()) }
 }
@@ -221,6 +230,23 @@ impl Dataset {
         let idx: Vec<usize> =
             (0..self.len()).filter(|&i| groups.contains(&self.group_of(i))).collect();
         self.subset(&idx)
+    }
+
+    /// Splits by constraint set: the `held_out` groups with the highest ids are the test
+    /// part, the others the training part, each in sample order (the paper's protocol of
+    /// Section V-B, where whole surface orientations are unseen in training).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSplit`] unless `1 <= held_out < ` the number of groups.
+    pub fn hold_out_groups(&self, held_out: usize) -> Result<Split, Error> {
+        let groups = self.groups();
+        if held_out == 0 || held_out >= groups.len() {
+            return Err(Error::InvalidSplit { groups: groups.len(), held_out });
+        }
+        let first_test = groups[groups.len() - held_out];
+        let (test, train): (Vec<usize>, Vec<usize>) =
+            (0..self.len()).partition(|&i| self.group_of(i) >= first_test);
+        Ok(Split { train: self.subset(&train), test: self.subset(&test) })
     }
 
     /// Ground truth `Lambda` of group `g` (`s x t`, row-major), if `lambda` is present and
@@ -458,6 +484,22 @@ mod tests {
         let mut d = small();
         d.group = Some(vec![0, 1]);
         assert!(matches!(d.validate(), Err(Error::ArrayShape { array, .. }) if array == "group"));
+    }
+
+    #[test]
+    fn holding_out_groups_takes_the_highest_ids_whole() {
+        let mut d = small();
+        d.group = Some(vec![2, 0, 5]);
+        let split = d.hold_out_groups(1).unwrap();
+        assert_eq!(split.test.group, Some(vec![5]));
+        assert_eq!(split.train.group, Some(vec![2, 0]));
+        assert_eq!(split.train.x.as_slice(), &[0., 1., 2., 3.]);
+        for bad in [0, 3, 4] {
+            assert!(matches!(
+                d.hold_out_groups(bad),
+                Err(Error::InvalidSplit { groups: 3, held_out }) if held_out == bad
+            ));
+        }
     }
 
     #[test]

@@ -116,6 +116,14 @@ pub enum Error {
         /// Number of samples.
         len: usize,
     },
+    /// A train/test split by constraint set asks for no test set or no training set.
+    #[error("cannot hold out {held_out} of {groups} constraint sets: both the training and the test part need at least one")]
+    InvalidSplit {
+        /// Distinct groups in the data set.
+        groups: usize,
+        /// Groups asked for the test part.
+        held_out: usize,
+    },
     /// An array is stored with a dtype this crate cannot read.
     #[error("array `{array}` has unsupported dtype {dtype}: expected {expected}")]
     UnsupportedDtype {
@@ -140,11 +148,11 @@ pub enum Error {
         /// What the JSON parser reported.
         message: String,
     },
-    /// A binary file does not start with this crate's magic bytes.
-    #[error(
-        "not a nullspace binary data file (magic bytes {found:02x?}, expected {expected:02x?})"
-    )]
+    /// A binary file does not start with the magic bytes of its kind.
+    #[error("not a {kind} file (magic bytes {found:02x?}, expected {expected:02x?})")]
     BadMagic {
+        /// The kind of file expected (`nullspace binary data`, `nullspace policy`).
+        kind: &'static str,
         /// The first bytes of the file (up to 8).
         found: Vec<u8>,
         /// The magic this crate writes.
@@ -152,9 +160,11 @@ pub enum Error {
     },
     /// A binary file was written in a format version this build cannot read.
     #[error(
-        "binary format version {found} is not supported (this build reads version {supported})"
+        "{kind} format version {found} is not supported (this build reads version {supported})"
     )]
     UnsupportedVersion {
+        /// The kind of file.
+        kind: &'static str,
         /// Version in the file header.
         found: u32,
         /// Version this build reads and writes.

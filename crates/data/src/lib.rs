@@ -48,15 +48,16 @@
 mod array;
 mod atomic;
 pub mod binary;
+pub mod container;
 mod dataset;
 mod error;
 pub mod npz;
 
 use std::path::Path;
 
-pub use array::{Matrix, Stack};
+pub use array::{Matrix, Stack, StackRef};
 pub use binary::{from_bin_bytes, to_bin_bytes};
-pub use dataset::{Dataset, Metadata, FORMAT_VERSION};
+pub use dataset::{Dataset, Metadata, Split, FORMAT_VERSION};
 pub use error::{Error, Shape};
 pub use npz::{from_npz_bytes, to_npz_bytes};
 
