@@ -13,9 +13,10 @@
 //! | [`nppe`] (eq. 7) | `‖N_n π_n − N̂_n π_n‖²` (true `π`) | total variance of `u` |
 //! | [`npoe`] (eq. 8) | `‖ns_u_n − N̂_n ns_u_n‖²` | total variance of `u` |
 //!
-//! The functions take the projected vectors, not the projectors, so that they stay
-//! independent of how a projector is represented: rows are samples, every argument is an
-//! `N x q` matrix. On noise-free data `nUPE ≥ nCPE ≥ nCCE` and `nPPE ≥ nPOE`.
+//! The five metric functions take the projected vectors: rows are samples, every argument
+//! is an `N x q` matrix. [`project`] forms `N_n v_n` from a stack of per-sample projectors,
+//! and [`policy_scores`] scores a policy's predictions on held-out data in one call. On
+//! noise-free data `nUPE ≥ nCPE ≥ nCCE` and `nPPE ≥ nPOE`.
 //!
 //! # Example
 //! ```
@@ -31,7 +32,9 @@
 //! ```
 #![warn(missing_docs)]
 
-use faer::MatRef;
+use faer::{Mat, MatRef};
+use nullspace_data::StackRef;
+use serde::{Deserialize, Serialize};
 
 /// What went wrong when computing a metric.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -271,11 +274,134 @@ pub fn ccl_project(ns_u_row: &[f64], v: &[f64], out: &mut [f64]) {
     }
 }
 
+/// `N_n v_n` for every row `n` of `v`, with `projectors` holding one `q x q` matrix per
+/// sample (the projected vectors the metrics take).
+///
+/// # Errors
+/// [`Error::DimensionMismatch`] naming `projectors` when the stack does not hold one
+/// `q x q` matrix per row of `v`.
+pub fn project(projectors: StackRef<'_>, v: MatRef<'_, f64>) -> Result<Mat<f64>, Error> {
+    let (n, q) = (v.nrows(), v.ncols());
+    if projectors.len() != n || projectors.rows() != q || projectors.cols() != q {
+        return Err(Error::DimensionMismatch {
+            what: "projectors",
+            expected_rows: n * q,
+            expected_cols: q,
+            found_rows: projectors.len() * projectors.rows(),
+            found_cols: projectors.cols(),
+        });
+    }
+    let mut out = Mat::zeros(n, q);
+    for i in 0..n {
+        let p = projectors.block(i);
+        for a in 0..q {
+            out[(i, a)] = (0..q).map(|b| p[a * q + b] * v[(i, b)]).sum();
+        }
+    }
+    Ok(out)
+}
+
+/// `P_n v_n` for every row, `P_n = û_n û_nᵀ` from row `n` of `ns_u` ([`ccl_project`]).
+fn ccl_project_rows(ns_u: MatRef<'_, f64>, v: MatRef<'_, f64>) -> Mat<f64> {
+    let q = v.ncols();
+    let (mut row, mut h, mut out) = (vec![0.0; q], vec![0.0; q], vec![0.0; q]);
+    let mut projected = Mat::zeros(v.nrows(), q);
+    for i in 0..v.nrows() {
+        for a in 0..q {
+            row[a] = ns_u[(i, a)];
+            h[a] = v[(i, a)];
+        }
+        ccl_project(&row, &h, &mut out);
+        for a in 0..q {
+            projected[(i, a)] = out[a];
+        }
+    }
+    projected
+}
+
+/// The ground truth a policy is scored against.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicyTruth<'a> {
+    /// `(N, q)` unconstrained policy `π(x_n)`.
+    pub pi: MatRef<'a, f64>,
+    /// `(N, q)` noise-free null-space component `N_n π(x_n)`.
+    pub ns_u: MatRef<'a, f64>,
+    /// True projectors `N_n`, one `q x q` matrix per sample; without them there is no nCPE.
+    pub projectors: Option<StackRef<'a>>,
+}
+
+/// nUPE, nCPE and nCCE of one set of predictions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PolicyScores {
+    /// nUPE (eq. 4).
+    pub nupe: f64,
+    /// nCPE (eq. 5), when the true projectors are known.
+    pub ncpe: Option<f64>,
+    /// nCCE (eq. 6).
+    pub ncce: f64,
+}
+
+/// Scores predictions `pi_hat` (`(N, q)`, one row per sample of `truth`).
+///
+/// # Errors
+/// As the metrics: shapes that disagree (naming the argument), non-finite values, fewer
+/// than two samples, a constant `pi`.
+pub fn policy_scores(
+    truth: &PolicyTruth<'_>,
+    pi_hat: MatRef<'_, f64>,
+) -> Result<PolicyScores, Error> {
+    check_same_shape("pi_hat", truth.pi, pi_hat)?;
+    let ncpe = match truth.projectors {
+        Some(projectors) => {
+            Some(ncpe(truth.ns_u, project(projectors, pi_hat)?.as_ref(), truth.pi)?)
+        }
+        None => None,
+    };
+    check_same_shape("ns_u", truth.pi, truth.ns_u)?;
+    let ncce = ncce(truth.ns_u, ccl_project_rows(truth.ns_u, pi_hat).as_ref(), truth.pi)?;
+    Ok(PolicyScores { nupe: nupe(truth.pi, pi_hat)?, ncpe, ncce })
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use faer::mat;
+
+    #[test]
+    fn policy_scores_agree_with_the_metrics_on_projected_rows() {
+        // Sample n is constrained along axis n % 2 of a 2-D action.
+        let pi = mat![[1.0, 2.0], [-1.0, 0.5], [0.3, -2.0], [2.0, 1.0]];
+        let pi_hat = mat![[0.9, 2.2], [-1.1, 0.4], [0.2, -1.5], [2.5, 0.5]];
+        let mut blocks = Vec::new();
+        let mut ns_u = Mat::zeros(4, 2);
+        for i in 0..4 {
+            let keep = [(i % 2) as f64, 1.0 - (i % 2) as f64];
+            blocks.extend_from_slice(&[keep[0], 0.0, 0.0, keep[1]]);
+            ns_u[(i, 0)] = keep[0] * pi[(i, 0)];
+            ns_u[(i, 1)] = keep[1] * pi[(i, 1)];
+        }
+        let projectors = StackRef::new(&blocks, 4, 2, 2).unwrap();
+        let truth =
+            PolicyTruth { pi: pi.as_ref(), ns_u: ns_u.as_ref(), projectors: Some(projectors) };
+        let s = policy_scores(&truth, pi_hat.as_ref()).unwrap();
+        let npi = project(projectors, pi_hat.as_ref()).unwrap();
+        // N = diag(keep) keeps one coordinate of pi_hat per row.
+        assert_eq!(npi[(0, 0)], 0.0);
+        assert_eq!(npi[(0, 1)], 2.2);
+        assert_eq!(npi[(1, 0)], -1.1);
+        assert_eq!(s.ncpe, Some(ncpe(ns_u.as_ref(), npi.as_ref(), pi.as_ref()).unwrap()));
+        assert_eq!(s.nupe, nupe(pi.as_ref(), pi_hat.as_ref()).unwrap());
+        // For a rank-1 null space P = N, so nCCE equals nCPE here.
+        assert!((s.ncce - s.ncpe.unwrap()).abs() < 1e-15);
+        let no_n = PolicyTruth { projectors: None, ..truth };
+        assert_eq!(policy_scores(&no_n, pi_hat.as_ref()).unwrap().ncpe, None);
+        let short = StackRef::new(&blocks[..12], 3, 2, 2).unwrap();
+        assert!(matches!(
+            project(short, pi_hat.as_ref()),
+            Err(Error::DimensionMismatch { what: "projectors", .. })
+        ));
+    }
 
     #[test]
     fn total_variance_by_hand() {
