@@ -112,7 +112,7 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
 
 /// Seed of sub-stream `index` of `seed`: the simulator's SplitMix64 derivation, so the
 /// experiments and the data they generate share one formula.
-pub use nullspace_sim::derive_seed;
+pub use nullspace_data::derive_seed;
 
 #[cfg(test)]
 mod tests {

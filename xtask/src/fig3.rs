@@ -13,7 +13,9 @@
 
 use anyhow::Context;
 use faer::{Mat, MatRef};
-use nullspace_constraints::{fit, ConstraintModel, FitParams, Method, Problem, ProjectorWorkspace};
+use nullspace_constraints::{
+    ConstraintMethod, ConstraintModel, ConstraintParams, Problem, ProjectorWorkspace,
+};
 use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -29,7 +31,7 @@ const ROWS: [usize; 6] = [0, 1, 2, 4, 5, 8];
 
 /// One fit: method, rows, log10 nPPE, log10 nPOE, log10 constraint-space error, near-zero
 /// eigenvalues of M in the solved space.
-type FitResult = (Method, usize, f64, f64, f64, usize);
+type FitResult = (ConstraintMethod, usize, f64, f64, f64, usize);
 
 #[derive(Debug, Serialize)]
 struct Point {
@@ -70,10 +72,10 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             Ok((s, u))
         })
         .collect::<anyhow::Result<_>>()?;
-    let tasks: Vec<(Method, usize, usize)> = Method::ALL
+    let tasks: Vec<(ConstraintMethod, usize, usize)> = ConstraintMethod::ALL
         .iter()
         .flat_map(|&m| {
-            let k = if m == Method::SphericalLm { inits.div_ceil(2) } else { inits };
+            let k = if m == ConstraintMethod::SphericalLm { inits.div_ceil(2) } else { inits };
             (1..=ROWS.len()).flat_map(move |s| (0..k).map(move |i| (m, s, i)))
         })
         .collect();
@@ -82,14 +84,15 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         .par_iter()
         .map(|&(method, s, i)| -> anyhow::Result<FitResult> {
             let u = &data[s - 1].1;
-            let problem = Problem::from_row_major(t, q, jac, u, method == Method::SphericalLm)?;
-            let params = FitParams {
+            let problem =
+                Problem::from_row_major(t, q, jac, u, method == ConstraintMethod::SphericalLm)?;
+            let params = ConstraintParams {
                 method,
                 rows: Some(s),
                 seed: derive_seed(o.seed, (s * 100 + i) as u64),
                 ..Default::default()
             };
-            let fitted = fit(&problem, &params)?;
+            let fitted = params.fit(&problem)?;
             let set = Set { jacobians: jac, u, pi, ns_u: u, n };
             let (nppe, npoe) = errors(&fitted.model, &set, t, q)?;
             bar.inc(1);
@@ -107,7 +110,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let mut points = Vec::new();
-    for method in Method::ALL {
+    for method in ConstraintMethod::ALL {
         for s in 1..=ROWS.len() {
             let mine: Vec<_> = results.iter().filter(|r| r.0 == method && r.1 == s).collect();
             let col = |f: &dyn Fn(&FitResult) -> f64| mine.iter().map(|r| f(r)).collect::<Vec<_>>();
@@ -168,7 +171,7 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
             .map_err(plot_err)?;
         chart.configure_mesh().x_desc("s").y_desc("log10 error").draw().map_err(plot_err)?;
         let colors = [RED, BLUE, GREEN];
-        for (method, color) in Method::ALL.iter().zip(colors) {
+        for (method, color) in ConstraintMethod::ALL.iter().zip(colors) {
             let mine: Vec<&Point> = points.iter().filter(|p| p.method == method.name()).collect();
             let nppe: Vec<(f64, f64)> =
                 mine.iter().map(|p| (p.rows as f64, p.log10_nppe.mean)).collect();

@@ -44,7 +44,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         (0..q).map(|j| (0..points).map(|i| f(i, j)).collect()).collect()
     };
     let learned_ns = |i: usize, j: usize| -> f64 {
-        let n = &out.true_n[i * q * q..(i + 1) * q * q];
+        let n = out.true_n.matrix(i);
         (0..q).map(|b| n[j * q + b] * out.cpl_pred[(i, b)]).sum()
     };
     let data = Output {

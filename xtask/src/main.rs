@@ -1,4 +1,4 @@
-//! `cargo xtask ...`: reproduces the paper's experiments (SPEC section 6) and writes a
+//! `cargo xtask ...`: reproduces the paper's experiments (Section V of the paper) and writes a
 //! markdown table, `DIR/<name>.json` and, where there is one, an SVG figure.
 
 use clap::{Parser, Subcommand};

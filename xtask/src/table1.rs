@@ -15,14 +15,15 @@ use std::time::Instant;
 
 use anyhow::Context;
 use faer::MatRef;
-use nullspace_constraints::{fit, FitParams, Method, Problem, ProjectorWorkspace};
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, ConstraintTruth, Problem};
 use nullspace_data::Dataset;
+use nullspace_data::StackRef;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::common::{derive_seed, progress, write_json, write_markdown, MeanStd, Options};
 
-/// One row of `table1.json` (SPEC section 7).
+/// One row of `table1.json` (the layout of `docs/results/table1.md`).
 #[derive(Debug, Serialize)]
 struct Row {
     method: String,
@@ -78,50 +79,21 @@ pub(crate) fn sets(ds: &Dataset) -> anyhow::Result<Vec<Set<'_>>> {
     Ok(out)
 }
 
-/// nPPE and nPOE of `model` on a set (eq. 7-8), with nullspace-eval.
+/// nPPE and nPOE of `model` on a set (eq. 7-8); noise-free data, so `ns_u = N pi`.
 pub(crate) fn errors(
     model: &nullspace_constraints::ConstraintModel,
     set: &Set<'_>,
     t: usize,
     q: usize,
 ) -> anyhow::Result<(f64, f64)> {
-    let mut ws = ProjectorWorkspace::new();
-    let mut npi = vec![0.0; set.n * q];
-    let mut nns = vec![0.0; set.n * q];
-    for k in 0..set.n {
-        let j = MatRef::from_row_major_slice(&set.jacobians[k * t * q..(k + 1) * t * q], t, q);
-        model.project_into(
-            j,
-            &set.pi[k * q..(k + 1) * q],
-            &mut npi[k * q..(k + 1) * q],
-            &mut ws,
-        )?;
-        model.project_into(
-            j,
-            &set.ns_u[k * q..(k + 1) * q],
-            &mut nns[k * q..(k + 1) * q],
-            &mut ws,
-        )?;
-    }
-    fn view(x: &[f64], n: usize, q: usize) -> MatRef<'_, f64> {
-        MatRef::from_row_major_slice(x, n, q)
-    }
-    // noise-free data: ns_u = N pi, the true projected policy
-    let nppe = nullspace_eval::nppe(
-        view(set.ns_u, set.n, q),
-        view(&npi, set.n, q),
-        view(set.u, set.n, q),
-    )?;
-    let npoe = nullspace_eval::npoe(
-        view(set.ns_u, set.n, q),
-        view(&nns, set.n, q),
-        view(set.u, set.n, q),
-    )?;
-    Ok((nppe, npoe))
+    let view = |x| MatRef::from_row_major_slice(x, set.n, q);
+    let truth = ConstraintTruth { pi: view(set.pi), ns_u: view(set.ns_u), u: view(set.u) };
+    let scores = model.scores(StackRef::new(set.jacobians, set.n, t, q)?, &truth)?;
+    Ok((scores.nppe, scores.npoe))
 }
 
 struct Outcome {
-    method: Method,
+    method: ConstraintMethod,
     total_s: f64,
     build_s: f64,
     solver_s: f64,
@@ -149,7 +121,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let ds = &sim.dataset;
     let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
     let sets = sets(ds)?;
-    let tasks: Vec<(Method, usize, usize)> = Method::ALL
+    let tasks: Vec<(ConstraintMethod, usize, usize)> = ConstraintMethod::ALL
         .iter()
         .flat_map(|&m| (0..sets.len()).flat_map(move |g| (0..inits).map(move |i| (m, g, i))))
         .collect();
@@ -159,12 +131,17 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         .map(|&(method, g, i)| -> anyhow::Result<Outcome> {
             let set = &sets[g];
             let seed = derive_seed(o.seed, (g * 1000 + i) as u64);
-            let params = FitParams { method, rows: Some(3), seed, ..Default::default() };
+            let params = ConstraintParams { method, rows: Some(3), seed, ..Default::default() };
             let start = Instant::now();
-            let problem =
-                Problem::from_row_major(t, q, set.jacobians, set.u, method == Method::SphericalLm)?;
+            let problem = Problem::from_row_major(
+                t,
+                q,
+                set.jacobians,
+                set.u,
+                method == ConstraintMethod::SphericalLm,
+            )?;
             let build_s = start.elapsed().as_secs_f64();
-            let fitted = fit(&problem, &params)?;
+            let fitted = params.fit(&problem)?;
             let total_s = start.elapsed().as_secs_f64();
             let (nppe, npoe) = errors(&fitted.model, set, t, q)?;
             bar.inc(1);
@@ -173,7 +150,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
                 method,
                 total_s,
                 build_s,
-                solver_s: r.time_s,
+                solver_s: fitted.seconds,
                 log10_nppe: log10(nppe),
                 log10_npoe: log10(npoe),
                 violation: r.max_constraint_violation,
@@ -188,7 +165,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
 
     let mut rows = Vec::new();
     let mut details = Vec::new();
-    for method in Method::ALL {
+    for method in ConstraintMethod::ALL {
         let mine: Vec<&Outcome> = outcomes.iter().filter(|x| x.method == method).collect();
         let col = |f: &dyn Fn(&Outcome) -> f64| mine.iter().map(|x| f(x)).collect::<Vec<f64>>();
         rows.push(Row {

@@ -1,4 +1,4 @@
-//! Table II: LWCPL against LWCCL on the wiping task (SPEC section 6), and the shared
+//! Table II: LWCPL against LWCCL on the wiping task (the paper's Section V-B), and the shared
 //! policy-learning protocol of Fig. 5 and Fig. 6.
 //!
 //! # Protocol (one trial)
@@ -20,14 +20,11 @@
 use std::time::Instant;
 
 use anyhow::Context;
-use faer::{MatMut, MatRef};
-use nullspace_constraints::{
-    ConstraintModel, FitParams as LambdaParams, Method as LambdaMethod, Problem, ProjectorWorkspace,
-};
-use nullspace_data::Dataset;
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstraints};
+use nullspace_data::{Dataset, Split, Stack};
+use nullspace_eval::{PolicyScores, PolicyTruth};
 use nullspace_policy::{
-    fit_with_weights, Allocation, FieldParams, FitParams, KMeansParams, Projection,
-    ReceptiveFields, WidthRule,
+    Allocation, FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -141,8 +138,8 @@ pub struct Scores {
 pub struct Timing {
     pub simulate: f64,
     pub constraints: f64,
-    pub kmeans: f64,
-    pub coverage: f64,
+    /// k-means and the coverage pass.
+    pub fields: f64,
     pub weights: f64,
     pub normal_equations: f64,
     pub solves: f64,
@@ -165,92 +162,12 @@ pub struct Trial {
     pub timing: Timing,
 }
 
-fn view(m: &nullspace_data::Matrix) -> MatRef<'_, f64> {
-    MatRef::from_row_major_slice(m.as_slice(), m.rows(), m.cols())
-}
-
-/// `N_n` of every sample of `data` (row-major `q x q` blocks) from per-group models.
-pub fn projectors(
-    data: &Dataset,
-    model_of: impl Fn(i64) -> Option<ConstraintModel>,
-) -> anyhow::Result<Vec<f64>> {
-    let (n, q, t) = (data.len(), data.action_dim(), data.jacobian()?.rows());
-    let mut out = vec![0.0; n * q * q];
-    let mut ws = ProjectorWorkspace::new();
-    let mut cache: Vec<(i64, ConstraintModel)> = Vec::new();
-    for (i, chunk) in out.chunks_exact_mut(q * q).enumerate() {
-        let g = data.group_of(i);
-        if !cache.iter().any(|(id, _)| *id == g) {
-            let m = model_of(g).with_context(|| format!("no constraint model for group {g}"))?;
-            cache.push((g, m));
-        }
-        let model =
-            cache.iter().find(|(id, _)| *id == g).map(|(_, m)| m).context("cached model")?;
-        let jac = MatRef::from_row_major_slice(data.jacobian()?.matrix(i), t, q);
-        model.null_space_projector_into(
-            jac,
-            MatMut::from_row_major_slice_mut(chunk, q, q),
-            &mut ws,
-        )?;
+impl TryFrom<PolicyScores> for Scores {
+    type Error = anyhow::Error;
+    fn try_from(s: PolicyScores) -> anyhow::Result<Self> {
+        let ncpe = s.ncpe.context("test data without the true projectors")?;
+        Ok(Scores { nupe: s.nupe, ncpe, ncce: s.ncce })
     }
-    Ok(out)
-}
-
-/// Ground-truth model of group `g` from the file's `lambda`.
-pub fn true_model(data: &Dataset, g: i64) -> Option<ConstraintModel> {
-    let l = data.lambda.as_ref()?;
-    let g = usize::try_from(g).ok()?;
-    if g >= l.len() {
-        return None;
-    }
-    ConstraintModel::new(MatRef::from_row_major_slice(l.matrix(g), l.rows(), l.cols()).to_owned())
-        .ok()
-}
-
-/// AL-Newton fit of `Lambda` (s = 3) on the samples of one group.
-pub fn learn_lambda(data: &Dataset, idx: &[usize], seed: u64) -> anyhow::Result<ConstraintModel> {
-    let q = data.action_dim();
-    let t = data.jacobian()?.rows();
-    let mut problem = Problem::new(t)?;
-    // One bulk call: the accumulation kernel works on blocks of samples.
-    let jacobian = data.jacobian()?;
-    let jac: Vec<f64> = idx.iter().flat_map(|&i| jacobian.matrix(i).iter().copied()).collect();
-    let u: Vec<f64> = idx.iter().flat_map(|&i| data.u.row(i).iter().copied()).collect();
-    problem.extend_row_major(q, &jac, &u)?;
-    let params = LambdaParams {
-        method: LambdaMethod::AlNewton,
-        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
-        seed,
-        ..Default::default()
-    };
-    Ok(nullspace_constraints::fit(&problem, &params)?.model)
-}
-
-/// nUPE, nCPE, nCCE of `pi_hat` on `test`.
-pub fn scores(test: &Dataset, true_n: &[f64], pi_hat: MatRef<'_, f64>) -> anyhow::Result<Scores> {
-    let (n, q) = (test.len(), test.action_dim());
-    let pi = view(test.pi.as_ref().context("test data without pi")?);
-    let ns_u = view(test.ns_u.as_ref().context("test data without ns_u")?);
-    let mut npi = vec![0.0; n * q];
-    let mut ppi = vec![0.0; n * q];
-    let mut h = vec![0.0; q];
-    let mut row = vec![0.0; q];
-    for i in 0..n {
-        for a in 0..q {
-            h[a] = pi_hat[(i, a)];
-            row[a] = ns_u[(i, a)];
-        }
-        let p = &true_n[i * q * q..(i + 1) * q * q];
-        for a in 0..q {
-            npi[i * q + a] = (0..q).map(|b| p[a * q + b] * h[b]).sum();
-        }
-        nullspace_eval::ccl_project(&row, &h, &mut ppi[i * q..(i + 1) * q]);
-    }
-    Ok(Scores {
-        nupe: nullspace_eval::nupe(pi, pi_hat)?,
-        ncpe: nullspace_eval::ncpe(ns_u, MatRef::from_row_major_slice(&npi, n, q), pi)?,
-        ncce: nullspace_eval::ncce(ns_u, MatRef::from_row_major_slice(&ppi, n, q), pi)?,
-    })
 }
 
 /// Everything one trial produces, including the fitted policies (for Fig. 5).
@@ -258,7 +175,8 @@ pub struct TrialOutput {
     pub trial: Trial,
     pub test: Dataset,
     pub cpl_pred: faer::Mat<f64>,
-    pub true_n: Vec<f64>,
+    /// True `N_n` of every test sample.
+    pub true_n: Stack,
 }
 
 /// Runs one trial of the protocol.
@@ -288,23 +206,23 @@ pub fn run_trial(
     timing.simulate = t0.elapsed().as_secs_f64();
     let data = sim.dataset;
     let n_test = ((nc as f64 / 10.0).round() as usize).max(1);
-    anyhow::ensure!(nc > n_test, "need more than {n_test} orientations");
-    let first_test = (nc - n_test) as i64;
-    let train_idx: Vec<usize> =
-        (0..data.len()).filter(|&i| data.group_of(i) < first_test).collect();
-    let test_idx: Vec<usize> =
-        (0..data.len()).filter(|&i| data.group_of(i) >= first_test).collect();
-    let train = data.try_subset(&train_idx)?;
-    let test = data.try_subset(&test_idx)?;
+    let Split { train, test } = data.hold_out_groups(n_test)?;
 
     let t1 = Instant::now();
-    let mut learned = Vec::new();
-    for g in 0..first_test {
-        let idx = train.indices_of_group(g);
-        learned.push((g, learn_lambda(&train, &idx, derive_seed(seed, 1 + g as u64))?));
-    }
-    let proj =
-        projectors(&train, |g| learned.iter().find(|(id, _)| *id == g).map(|(_, m)| m.clone()))?;
+    let train_jacobians = train.jacobian()?.view();
+    let constraint_params = ConstraintParams {
+        method: ConstraintMethod::AlNewton,
+        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+        seed,
+        ..Default::default()
+    };
+    let learned = GroupedConstraints::learn(
+        train_jacobians,
+        train.u.view(),
+        train.group.as_deref(),
+        &constraint_params,
+    )?;
+    let projectors = learned.projectors(train_jacobians, train.group.as_deref())?;
     timing.constraints = t1.elapsed().as_secs_f64();
 
     let fp = FieldParams {
@@ -316,58 +234,47 @@ pub fn run_trial(
         kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
         ..Default::default()
     };
-    let fields = ReceptiveFields::allocate(view(&train.x), &fp)?;
-    timing.kmeans = fields.report().seconds_kmeans;
-    timing.coverage = fields.report().seconds_coverage;
-    let fit_params = FitParams { ridge: learner.ridge, parallel: false };
-    let q = train.action_dim();
+    let tf = Instant::now();
+    let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
+    timing.fields = tf.elapsed().as_secs_f64();
+    let cpl_params = PolicyParams { ridge: learner.ridge, parallel: false };
+    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, parallel: false };
     let tw = Instant::now();
-    let table = fields.weights(view(&train.x))?;
+    let table = fields.weights(train.x.view())?;
     timing.weights = tw.elapsed().as_secs_f64();
-    let cpl = fit_with_weights(
-        view(&train.x),
-        view(&train.u),
-        Projection::Cpl { projectors: &proj, rows: q, cols: q },
-        &fields,
-        &table,
-        &fit_params,
-    )?;
-    let ccl = fit_with_weights(
-        view(&train.x),
-        view(&train.u),
-        Projection::Ccl,
-        &fields,
-        &table,
-        &FitParams { ridge: learner.ridge_ccl, ..fit_params.clone() },
-    )?;
-    for p in [&cpl, &ccl] {
-        timing.weights += p.report().seconds_weights;
-        timing.normal_equations += p.report().seconds_normal_equations;
-        timing.solves += p.report().seconds_solves;
+    let (x, u) = (train.x.view(), train.u.view());
+    let cpl =
+        cpl_params.fit_with_weights(x, u, Projection::Cpl(projectors.view()), &fields, &table)?;
+    let ccl = ccl_params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)?;
+    for fit in [&cpl, &ccl] {
+        timing.normal_equations += fit.timing.normal_equations;
+        timing.solves += fit.timing.solves;
     }
     let t2 = Instant::now();
-    let cpl_pred = cpl.predict(view(&test.x))?;
-    let ccl_pred = ccl.predict(view(&test.x))?;
+    let cpl_pred = cpl.policy.predict(test.x.view())?;
+    let ccl_pred = ccl.policy.predict(test.x.view())?;
     timing.predict = t2.elapsed().as_secs_f64();
-    let true_n = projectors(&test, |g| true_model(&test, g))?;
-    let nupe_null_space_only = nullspace_eval::nupe(
-        view(test.pi.as_ref().context("test data without pi")?),
-        view(test.ns_u.as_ref().context("test data without ns_u")?),
+    let truth_models = GroupedConstraints::from_lambdas(
+        test.lambda.as_ref().context("test data without lambda")?.view(),
     )?;
+    let true_n = truth_models.projectors(test.jacobian()?.view(), test.group.as_deref())?;
+    let pi = test.pi.as_ref().context("test data without pi")?.view();
+    let ns_u = test.ns_u.as_ref().context("test data without ns_u")?.view();
+    let truth = PolicyTruth { pi, ns_u, projectors: Some(true_n.view()) };
     let trial = Trial {
         nc,
         noise,
         models: fields.len(),
         resimulated,
-        nupe_null_space_only,
-        cpl: scores(&test, &true_n, cpl_pred.as_ref())?,
-        ccl: scores(&test, &true_n, ccl_pred.as_ref())?,
+        nupe_null_space_only: nullspace_eval::nupe(pi, ns_u)?,
+        cpl: nullspace_eval::policy_scores(&truth, cpl_pred.as_ref())?.try_into()?,
+        ccl: nullspace_eval::policy_scores(&truth, ccl_pred.as_ref())?.try_into()?,
         timing,
     };
     Ok(TrialOutput { trial, test, cpl_pred, true_n })
 }
 
-/// Aggregated row of Table II (SPEC section 7).
+/// Aggregated row of Table II (the JSON layout of `docs/results/table2.md`).
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
     pub method: &'static str,
@@ -507,7 +414,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let redraws: usize = all.iter().map(|t| t.resimulated).sum();
     md.push_str(&format!("\nSimulation redraws (an orientation draw with an infeasible episode): {redraws} over {} trials.\n", all.len()));
     md.push_str(&format!(
-        "\nLocal models per trial: {:.0} ± {:.0}. Wall time {:.1} s for {} trials on {} threads.\n\nMean seconds per trial (one thread): simulate {:.3}, constraints (AL-Newton + N̂) {:.3}, k-means {:.3}, coverage {:.3}, weights {:.3}, normal equations {:.3}, solves {:.3}, prediction {:.3} (fits and predictions summed over LWCPL and LWCCL).\n",
+        "\nLocal models per trial: {:.0} ± {:.0}. Wall time {:.1} s for {} trials on {} threads.\n\nMean seconds per trial (one thread): simulate {:.3}, constraints (AL-Newton + N̂) {:.3}, receptive fields (k-means and coverage) {:.3}, weights {:.3}, normal equations {:.3}, solves {:.3}, prediction {:.3} (fits and predictions summed over LWCPL and LWCCL).\n",
         models.mean,
         models.std,
         wall,
@@ -515,8 +422,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         rayon::current_num_threads(),
         mean(&|t| t.simulate),
         mean(&|t| t.constraints),
-        mean(&|t| t.kmeans),
-        mean(&|t| t.coverage),
+        mean(&|t| t.fields),
         mean(&|t| t.weights),
         mean(&|t| t.normal_equations),
         mean(&|t| t.solves),
@@ -623,7 +529,7 @@ mod tests {
                 (pick(&trials, nc, &|t| t.cpl.ncpe), pick(&trials, nc, &|t| t.ccl.ncpe));
             assert!(ccl_u > 1.3 * cpl_u, "Nc {nc}: nUPE cpl {cpl_u} ccl {ccl_u}");
             assert!(ccl_c > 5.0 * cpl_c, "Nc {nc}: nCPE cpl {cpl_c} ccl {ccl_c}");
-            // Metric ordering of SPEC section 2 (held-out data, per trial).
+            // Metric ordering nUPE >= nCPE >= nCCE (eq. 4-6) (held-out data, per trial).
             for t in trials.iter().filter(|t| t.nc == nc) {
                 assert!(t.cpl.nupe >= t.cpl.ncpe && t.cpl.ncpe >= t.cpl.ncce, "{t:?}");
             }

@@ -26,7 +26,7 @@ pub struct Args {
     json: bool,
 }
 
-/// The JSON document of SPEC section 7.
+/// The JSON document of `nullspace fk` (`docs/kinematics.md`).
 #[derive(Debug, serde::Serialize)]
 struct Output {
     position: [f64; 3],

@@ -1,12 +1,13 @@
 //! `nullspace learn-constraint`: learn `Lambda` of each constraint set of a data file
-//! (Section III), write the learned constraints as JSON (SPEC section 7) and print the fit
+//! (Section III), write the learned constraints as JSON (`docs/constraints.md`) and print the fit
 //! reports, with nPPE / nPOE (eq. 7-8) when the file holds the ground truth.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use faer::MatRef;
-use nullspace_constraints::{fit, FitParams, FitReport, Method, Problem, ProjectorWorkspace};
+use nullspace_constraints::{
+    ConstraintMethod, ConstraintParams, ConstraintScores, ConstraintTruth, GroupedConstraints,
+};
 use nullspace_data::Dataset;
 
 /// Arguments of `nullspace learn-constraint`.
@@ -21,7 +22,7 @@ pub struct Args {
     rows: Option<usize>,
     /// Learner.
     #[arg(long, default_value = "al-newton", value_parser = parse_method, value_name = "al-newton|eigen|spherical-lm")]
-    method: Method,
+    method: ConstraintMethod,
     /// Seed of the random initial point.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -30,142 +31,105 @@ pub struct Args {
     out: PathBuf,
 }
 
-fn parse_method(s: &str) -> Result<Method, String> {
-    s.parse::<Method>().map_err(|e| e.to_string())
+fn parse_method(s: &str) -> Result<ConstraintMethod, String> {
+    s.parse::<ConstraintMethod>().map_err(|e| e.to_string())
 }
 
-#[derive(Debug, serde::Serialize)]
-struct GroupOut {
-    group: i64,
-    lambda: Vec<Vec<f64>>,
-    report: FitReport,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    nppe: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    npoe: Option<f64>,
-}
-
-#[derive(Debug, serde::Serialize)]
-struct ModelOut {
-    method: String,
-    groups: Vec<GroupOut>,
-}
-
-/// nPPE and nPOE of a learned model on the samples `idx` (needs `pi` and `ns_u`).
-fn errors(
+/// nPPE and nPOE of every group, when the file has the ground truth `pi` and `ns_u`.
+fn scores(
     ds: &Dataset,
-    idx: &[usize],
-    model: &nullspace_constraints::ConstraintModel,
-) -> anyhow::Result<Option<(f64, f64)>> {
-    let (Some(pi), Some(ns_u)) = (&ds.pi, &ds.ns_u) else { return Ok(None) };
-    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
+    learned: &GroupedConstraints,
+) -> anyhow::Result<Vec<(i64, ConstraintScores)>> {
+    let (Some(pi), Some(ns_u)) = (&ds.pi, &ds.ns_u) else { return Ok(Vec::new()) };
+    let q = ds.action_dim();
     crate::scale::check_squares("pi", pi.as_slice(), q)?;
     crate::scale::check_squares("ns_u", ns_u.as_slice(), q)?;
-    let n = idx.len();
-    let mut ws = ProjectorWorkspace::new();
-    let (mut true_npi, mut npi, mut nns, mut us, mut nsu) =
-        (vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q], vec![0.0; n * q]);
-    // the true N pi: with noise-free pi the file's ns_u; Lambda ground truth is not needed
-    for (k, &i) in idx.iter().enumerate() {
-        let j = MatRef::from_row_major_slice(ds.jacobian()?.matrix(i), t, q);
-        let row = k * q..(k + 1) * q;
-        model.project_into(j, pi.row(i), &mut npi[row.clone()], &mut ws)?;
-        model.project_into(j, ns_u.row(i), &mut nns[row.clone()], &mut ws)?;
-        true_npi[row.clone()].copy_from_slice(ns_u.row(i));
-        us[row.clone()].copy_from_slice(ds.u.row(i));
-        nsu[row].copy_from_slice(ns_u.row(i));
+    let truth = ConstraintTruth { pi: pi.view(), ns_u: ns_u.view(), u: ds.u.view() };
+    let scores = learned.scores(ds.jacobian()?.view(), ds.group.as_deref(), &truth)?;
+    for (g, s) in &scores {
+        crate::scale::finite_metric(
+            "nPPE",
+            &format!("`ns_u` and the learned N `pi` of group {g}"),
+            s.nppe,
+        )?;
+        crate::scale::finite_metric(
+            "nPOE",
+            &format!("`ns_u` and the learned N `ns_u` of group {g}"),
+            s.npoe,
+        )?;
     }
-    let v = |x: &[f64]| MatRef::from_row_major_slice(x, n, q).to_owned();
-    let nppe = nullspace_eval::nppe(v(&true_npi).as_ref(), v(&npi).as_ref(), v(&us).as_ref())?;
-    let nppe = crate::scale::finite_metric("nPPE", "`ns_u` and the learned N `pi`", nppe)?;
-    let npoe = nullspace_eval::npoe(v(&nsu).as_ref(), v(&nns).as_ref(), v(&us).as_ref())?;
-    let npoe = crate::scale::finite_metric("nPOE", "`ns_u` and the learned N `ns_u`", npoe)?;
-    Ok(Some((nppe, npoe)))
+    Ok(scores)
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
-    crate::check_output(&args.out, &args.data, "json")?;
-    let ds = nullspace_data::read(&args.data)
-        .with_context(|| format!("reading {}", args.data.display()))?;
-    ds.validate().with_context(|| format!("validating {}", args.data.display()))?;
-    let (t, q) = (ds.jacobian()?.rows(), ds.jacobian()?.cols());
-    crate::scale::check_squares("u", ds.u.as_slice(), q)
-        .and_then(|()| crate::scale::check_squares("jacobian", ds.jacobian()?.as_slice(), t * q))
-        .with_context(|| args.data.display().to_string())?;
-    let params =
-        FitParams { method: args.method, rows: args.rows, seed: args.seed, ..Default::default() };
-    params.check().context("fit parameters")?;
-    let mut groups = Vec::new();
-    for g in ds.groups() {
-        let idx = ds.indices_of_group(g);
-        let mut problem = if args.method == Method::SphericalLm {
-            Problem::with_samples(t)
-        } else {
-            Problem::new(t)
-        }
-        .with_context(|| format!("group {g}"))?;
-        for &i in &idx {
-            problem
-                .extend_row_major(q, ds.jacobian()?.matrix(i), ds.u.row(i))
-                .with_context(|| format!("group {g}, sample {i}"))?;
-        }
-        // Each array's squares are finite, but `v = J u` can still overflow `M`, which the
-        // fit would report as "all actions zero".
-        let m = problem.m();
-        if (0..t).any(|a| (0..t).any(|b| !m[(a, b)].is_finite())) {
-            let u: Vec<f64> = idx.iter().flat_map(|&i| ds.u.row(i)).copied().collect();
-            let jac = ds.jacobian()?;
-            let j: Vec<f64> = idx.iter().flat_map(|&i| jac.matrix(i)).copied().collect();
-            bail!(
-                "{}: `jacobian` and `u` of group {g}: values too large together (overflow): \
-                 M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \
-                 |jacobian| is {:.3e}, the largest |u| {:.3e}; rescale the data",
-                args.data.display(),
-                crate::scale::largest(&j).1,
-                crate::scale::largest(&u).1,
-            );
-        }
-        let fitted = fit(&problem, &params)
-            .with_context(|| format!("learning the constraint of group {g}"))?;
-        let r = &fitted.report;
+/// What the reports say, group by group.
+fn print_reports(learned: &GroupedConstraints, seconds: f64) {
+    for g in learned.groups() {
+        let Some(r) = &g.report else { continue };
         say!(
-            "group {g}: {} samples, {} rows ({}), method {}, {} outer / {} inner iterations, max|Lambda Lambda^T - I| = {:.1e}, KKT residual {:.1e}, normalised error {:.2e}, {:.2e} s",
-            r.samples, r.rows, r.rows_choice, r.method, r.outer_iterations, r.inner_iterations, r.max_constraint_violation,
-            r.kkt_residual, r.normalised_error, r.time_s
+            "group {}: {} samples, {} rows ({}), method {}, {} outer / {} inner iterations, max|Lambda Lambda^T - I| = {:.1e}, KKT residual {:.1e}, normalised error {:.2e}",
+            g.group, r.samples, r.rows, r.rows_choice, r.method, r.outer_iterations, r.inner_iterations, r.max_constraint_violation,
+            r.kkt_residual, r.normalised_error
         );
         say!(
             "  spectrum of M: {:?}",
             r.spectrum.iter().map(|e| format!("{e:.3e}")).collect::<Vec<_>>()
         );
         say!("  identifiability: {}", r.identifiability.note);
-        // The metrics are an extra: ground truth that cannot be scored (a group of one
-        // sample, say) is reported, not fatal, so the learned model is still written.
-        let err = errors(&ds, &idx, &fitted.model).unwrap_or_else(|e| {
-            say!("  nPPE/nPOE not computed: {e:#}");
-            None
-        });
-        if let Some((nppe, npoe)) = err {
+        if let Some(s) = &g.scores {
             say!(
-                "  nPPE = {nppe:.3e} (log10 {:.2}), nPOE = {npoe:.3e} (log10 {:.2})",
-                nppe.max(1e-300).log10(),
-                npoe.max(1e-300).log10()
+                "  nPPE = {:.3e} (log10 {:.2}), nPOE = {:.3e} (log10 {:.2})",
+                s.nppe,
+                s.nppe.max(1e-300).log10(),
+                s.npoe,
+                s.npoe.max(1e-300).log10()
             );
         }
-        let lam = fitted.model.lambda();
-        groups.push(GroupOut {
-            group: g,
-            lambda: (0..lam.nrows())
-                .map(|i| (0..lam.ncols()).map(|j| lam[(i, j)]).collect())
-                .collect(),
-            report: fitted.report,
-            nppe: err.map(|e| e.0),
-            npoe: err.map(|e| e.1),
-        });
     }
-    anyhow::ensure!(!groups.is_empty(), "{} holds no samples", args.data.display());
-    let doc = ModelOut { method: args.method.name().to_owned(), groups };
-    let mut text = serde_json::to_string_pretty(&doc).context("serialising the model")?;
-    text.push('\n');
+    say!("{} groups learned in {seconds:.3} s", learned.groups().len());
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::check_output(&args.out, &args.data, "json")?;
+    let ds = nullspace_data::read(&args.data)
+        .with_context(|| format!("reading {}", args.data.display()))?;
+    let file = args.data.display().to_string();
+    let jacobian =
+        ds.jacobian().with_context(|| format!("{file} (add it with `nullspace jacobians`)"))?;
+    let (t, q) = (jacobian.rows(), jacobian.cols());
+    crate::scale::check_squares("u", ds.u.as_slice(), q)
+        .and_then(|()| crate::scale::check_squares("jacobian", jacobian.as_slice(), t * q))
+        .with_context(|| file.clone())?;
+    anyhow::ensure!(!ds.is_empty(), "{file} holds no samples");
+    let params = ConstraintParams {
+        method: args.method,
+        rows: args.rows,
+        seed: args.seed,
+        ..Default::default()
+    };
+    params.check().context("fit parameters")?;
+    let start = std::time::Instant::now();
+    let mut learned =
+        match GroupedConstraints::learn(jacobian.view(), ds.u.view(), ds.group.as_deref(), &params)
+        {
+            // Each array's squares are finite, but `v = J u` can still overflow `M`.
+            Err(nullspace_constraints::Error::Overflow { .. }) => bail!(
+                "{file}: `jacobian` and `u`: values too large together (overflow): \
+                 M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \
+                 |jacobian| is {:.3e}, the largest |u| {:.3e}; rescale the data",
+                crate::scale::largest(jacobian.as_slice()).1,
+                crate::scale::largest(ds.u.as_slice()).1,
+            ),
+            r => r.context("learning the constraints")?,
+        };
+    let seconds = start.elapsed().as_secs_f64();
+    // The metrics are an extra: ground truth that cannot be scored (a group of one
+    // sample, say) is reported, not fatal, so the learned model is still written.
+    match scores(&ds, &learned) {
+        Ok(s) => learned.set_scores(&s),
+        Err(e) => say!("nPPE/nPOE not computed: {e:#}"),
+    }
+    print_reports(&learned, seconds);
+    let text = learned.to_json().context("serialising the model")?;
     nullspace_data::write_bytes_atomic(&args.out, text.as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
     say!("wrote {}", args.out.display());

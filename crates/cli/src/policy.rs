@@ -1,5 +1,5 @@
 //! `nullspace learn-policy` and `nullspace predict`: locally weighted CPL / CCL on a data
-//! file (SPEC section 7).
+//! file (`docs/policy.md`).
 //!
 //! CPL needs each sample's learned projector `N̂_n = I - A^+ A`, `A = Lambda_g J_n`, built
 //! from the learned constraint file of `learn-constraint` (one `Lambda` per group) and the
@@ -8,11 +8,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context};
-use faer::{Mat, MatMut, MatRef};
-use nullspace_constraints::{ConstraintModel, ProjectorWorkspace};
+use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Dataset, Matrix};
+use nullspace_eval::PolicyTruth;
 use nullspace_policy::{
-    fit, Allocation, FieldParams, FitParams, Policy, Projection, ReceptiveFields, WidthRule,
+    Allocation, FieldParams, Policy, PolicyParams, Projection, ReceptiveFields, WidthRule,
 };
 
 /// The two policy learners.
@@ -80,96 +80,11 @@ pub struct PredictArgs {
     pub out: PathBuf,
 }
 
-fn view(m: &Matrix) -> MatRef<'_, f64> {
-    MatRef::from_row_major_slice(m.as_slice(), m.rows(), m.cols())
-}
-
-/// Reads the learned constraint file: group id -> `Lambda`.
-fn read_constraints(path: &Path) -> anyhow::Result<Vec<(i64, ConstraintModel)>> {
+/// Reads the learned constraint file; the library checks every model as it reads it.
+fn read_constraints(path: &Path) -> anyhow::Result<GroupedConstraints> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let json: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("parsing {} as JSON", path.display()))?;
-    let groups = json
-        .get("groups")
-        .and_then(|g| g.as_array())
-        .with_context(|| format!("{}: no \"groups\" array", path.display()))?;
-    let mut out = Vec::new();
-    for (k, g) in groups.iter().enumerate() {
-        let id = g
-            .get("group")
-            .and_then(|v| v.as_i64())
-            .with_context(|| format!("{}: groups[{k}] has no integer \"group\"", path.display()))?;
-        let rows: Vec<Vec<f64>> = serde_json::from_value(
-            g.get("lambda")
-                .cloned()
-                .with_context(|| format!("{}: group {id} has no \"lambda\"", path.display()))?,
-        )
-        .with_context(|| {
-            format!("{}: lambda of group {id} is not a matrix of numbers", path.display())
-        })?;
-        ensure!(!rows.is_empty(), "{}: lambda of group {id} is empty", path.display());
-        let t = rows[0].len();
-        ensure!(
-            rows.iter().all(|r| r.len() == t),
-            "{}: lambda of group {id} is ragged",
-            path.display()
-        );
-        ensure!(
-            rows.len() < t,
-            "{}: lambda of group {id} has {} rows for t = {t} columns: a constraint needs 1 <= s < t",
-            path.display(),
-            rows.len()
-        );
-        ensure!(
-            out.iter().all(|(seen, _)| *seen != id),
-            "{}: group {id} appears twice",
-            path.display()
-        );
-        // Lambda's rows must be orthonormal (SPEC section 1); a zero or rank-deficient
-        // Lambda would silently act as no constraint at all.
-        let mut worst = 0.0f64;
-        for a in 0..rows.len() {
-            for b in 0..rows.len() {
-                let dot: f64 = rows[a].iter().zip(&rows[b]).map(|(x, y)| x * y).sum();
-                worst = worst.max((dot - if a == b { 1.0 } else { 0.0 }).abs());
-            }
-        }
-        ensure!(
-            worst < 1e-6,
-            "{}: the rows of lambda of group {id} are not orthonormal (max |Lambda Lambda^T - I| = {worst:.1e})",
-            path.display()
-        );
-        let lambda = Mat::from_fn(rows.len(), t, |i, j| rows[i][j]);
-        let model = ConstraintModel::new(lambda)
-            .with_context(|| format!("{}: lambda of group {id}", path.display()))?;
-        out.push((id, model));
-    }
-    Ok(out)
-}
-
-/// `N̂_n` of every sample (stacked row-major `q x q`) from its group's model.
-pub(crate) fn projectors(
-    data: &Dataset,
-    models: &[(i64, ConstraintModel)],
-) -> anyhow::Result<Vec<f64>> {
-    let (n, q) = (data.len(), data.action_dim());
-    let t = data.jacobian()?.rows();
-    let mut out = vec![0.0; n * q * q];
-    let mut ws = ProjectorWorkspace::new();
-    for (i, chunk) in out.chunks_exact_mut(q * q).enumerate() {
-        let g = data.group_of(i);
-        let model = models
-            .iter()
-            .find(|(id, _)| *id == g)
-            .map(|(_, m)| m)
-            .with_context(|| format!("sample {i}: group {g} has no learned constraints"))?;
-        let jac = MatRef::from_row_major_slice(data.jacobian()?.matrix(i), t, q);
-        model
-            .null_space_projector_into(jac, MatMut::from_row_major_slice_mut(chunk, q, q), &mut ws)
-            .with_context(|| format!("projector of sample {i} (group {g})"))?;
-    }
-    Ok(out)
+    GroupedConstraints::from_json(&text).with_context(|| path.display().to_string())
 }
 
 /// `nullspace learn-policy`.
@@ -177,12 +92,13 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     crate::check_output(&args.out, &args.data, "bin")?;
     let data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
-    let (q, t) = (data.action_dim(), data.jacobian()?.rows());
+    let q = data.action_dim();
     crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
         .and_then(|()| crate::scale::check_squares("u", data.u.as_slice(), q))
         .and_then(|()| match args.method {
             PolicyMethod::Cpl => {
-                crate::scale::check_squares("jacobian", data.jacobian()?.as_slice(), t * q)
+                let jacobian = data.jacobian()?;
+                crate::scale::check_squares("jacobian", jacobian.as_slice(), jacobian.rows() * q)
             }
             PolicyMethod::Ccl => Ok(()),
         })
@@ -204,25 +120,32 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         kmeans: nullspace_policy::KMeansParams { seed: args.seed, ..FieldParams::default().kmeans },
         ..Default::default()
     };
-    let fields = ReceptiveFields::allocate(view(&data.x), &field_params)
+    let fields = ReceptiveFields::allocate(data.x.view(), &field_params)
         .context("placing the receptive fields")?;
     let ridge = args.ridge.unwrap_or(match args.method {
         PolicyMethod::Cpl => nullspace_policy::policy::DEFAULT_RIDGE_CPL,
         PolicyMethod::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
     });
-    let fit_params = FitParams { ridge, parallel: true };
-    let policy = match args.method {
+    let fit_params = PolicyParams { ridge, parallel: true };
+    let projectors = match args.method {
         PolicyMethod::Cpl => {
             let Some(path) = &args.constraints else {
                 bail!("--method cpl needs --constraints MODEL.json (from `nullspace learn-constraint`)");
             };
-            let models = read_constraints(path)?;
-            let proj = projectors(&data, &models)?;
-            fit(view(&data.x), view(&data.u), Projection::Cpl { projectors: &proj, rows: q, cols: q }, &fields, &fit_params)
+            let learned = read_constraints(path)?;
+            let jacobian = data.jacobian().with_context(|| args.data.display().to_string())?;
+            let projectors = learned
+                .projectors(jacobian.view(), data.group.as_deref())
+                .with_context(|| format!("projectors from {}", path.display()))?;
+            Some(projectors)
         }
-        PolicyMethod::Ccl => fit(view(&data.x), view(&data.u), Projection::Ccl, &fields, &fit_params),
-    }
-    .context("fitting the local models")?;
+        PolicyMethod::Ccl => None,
+    };
+    let projection = projectors.as_ref().map_or(Projection::Ccl, |p| Projection::Cpl(p.view()));
+    let policy = fit_params
+        .fit(data.x.view(), data.u.view(), projection, &fields)
+        .context("fitting the local models")?
+        .policy;
     let warnings = judge_fields(&policy, &args, field_params.cutoff, data.len())?;
     policy.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let r = policy.report();
@@ -335,7 +258,7 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
     // Finite states far enough from the training data overflow the standardised distances
     // to the centres (eq. 19); the library says which (and never returns a non-finite
     // prediction).
-    let pred = match policy.predict(view(&data.x)) {
+    let pred = match policy.predict(data.x.view()) {
         Err(nullspace_policy::Error::StateTooFar { row }) => bail!(
             "{}: `x`: values too large (overflow) for this policy: sample {row} (largest |x| \
              {:.3e}) lies so far from the training states that its prediction overflows",
@@ -362,51 +285,37 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
 
 /// nUPE / nCPE / nCCE lines for whatever ground truth the file has.
 pub(crate) fn score(data: &Dataset) -> anyhow::Result<Vec<String>> {
-    let mut lines = Vec::new();
-    let Some(pi_hat) = &data.pi_hat else { return Ok(lines) };
-    let Some(pi) = &data.pi else { return Ok(lines) };
-    let (n, q) = (data.len(), data.action_dim());
+    let (Some(pi_hat), Some(pi)) = (&data.pi_hat, &data.pi) else { return Ok(Vec::new()) };
+    let q = data.action_dim();
     let (ns_u, ns_u_name) = match &data.ns_u {
         Some(ns_u) => (ns_u, "ns_u"),
         None => (&data.u, "u"),
     };
     crate::scale::check_squares("pi", pi.as_slice(), q)?;
     crate::scale::check_squares(ns_u_name, ns_u.as_slice(), q)?;
+    // True N_n from the ground-truth Lambda of the sample's group, when the file has it.
+    let true_projectors = match (&data.lambda, &data.jacobian) {
+        (Some(lambda), Some(jacobian)) => Some(
+            GroupedConstraints::from_lambdas(lambda.view())
+                .context("ground-truth lambda")?
+                .projectors(jacobian.view(), data.group.as_deref())
+                .context("true projectors from the file's lambda")?,
+        ),
+        _ => None,
+    };
+    let truth = PolicyTruth {
+        pi: pi.view(),
+        ns_u: ns_u.view(),
+        projectors: true_projectors.as_ref().map(|p| p.view()),
+    };
+    let scores = nullspace_eval::policy_scores(&truth, pi_hat.view())?;
     let finite = crate::scale::finite_metric;
-    let nupe = finite("nUPE", "`pi` and `pi_hat`", nullspace_eval::nupe(view(pi), view(pi_hat))?)?;
-    lines.push(format!("nUPE {nupe:.6e}"));
-    if let Some(lambda) = &data.lambda {
-        // True N_n from the ground-truth Lambda of the sample's group.
-        let mut models = Vec::new();
-        for g in 0..lambda.len() {
-            let l = MatRef::from_row_major_slice(lambda.matrix(g), lambda.rows(), lambda.cols())
-                .to_owned();
-            models.push((
-                g as i64,
-                ConstraintModel::new(l).with_context(|| format!("ground-truth lambda {g}"))?,
-            ));
-        }
-        let proj = projectors(data, &models).context("true projectors from the file's lambda")?;
-        let mut npi = vec![0.0; n * q];
-        for i in 0..n {
-            let p = &proj[i * q * q..(i + 1) * q * q];
-            let h = pi_hat.row(i);
-            for a in 0..q {
-                npi[i * q + a] = (0..q).map(|b| p[a * q + b] * h[b]).sum();
-            }
-        }
-        let npi = MatRef::from_row_major_slice(&npi, n, q);
-        let ncpe = nullspace_eval::ncpe(view(ns_u), npi, view(pi))?;
+    let mut lines = vec![format!("nUPE {:.6e}", finite("nUPE", "`pi` and `pi_hat`", scores.nupe)?)];
+    if let Some(ncpe) = scores.ncpe {
         let ncpe = finite("nCPE", &format!("`{ns_u_name}` and N `pi_hat`"), ncpe)?;
         lines.push(format!("nCPE {ncpe:.6e}"));
     }
-    let mut ppi = vec![0.0; n * q];
-    for i in 0..n {
-        nullspace_eval::ccl_project(ns_u.row(i), pi_hat.row(i), &mut ppi[i * q..(i + 1) * q]);
-    }
-    let ppi = MatRef::from_row_major_slice(&ppi, n, q);
-    let ncce = nullspace_eval::ncce(view(ns_u), ppi, view(pi))?;
-    let ncce = finite("nCCE", &format!("`{ns_u_name}` and P `pi_hat`"), ncce)?;
+    let ncce = finite("nCCE", &format!("`{ns_u_name}` and P `pi_hat`"), scores.ncce)?;
     lines.push(format!("nCCE {ncce:.6e}"));
     Ok(lines)
 }

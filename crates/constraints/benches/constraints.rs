@@ -3,7 +3,7 @@
 //! same fit, in the same run.
 
 use criterion::{criterion_group, BenchmarkId, Criterion};
-use nullspace_constraints::{fit, FitParams, Method, Problem};
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, Problem};
 
 /// Wiping-like samples: frame Jacobians `[Jp; -[x]_x Jw; -[y]_x Jw]` with the tool frame
 /// rotating about a fixed normal and `u` in the null space of `blkdiag(n^T) J`.
@@ -73,10 +73,10 @@ fn benches(c: &mut Criterion) {
         b.iter(|| Problem::from_row_major(9, 7, &jac, &u, false).map(|p| p.len()))
     });
     let problem = Problem::from_row_major(9, 7, &jac, &u, true).unwrap_or_else(|e| panic!("{e}"));
-    for method in Method::ALL {
-        let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
+    for method in ConstraintMethod::ALL {
+        let params = ConstraintParams { method, rows: Some(3), seed: 1, ..Default::default() };
         g.bench_function(BenchmarkId::new(method.name(), n), |b| {
-            b.iter(|| fit(&problem, &params).map(|f| f.report.rows))
+            b.iter(|| params.fit(&problem).map(|f| f.report.rows))
         });
     }
     g.finish();
@@ -98,12 +98,12 @@ fn profile(which: &str) {
                 Problem::from_row_major(9, 7, &jac, &u, false).unwrap_or_else(|e| panic!("{e}"));
             acc += p.len();
         } else {
-            let method = Method::ALL
+            let method = ConstraintMethod::ALL
                 .into_iter()
                 .find(|m| m.name() == which)
                 .unwrap_or_else(|| panic!("unknown target {which}"));
-            let params = FitParams { method, rows: Some(3), seed: 1, ..Default::default() };
-            let f = fit(&problem, &params).unwrap_or_else(|e| panic!("{e}"));
+            let params = ConstraintParams { method, rows: Some(3), seed: 1, ..Default::default() };
+            let f = params.fit(&problem).unwrap_or_else(|e| panic!("{e}"));
             if acc == 0 {
                 let r = &f.report;
                 println!(

@@ -1,31 +1,5 @@
-//! The paper's learner (Section III, eq. 12-15): minimise `1/2 lam^T D lam` subject to
-//! `lambda_i^T lambda_j = delta_ij`, with `D = I_s (x) M`, by an augmented Lagrangian
-//! whose subproblems are solved by a globalised Newton method with the exact Hessian.
-//!
-//! With `Y_ij = mu_ij + rho c_ij` (`c = Lambda Lambda^T - I`, one entry per pair `i <= j`)
-//! and `Z` equal to `Y` with its diagonal doubled, the augmented Lagrangian
-//! `L = 1/2 tr(Lambda M Lambda^T) + sum mu c + rho/2 sum c^2` has
-//! - gradient `Lambda M + Z Lambda` (row `i` is the block of `lambda_i`),
-//! - Hessian blocks `H_ii = M + Z_ii I + rho (4 l_i l_i^T + sum_{j != i} l_j l_j^T)` and
-//!   `H_ij = Z_ij I + rho l_j l_i^T` (`i != j`), i.e. `D + sum_k Y_k H_k + rho sum_k g_k g_k^T`
-//!   with `D`'s part taken block by block from `M` (never an `st x st` `D`).
-//!
-//! The objective and the constraints are invariant under `Lambda -> Q Lambda` (`Q`
-//! orthogonal), so every minimiser lies on an `s(s-1)/2`-dimensional manifold and the
-//! Hessian is singular along the rotations `delta lambda_i = lambda_j`,
-//! `delta lambda_j = -lambda_i` (`i < j`). Left alone, Newton drifts along that flat
-//! manifold each time the multipliers change. The Newton matrix therefore gets the gauge
-//! term `gamma T T^T` over the orthonormalised rotation directions `T = [t_1 ...]`, the
-//! step is `d = -P (H + gamma T T^T)^-1 P g` with `P = I - T T^T` (no motion along the
-//! rotations), and the inner iterations stop on the gradient with its rotation part
-//! projected out (that part is `O(|Z| |c|)` and vanishes with `c`). At a minimiser the
-//! rotations are flat directions of a stationary point, so `H T = 0` there; near it this
-//! step differs from Newton's step restricted to the complement of `T` (the solution with
-//! `P H P + gamma T T^T`) by `O(|H T|)`, which keeps the quadratic convergence for a
-//! quarter of the cost (a rank-`k` update instead of `W = H T` and a rank-`2k` update).
-//! A shift `tau I` is added only when the matrix is indefinite (far from the solution),
-//! and an Armijo backtracking line search on `L` globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
-//! when `max |c|` fails to shrink fourfold.
+//! The AL-Newton solver. Its mathematics is documented on the public item it serves,
+//! [`ConstraintMethod::AlNewton`](crate::ConstraintMethod::AlNewton).
 //!
 //! The iteration works on row-major slices held in one [`Work`] (no allocation after set-up)
 //! and runs inside a `pulp` dispatch, so that its loops are compiled for the widest

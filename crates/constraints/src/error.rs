@@ -2,7 +2,7 @@
 
 /// Everything that can go wrong when building a problem, validating parameters, fitting
 /// or applying a constraint model.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
     /// An input has the wrong size.
@@ -57,7 +57,7 @@ pub enum Error {
     /// A fitting parameter is out of range.
     #[error("invalid parameter {name}: {reason}")]
     InvalidParameter {
-        /// Field name in [`crate::FitParams`].
+        /// Field name in [`crate::ConstraintParams`].
         name: &'static str,
         /// What is wrong with it.
         reason: &'static str,
@@ -74,6 +74,34 @@ pub enum Error {
         /// What differs.
         reason: &'static str,
     },
+    /// The rows of a given `Lambda` are not orthonormal (eq. 10).
+    #[error("the rows of lambda are not orthonormal: max |Lambda Lambda^T - I| = {deviation:.1e} (at most {tolerance:.0e} allowed)")]
+    NotOrthonormal {
+        /// `max |Lambda Lambda^T - I|`.
+        deviation: f64,
+        /// [`crate::ORTHONORMAL_TOLERANCE`].
+        tolerance: f64,
+    },
+    /// A sample belongs to a constraint set with no learned model.
+    #[error("sample {sample}: constraint set (group) {group} has no constraint model")]
+    UnknownGroup {
+        /// The group id.
+        group: i64,
+        /// The first sample of that group.
+        sample: usize,
+    },
+    /// A constraint file is malformed or of an unknown version.
+    #[error("constraint file: {reason}")]
+    BadFile {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A metric could not be computed on the given ground truth.
+    #[error(transparent)]
+    Metric(#[from] nullspace_eval::Error),
+    /// Arrays could not be viewed as the stacks they should be.
+    #[error(transparent)]
+    Data(#[from] nullspace_data::Error),
     /// A dense decomposition did not converge.
     #[error("{what} failed to converge")]
     Decomposition {

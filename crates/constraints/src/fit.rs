@@ -1,4 +1,5 @@
-//! [`fit`]: from a [`Problem`] to a [`ConstraintModel`] and a [`FitReport`].
+//! [`ValidConstraintParams::fit`]: from a [`Problem`] to a [`ConstraintModel`] and a
+//! [`ConstraintReport`].
 
 use std::time::Instant;
 
@@ -9,7 +10,7 @@ use crate::al_newton::{self, AlSettings};
 use crate::error::{Error, Result};
 use crate::linalg::{sym_eigen, sym_eigenvalues, worse};
 use crate::model::ConstraintModel;
-use crate::params::{FitParams, Method};
+use crate::params::{ConstraintMethod, ConstraintParams, ValidConstraintParams};
 use crate::problem::Problem;
 use crate::spherical;
 
@@ -33,11 +34,12 @@ pub struct Identifiability {
     pub note: String,
 }
 
-/// Everything a user needs to judge a fit.
+/// Everything a user needs to judge a fit. It holds no wall-clock time: the same data and
+/// parameters give the same report, bit for bit (the time is [`ConstraintFit::seconds`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitReport {
+pub struct ConstraintReport {
     /// The learner.
-    pub method: Method,
+    pub method: ConstraintMethod,
     /// Constraint rows `s` of the result.
     pub rows: usize,
     /// How `s` was chosen.
@@ -70,33 +72,73 @@ pub struct FitReport {
     pub identifiability: Identifiability,
     /// Whether the documented final re-orthonormalisation ran.
     pub polished: bool,
-    /// Wall time of the fit in seconds (from `M` to `Lambda`, spectra included).
-    pub time_s: f64,
 }
 
-/// A learned constraint and its report.
+/// A learned constraint, its report, and how long the fit took.
 #[derive(Debug, Clone)]
-pub struct Fit {
+pub struct ConstraintFit {
     /// `Lambda`.
     pub model: ConstraintModel,
     /// How it went.
-    pub report: FitReport,
+    pub report: ConstraintReport,
+    /// Wall time of the fit in seconds (from `M` to `Lambda`, spectra included).
+    pub seconds: f64,
 }
 
-/// Learns `Lambda` from `problem` (Section III).
-///
-/// # Requirements
-/// At least one sample with `J u != 0`; `1 <= s < t`; at least `r - s` samples (`r` the
-/// dimension of the reached space); [`Method::SphericalLm`] needs a problem built with
-/// [`Problem::with_samples`].
-///
-/// # Identifiability
-/// The problem is solved inside the range of `G = sum J_n J_n^T` (unless
-/// `restrict_to_reach` is off): directions no `J_n` reaches do not change `A = Lambda J`
-/// but, if picked as constraint rows, would make `A` rank-deficient.
-pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
-    let start = Instant::now();
-    let p = params.check()?.0;
+impl ValidConstraintParams {
+    /// Learns `Lambda` from `problem` (Section III), in named stages: check the problem,
+    /// restrict it to the reached space, take the spectrum and choose the rows, solve, map
+    /// back to the task space, report.
+    ///
+    /// # Requirements
+    /// At least one sample with `J u != 0`; `1 <= s < t`; at least `r - s` samples (`r` the
+    /// dimension of the reached space); [`ConstraintMethod::SphericalLm`] needs a problem
+    /// built with [`Problem::with_samples`].
+    ///
+    /// # Identifiability
+    /// The problem is solved inside the range of `G = sum J_n J_n^T` (unless
+    /// `restrict_to_reach` is off): directions no `J_n` reaches do not change
+    /// `A = Lambda J` but, if picked as constraint rows, would make `A` rank-deficient.
+    ///
+    /// # Errors
+    /// [`Error::TooFewSamples`], [`Error::InvalidRows`], [`Error::Overflow`],
+    /// [`Error::AllZeroActions`], [`Error::SamplesRequired`], or a solver failure.
+    pub fn fit(&self, problem: &Problem) -> Result<ConstraintFit> {
+        let start = Instant::now();
+        let p = &self.0;
+        let m = checked_m(problem, p)?;
+        let reach = ReachedSpace::of(problem, p)?;
+        let spectrum = Spectrum::of(&m, &reach, p)?;
+        if spectrum.near_zero_solved >= reach.dimension {
+            return Err(Error::AllZeroActions { samples: problem.len() });
+        }
+        let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
+        let solution = solve(problem, &reach, &spectrum, rows, p)?;
+        let report =
+            Report { m: &m, reach: &reach, spectrum, samples: problem.len(), method: p.method };
+        let (lambda, report) = report.finish(solution, p.whiten_by_reach)?;
+        Ok(ConstraintFit {
+            model: ConstraintModel::new(lambda)?,
+            report,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+impl ConstraintParams {
+    /// Checks the parameters, then learns `Lambda` from `problem`
+    /// ([`ValidConstraintParams::fit`]).
+    ///
+    /// # Errors
+    /// A parameter error of [`ConstraintParams::check`], or a fit error.
+    pub fn fit(&self, problem: &Problem) -> Result<ConstraintFit> {
+        self.check()?.fit(problem)
+    }
+}
+
+/// `M`, after the checks every method needs: samples present, `s < t`, sums that did not
+/// overflow, some action with `J u != 0`.
+fn checked_m(problem: &Problem, p: &ConstraintParams) -> Result<Mat<f64>> {
     let t = problem.t();
     let n = problem.len();
     if n == 0 {
@@ -114,92 +156,182 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
     if !all_finite(&m) {
         return Err(Error::Overflow { what: "M = sum v v^T (v = J u)" });
     }
-    let m_max = m.norm_max();
-    if m_max == 0.0 {
+    if m.norm_max() == 0.0 {
         return Err(Error::AllZeroActions { samples: n });
     }
     if p.restrict_to_reach && !problem.reach_is_finite() {
         return Err(Error::Overflow { what: "G = sum J J^T" });
     }
-    if p.method == Method::SphericalLm && problem.samples().is_none() {
-        return Err(Error::SamplesRequired { method: Method::SphericalLm.name() });
+    if p.method == ConstraintMethod::SphericalLm && problem.samples().is_none() {
+        return Err(Error::SamplesRequired { method: ConstraintMethod::SphericalLm.name() });
     }
+    Ok(m)
+}
 
-    // basis of the reached space (columns), or the identity
-    let (basis, unreached) = if p.restrict_to_reach {
+/// The space the problem is solved in: the range of `G = sum J_n J_n^T` (a basis in the
+/// columns, scaled by `G^{-1/2}` when whitening), or the whole task space.
+struct ReachedSpace {
+    /// `t x r` basis, `None` for the whole task space.
+    basis: Option<Mat<f64>>,
+    /// Task directions no `J_n` reaches (`t - r`).
+    unreached: usize,
+    /// `r`.
+    dimension: usize,
+}
+
+impl ReachedSpace {
+    fn of(problem: &Problem, p: &ConstraintParams) -> Result<Self> {
+        let t = problem.t();
+        let whole = ReachedSpace { basis: None, unreached: 0, dimension: t };
+        if !p.restrict_to_reach {
+            return Ok(whole);
+        }
         let (gw, gu) = problem.reach_eigen()?;
         let gmax = gw.last().copied().unwrap_or(0.0);
         let keep: Vec<usize> = (0..t).filter(|&i| gw[i] > p.null_tolerance * gmax).collect();
         // With `whiten`, basis column k is scaled by sqrt(g_max / g_k): the problem becomes
         // the generalised eigenproblem M x = e G x on range(G), so directions the Jacobians
         // barely reach (tiny g_k) are not mistaken for constraint rows.
-        let b = Mat::from_fn(t, keep.len(), |i, j| {
+        let basis = Mat::from_fn(t, keep.len(), |i, j| {
             let w = if p.whiten_by_reach { (gmax / gw[keep[j]]).sqrt() } else { 1.0 };
             gu[(i, keep[j])] * w
         });
-        (Some(b), t - keep.len())
-    } else {
-        (None, 0)
-    };
-    let rdim = t - unreached;
-    // s must leave at least one reached direction free; otherwise fall back to the whole space
-    let (basis, unreached, rdim) = match (basis, p.rows) {
-        (Some(_), Some(s)) if s >= rdim => (None, 0, t),
-        (b, _) => (b, unreached, rdim),
-    };
-    let m_r = match &basis {
-        Some(b) => b.transpose() * &m * b,
-        None => m.clone(),
-    };
-    // eigenvectors only for the closed form (`u_r` is empty for the other methods)
-    let (w_r, u_r) = if p.method == Method::Eigen {
-        sym_eigen(m_r.as_ref())?
-    } else {
-        (sym_eigenvalues(m_r.as_ref())?, Mat::zeros(0, 0))
-    };
-    // Spectrum of M: v_n lies in range(J_n), so M = B M_r B^T and its eigenvalues are those
-    // of M_r plus exact zeros for the unreached directions (one EVD saved).
-    let spectrum: Vec<f64> = if basis.is_some() {
-        let mut all: Vec<f64> = std::iter::repeat_n(0.0, t - w_r.len())
-            .chain(w_r.iter().map(|&e| e.max(0.0)))
-            .collect();
-        all.sort_by(f64::total_cmp);
-        all
-    } else {
-        sym_eigenvalues(m.as_ref())?
-    };
-    let e_max = spectrum.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
-    let near_zero = spectrum.iter().filter(|&&e| e <= p.null_tolerance * e_max).count();
-    let w_max = w_r.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
-    let near_zero_solved = w_r.iter().filter(|&&e| e <= p.null_tolerance * w_max).count();
-    if near_zero_solved >= rdim {
-        return Err(Error::AllZeroActions { samples: n });
+        // s must leave at least one reached direction free; otherwise solve in the whole space
+        if p.rows.is_some_and(|s| s >= keep.len()) {
+            return Ok(whole);
+        }
+        Ok(ReachedSpace { basis: Some(basis), unreached: t - keep.len(), dimension: keep.len() })
     }
 
-    // rows
-    let (s, rows_choice) = match p.rows {
-        Some(s) => (s, format!("given: s = {s}")),
-        None if p.method == Method::SphericalLm => (0, String::new()),
-        None => choose_rows(&w_r, p.rows_tolerance),
-    };
-    if p.method != Method::SphericalLm || p.rows.is_some() {
-        if s == 0 || s >= t {
-            return Err(Error::InvalidRows { rows: s, t });
-        }
-        if n < rdim - s.min(rdim) {
-            return Err(Error::TooFewSamples { needed: rdim - s, found: n });
+    /// `B^T X B`, or `X` itself in the whole space.
+    fn restrict(&self, x: &Mat<f64>) -> Mat<f64> {
+        match &self.basis {
+            Some(b) => b.transpose() * x * b,
+            None => x.clone(),
         }
     }
+}
 
+/// Eigenvalues of `M` in the solved space (`w_r`, ascending; eigenvectors `u_r` only for
+/// the closed form) and in the whole task space, with their near-zero counts.
+struct Spectrum {
+    m_r: Mat<f64>,
+    w_r: Vec<f64>,
+    u_r: Mat<f64>,
+    whole: Vec<f64>,
+    near_zero: usize,
+    near_zero_solved: usize,
+    w_max: f64,
+}
+
+impl Spectrum {
+    fn of(m: &Mat<f64>, reach: &ReachedSpace, p: &ConstraintParams) -> Result<Self> {
+        let t = m.nrows();
+        let m_r = reach.restrict(m);
+        let (w_r, u_r) = if p.method == ConstraintMethod::Eigen {
+            sym_eigen(m_r.as_ref())?
+        } else {
+            (sym_eigenvalues(m_r.as_ref())?, Mat::zeros(0, 0))
+        };
+        // v_n lies in range(J_n), so M = B M_r B^T and its eigenvalues are those of M_r plus
+        // exact zeros for the unreached directions (one EVD saved).
+        let whole: Vec<f64> = if reach.basis.is_some() {
+            let mut all: Vec<f64> = std::iter::repeat_n(0.0, t - w_r.len())
+                .chain(w_r.iter().map(|&e| e.max(0.0)))
+                .collect();
+            all.sort_by(f64::total_cmp);
+            all
+        } else {
+            sym_eigenvalues(m.as_ref())?
+        };
+        Ok(Spectrum { m_r, w_r, u_r, whole, near_zero: 0, near_zero_solved: 0, w_max: 0.0 }
+            .with_counts(p.null_tolerance))
+    }
+
+    fn with_counts(mut self, null_tolerance: f64) -> Self {
+        let e_max = self.whole.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
+        self.near_zero = self.whole.iter().filter(|&&e| e <= null_tolerance * e_max).count();
+        self.w_max = self.w_r.last().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
+        let w_max = self.w_max;
+        self.near_zero_solved = self.w_r.iter().filter(|&&e| e <= null_tolerance * w_max).count();
+        self
+    }
+}
+
+/// The number of rows `s` and how it was chosen (0 for spherical LM's own choice).
+#[derive(Debug, Clone)]
+struct RowChoice {
+    s: usize,
+    description: String,
+}
+
+impl RowChoice {
+    fn of(
+        spectrum: &Spectrum,
+        rdim: usize,
+        problem: &Problem,
+        p: &ConstraintParams,
+    ) -> Result<Self> {
+        let t = problem.t();
+        let (s, description) = match p.rows {
+            Some(s) => (s, format!("given: s = {s}")),
+            None if p.method == ConstraintMethod::SphericalLm => (0, String::new()),
+            None => choose_rows(&spectrum.w_r, p.rows_tolerance),
+        };
+        if p.method != ConstraintMethod::SphericalLm || p.rows.is_some() {
+            if s == 0 || s >= t {
+                return Err(Error::InvalidRows { rows: s, t });
+            }
+            let n = problem.len();
+            if n < rdim - s.min(rdim) {
+                return Err(Error::TooFewSamples { needed: rdim - s, found: n });
+            }
+        }
+        Ok(RowChoice { s, description })
+    }
+}
+
+/// What a solver returns, in the solved space.
+struct Solution {
+    /// `s x r` rows.
+    lambda: Mat<f64>,
+    /// Multipliers of the orthonormality constraints.
+    z: Mat<f64>,
+    outer: usize,
+    inner: usize,
+    restarts: usize,
+    polished: bool,
+    rows_choice: String,
+}
+
+/// Runs the chosen learner on `M_r` scaled to `max |M_r| = 1`.
+fn solve(
+    problem: &Problem,
+    reach: &ReachedSpace,
+    spectrum: &Spectrum,
+    rows: RowChoice,
+    p: &ConstraintParams,
+) -> Result<Solution> {
+    let rdim = reach.dimension;
+    let m_r = &spectrum.m_r;
     let scale = m_r.norm_max();
     let m_scaled = Mat::from_fn(rdim, rdim, |i, j| m_r[(i, j)] / scale);
-    let (lam_r, z, outer, inner, restarts, polished, rows_choice) = match p.method {
-        Method::Eigen => {
-            let lam = Mat::from_fn(s, rdim, |i, j| u_r[(j, i)]);
-            let z = ls_multipliers(m_scaled.as_ref(), &lam);
-            (lam, z, 0, 0, 0, false, rows_choice)
+    let s = rows.s;
+    match p.method {
+        ConstraintMethod::Eigen => {
+            let lambda = Mat::from_fn(s, rdim, |i, j| spectrum.u_r[(j, i)]);
+            let z = ls_multipliers(m_scaled.as_ref(), &lambda);
+            Ok(Solution {
+                lambda,
+                z,
+                outer: 0,
+                inner: 0,
+                restarts: 0,
+                polished: false,
+                rows_choice: rows.description,
+            })
         }
-        Method::AlNewton => {
+        ConstraintMethod::AlNewton => {
             let set = AlSettings {
                 max_outer: p.max_outer_iterations,
                 max_inner: p.max_inner_iterations,
@@ -207,7 +339,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
                 gtol: p.stationarity_tolerance,
                 rho: p.penalty,
             };
-            let floor: f64 = w_r[..s].iter().sum::<f64>() / scale;
+            let floor: f64 = spectrum.w_r[..s].iter().sum::<f64>() / scale;
             let mut restarts = 0;
             let mut total_outer = 0;
             let mut total_inner = 0;
@@ -225,17 +357,25 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
                 restarts += 1;
                 seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
             };
-            let mut lam = best.lambda;
+            let mut lambda = best.lambda;
             if p.polish {
-                reorthonormalise(&mut lam);
+                reorthonormalise(&mut lambda);
             }
-            (lam, best.z, total_outer, total_inner, restarts, p.polish, rows_choice)
+            Ok(Solution {
+                lambda,
+                z: best.z,
+                outer: total_outer,
+                inner: total_inner,
+                restarts,
+                polished: p.polish,
+                rows_choice: rows.description,
+            })
         }
-        Method::SphericalLm => {
+        ConstraintMethod::SphericalLm => {
             let v = problem
                 .samples()
-                .ok_or(Error::SamplesRequired { method: Method::SphericalLm.name() })?;
-            let v_r = match &basis {
+                .ok_or(Error::SamplesRequired { method: ConstraintMethod::SphericalLm.name() })?;
+            let v_r = match &reach.basis {
                 Some(b) => v * b,
                 None => v.to_owned(),
             };
@@ -248,33 +388,87 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
             )?;
             let s_found = out.lambda.nrows();
             if s_found == 0 {
-                return Err(Error::AllZeroActions { samples: n });
+                return Err(Error::AllZeroActions { samples: problem.len() });
             }
-            let choice = match p.rows {
-                Some(_) => rows_choice,
+            let rows_choice = match p.rows {
+                Some(_) => rows.description,
                 None => format!(
                     "spherical LM added rows while its normalised error improved (toolbox rule): s = {s_found}, errors {:?}",
                     out.nmse
                 ),
             };
             let z = ls_multipliers(m_scaled.as_ref(), &out.lambda);
-            (out.lambda, z, s_found, out.iterations, out.starts, false, choice)
+            Ok(Solution {
+                lambda: out.lambda,
+                z,
+                outer: s_found,
+                inner: out.iterations,
+                restarts: out.starts,
+                polished: false,
+                rows_choice,
+            })
         }
-    };
-    let s = lam_r.nrows();
+    }
+}
 
-    // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
-    let violation_solved = orthonormality_error(&lam_r);
-    let kkt = kkt_residual(m_scaled.as_ref(), &lam_r, &z);
-    let two_e_solved = trace_quadratic(m_r.as_ref(), &lam_r);
-    let trace_m: f64 = (0..t).map(|i| m[(i, i)]).sum();
-    let floor: f64 = w_r[..s.min(rdim)].iter().sum();
-    let mut lambda = match &basis {
-        Some(b) => &lam_r * b.transpose(),
-        None => lam_r,
-    };
-    if p.whiten_by_reach && basis.is_some() {
-        // rows of Y B^T span the answer but are not orthonormal: (L L^T)^{-1/2} L
+/// What the report is built from besides the solution.
+struct Report<'a> {
+    m: &'a Mat<f64>,
+    reach: &'a ReachedSpace,
+    spectrum: Spectrum,
+    samples: usize,
+    method: ConstraintMethod,
+}
+
+impl Report<'_> {
+    /// Maps the solution back to the task space and reports on it.
+    fn finish(self, solution: Solution, whiten: bool) -> Result<(Mat<f64>, ConstraintReport)> {
+        let Report { m, reach, spectrum, samples, method } = self;
+        let lam_r = solution.lambda;
+        let s = lam_r.nrows();
+        let (t, rdim) = (m.nrows(), reach.dimension);
+        let w_r = &spectrum.w_r;
+        let scale = spectrum.m_r.norm_max();
+        let m_scaled = Mat::from_fn(rdim, rdim, |i, j| spectrum.m_r[(i, j)] / scale);
+        // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
+        let violation_solved = orthonormality_error(&lam_r);
+        let kkt = kkt_residual(m_scaled.as_ref(), &lam_r, &solution.z);
+        let two_e_solved = trace_quadratic(spectrum.m_r.as_ref(), &lam_r);
+        let trace_m: f64 = (0..t).map(|i| m[(i, i)]).sum();
+        let floor: f64 = w_r[..s.min(rdim)].iter().sum();
+        let lambda = to_task_space(lam_r, reach, whiten)?;
+        let violation = orthonormality_error(&lambda);
+        let two_e = trace_quadratic(m.as_ref(), &lambda);
+        let w_max = spectrum.w_max;
+        let identifiability = identifiability(&spectrum, reach, s);
+        let report = ConstraintReport {
+            method,
+            rows: s,
+            rows_choice: solution.rows_choice,
+            samples,
+            outer_iterations: solution.outer,
+            inner_iterations: solution.inner,
+            restarts: solution.restarts,
+            max_constraint_violation: worse(violation, violation_solved),
+            kkt_residual: kkt,
+            objective: 0.5 * two_e,
+            normalised_error: two_e / trace_m,
+            optimality_gap: (two_e_solved - floor) / w_max,
+            spectrum: spectrum.whole,
+            identifiability,
+            polished: solution.polished,
+        };
+        Ok((lambda, report))
+    }
+}
+
+/// `Lambda = Lambda_r B^T`; with whitening its rows span the answer but are not
+/// orthonormal, so they become `(L L^T)^{-1/2} L`.
+fn to_task_space(lam_r: Mat<f64>, reach: &ReachedSpace, whiten: bool) -> Result<Mat<f64>> {
+    let s = lam_r.nrows();
+    let Some(b) = &reach.basis else { return Ok(lam_r) };
+    let mut lambda = &lam_r * b.transpose();
+    if whiten {
         let (w, u) = crate::linalg::sym_eigen((&lambda * lambda.transpose()).as_ref())?;
         let inv_sqrt = Mat::from_fn(s, s, |i, j| {
             (0..s).map(|k| u[(i, k)] * u[(j, k)] / w[k].max(f64::MIN_POSITIVE).sqrt()).sum::<f64>()
@@ -282,9 +476,15 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         lambda = inv_sqrt * lambda;
         reorthonormalise(&mut lambda);
     }
-    let violation = orthonormality_error(&lambda);
-    let two_e = trace_quadratic(m.as_ref(), &lambda);
-    let relative_gap = if s < rdim { (w_r[s] - w_r[s - 1]) / w_max } else { 0.0 };
+    Ok(lambda)
+}
+
+/// What the spectrum says about the uniqueness of an `s`-row answer.
+fn identifiability(spectrum: &Spectrum, reach: &ReachedSpace, s: usize) -> Identifiability {
+    let (rdim, unreached) = (reach.dimension, reach.unreached);
+    let (near_zero, near_zero_solved) = (spectrum.near_zero, spectrum.near_zero_solved);
+    let w_r = &spectrum.w_r;
+    let relative_gap = if s < rdim { (w_r[s] - w_r[s - 1]) / spectrum.w_max } else { 0.0 };
     let unique = near_zero_solved <= s;
     let mut note = String::new();
     if near_zero > s {
@@ -302,7 +502,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
             "{near_zero_solved} near-zero eigenvalues remain in the solved space for s = {s}: the subspace is NOT unique, any {s} of those directions fit the data equally well"
         ));
     }
-    let identifiability = Identifiability {
+    Identifiability {
         near_zero,
         unreached,
         solved_dimension: rdim,
@@ -310,26 +510,7 @@ pub fn fit(problem: &Problem, params: &FitParams) -> Result<Fit> {
         unique,
         relative_gap,
         note,
-    };
-    let report = FitReport {
-        method: p.method,
-        rows: s,
-        rows_choice,
-        samples: n,
-        outer_iterations: outer,
-        inner_iterations: inner,
-        restarts,
-        max_constraint_violation: worse(violation, violation_solved),
-        kkt_residual: kkt,
-        objective: 0.5 * two_e,
-        normalised_error: two_e / trace_m,
-        optimality_gap: (two_e_solved - floor) / w_max,
-        spectrum,
-        identifiability,
-        polished,
-        time_s: start.elapsed().as_secs_f64(),
-    };
-    Ok(Fit { model: ConstraintModel::new(lambda)?, report })
+    }
 }
 
 // The report's products of the small s x r `Lambda` are summed in place: as faer products

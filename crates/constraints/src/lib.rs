@@ -7,16 +7,17 @@
 //! (eq. 11-12) only needs `M = sum_n v_n v_n^T`, because `D = I_s (x) M`; [`Problem`]
 //! accumulates `M` in one streaming pass. Rows of `Lambda` are orthonormal (eq. 10, 14-15).
 //!
-//! Three learners ([`Method`]):
-//! - [`Method::AlNewton`] (default): the paper's quadratically constrained quadratic
+//! Three learners ([`ConstraintMethod`]):
+//! - [`ConstraintMethod::AlNewton`] (default): the paper's quadratically constrained quadratic
 //!   program solved by an augmented-Lagrangian Newton method that uses the block
-//!   structure of `D` (module docs of `al_newton` in the source, and `docs/constraints.md`).
-//! - [`Method::Eigen`]: the closed form, the `s` eigenvectors of `M` with the smallest
+//!   structure of `D` (the derivation is on [`ConstraintMethod::AlNewton`] and in
+//!   `docs/constraints.md`).
+//! - [`ConstraintMethod::Eigen`]: the closed form, the `s` eigenvectors of `M` with the smallest
 //!   eigenvalues (Ky Fan), used to verify AL-Newton and as the fast path.
-//! - [`Method::SphericalLm`]: the literature baseline \[18\] as the CCL toolbox implements
+//! - [`ConstraintMethod::SphericalLm`]: the literature baseline \[18\] as the CCL toolbox implements
 //!   it (rows in spherical coordinates, Levenberg-Marquardt).
 //!
-//! Every fit returns a [`FitReport`] (iterations, constraint violation, KKT residual,
+//! Every fit returns a [`ConstraintReport`] (iterations, constraint violation, KKT residual,
 //! spectrum of `M`, identifiability) beside the [`ConstraintModel`], which gives `A(x)` and
 //! `N̂(x) = I - A^+ A` (eq. 2) for new Jacobians without allocating.
 //!
@@ -24,7 +25,7 @@
 //! A point robot (`J = I`) that may not move along `z`: `Lambda = [0 0 1]`.
 //! ```
 //! use faer::MatRef;
-//! use nullspace_constraints::{fit, FitParams, Method, Problem, ProjectorWorkspace};
+//! use nullspace_constraints::{ConstraintMethod, ConstraintParams, Problem, ProjectorWorkspace};
 //!
 //! let jac = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 //! let mut problem = Problem::new(3)?;
@@ -32,9 +33,9 @@
 //!     let a = k as f64;
 //!     problem.push(MatRef::from_row_major_slice(&jac, 3, 3), &[a.cos(), a.sin(), 0.0])?;
 //! }
-//! for method in [Method::AlNewton, Method::Eigen] {
-//!     let params = FitParams { method, rows: Some(1), ..Default::default() };
-//!     let fitted = fit(&problem, &params)?;
+//! for method in [ConstraintMethod::AlNewton, ConstraintMethod::Eigen] {
+//!     let params = ConstraintParams { method, rows: Some(1), ..Default::default() };
+//!     let fitted = params.fit(&problem)?; // checks the parameters, then fits
 //!     assert!((fitted.model.lambda()[(0, 2)].abs() - 1.0).abs() < 1e-12);
 //!     assert!(fitted.report.max_constraint_violation < 1e-13);
 //!     // N̂ v removes the z component
@@ -53,6 +54,7 @@
 mod al_newton;
 mod error;
 mod fit;
+mod groups;
 mod linalg;
 mod model;
 mod params;
@@ -60,7 +62,10 @@ mod problem;
 mod spherical;
 
 pub use error::{Error, Result};
-pub use fit::{fit, Fit, FitReport, Identifiability};
-pub use model::{ConstraintModel, ProjectorWorkspace, RANK_TOLERANCE};
-pub use params::{FitParams, Method, SphericalLmParams, ValidParams};
+pub use fit::{ConstraintFit, ConstraintReport, Identifiability};
+pub use groups::{
+    ConstraintScores, ConstraintTruth, GroupConstraint, GroupedConstraints, CONSTRAINT_FILE_VERSION,
+};
+pub use model::{ConstraintModel, ProjectorWorkspace, ORTHONORMAL_TOLERANCE, RANK_TOLERANCE};
+pub use params::{ConstraintMethod, ConstraintParams, SphericalLmParams, ValidConstraintParams};
 pub use problem::Problem;

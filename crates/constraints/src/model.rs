@@ -2,6 +2,7 @@
 //! (eq. 9) and the null-space projector `N̂(x) = I - A(x)^+ A(x)` (eq. 2).
 
 use faer::{Mat, MatMut, MatRef};
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
@@ -11,10 +12,40 @@ use crate::error::{Error, Result};
 /// values.
 pub const RANK_TOLERANCE: f64 = 1e-12;
 
-/// A constraint model `Lambda in R^{s x t}` (eq. 10).
-#[derive(Debug, Clone, PartialEq)]
+/// Largest `max |Lambda Lambda^T - I|` a [`ConstraintModel`] accepts. Every learner here
+/// returns rows orthonormal to round-off (about 1e-15); the slack admits a `Lambda`
+/// written with fewer digits by another tool.
+pub const ORTHONORMAL_TOLERANCE: f64 = 1e-6;
+
+/// A constraint model `Lambda in R^{s x t}` with orthonormal rows and `1 <= s < t`
+/// (eq. 9-10), checked when it is built or deserialised. It serialises as the list of the
+/// rows of `Lambda`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<Vec<f64>>", into = "Vec<Vec<f64>>")]
 pub struct ConstraintModel {
     lambda: Mat<f64>,
+}
+
+impl TryFrom<Vec<Vec<f64>>> for ConstraintModel {
+    type Error = Error;
+    fn try_from(rows: Vec<Vec<f64>>) -> Result<Self> {
+        let t = rows.first().map_or(0, Vec::len);
+        if let Some(bad) = rows.iter().position(|r| r.len() != t) {
+            return Err(Error::DimensionMismatch {
+                what: "columns of a row of lambda (t, ragged rows)",
+                expected: t,
+                found: rows[bad].len(),
+            });
+        }
+        ConstraintModel::new(Mat::from_fn(rows.len(), t, |i, j| rows[i][j]))
+    }
+}
+
+impl From<ConstraintModel> for Vec<Vec<f64>> {
+    fn from(m: ConstraintModel) -> Self {
+        let l = m.lambda;
+        (0..l.nrows()).map(|i| (0..l.ncols()).map(|j| l[(i, j)]).collect()).collect()
+    }
 }
 
 /// Scratch space of [`ConstraintModel::null_space_projector_into`] and
@@ -41,17 +72,30 @@ impl ProjectorWorkspace {
 }
 
 impl ConstraintModel {
-    /// Wraps `Lambda` (`s x t`, `1 <= s <= t`, finite). Rows need not be orthonormal for the
-    /// projector, but every learner in this crate returns orthonormal rows.
+    /// Wraps `Lambda` (`s x t`, `1 <= s < t`, finite, rows orthonormal to
+    /// [`ORTHONORMAL_TOLERANCE`]).
+    ///
+    /// # Errors
+    /// [`Error::InvalidRows`], [`Error::NonFinite`] naming the row, [`Error::NotOrthonormal`].
     pub fn new(lambda: Mat<f64>) -> Result<Self> {
         let (s, t) = (lambda.nrows(), lambda.ncols());
-        if s == 0 || s > t {
+        if s == 0 || s >= t {
             return Err(Error::InvalidRows { rows: s, t });
         }
         for i in 0..s {
             if (0..t).any(|j| !lambda[(i, j)].is_finite()) {
                 return Err(Error::NonFinite { what: "lambda", sample: i });
             }
+        }
+        let mut deviation = 0.0f64;
+        for a in 0..s {
+            for b in 0..=a {
+                let dot: f64 = (0..t).map(|j| lambda[(a, j)] * lambda[(b, j)]).sum();
+                deviation = crate::linalg::worse(deviation, dot - if a == b { 1.0 } else { 0.0 });
+            }
+        }
+        if !(deviation <= ORTHONORMAL_TOLERANCE) {
+            return Err(Error::NotOrthonormal { deviation, tolerance: ORTHONORMAL_TOLERANCE });
         }
         Ok(Self { lambda })
     }
@@ -277,9 +321,26 @@ mod tests {
         })
     }
 
+    /// Gram-Schmidt on the rows.
+    fn orthonormal_rows(mut m: Mat<f64>) -> Mat<f64> {
+        for i in 0..m.nrows() {
+            for k in 0..i {
+                let d: f64 = (0..m.ncols()).map(|j| m[(i, j)] * m[(k, j)]).sum();
+                for j in 0..m.ncols() {
+                    m[(i, j)] -= d * m[(k, j)];
+                }
+            }
+            let n = (0..m.ncols()).map(|j| m[(i, j)] * m[(i, j)]).sum::<f64>().sqrt();
+            for j in 0..m.ncols() {
+                m[(i, j)] /= n;
+            }
+        }
+        m
+    }
+
     #[test]
     fn projector_is_symmetric_idempotent_and_annihilated_by_a() {
-        let lam = Mat::from_fn(2, 4, |i, j| ((i * 4 + j) as f64 * 1.3).cos());
+        let lam = orthonormal_rows(Mat::from_fn(2, 4, |i, j| ((i * 4 + j) as f64 * 1.3).cos()));
         let model = ConstraintModel::new(lam).unwrap();
         let j = jac();
         let n = model.null_space_projector(j.as_ref()).unwrap();
@@ -302,12 +363,16 @@ mod tests {
 
     #[test]
     fn rank_deficient_a_drops_dependent_rows() {
-        // two identical rows: rank 1
-        let lam = Mat::from_fn(2, 4, |_, j| if j == 0 { 1.0 } else { 0.0 });
+        // Lambda picks the first two task rows, and J repeats its first row: rank 1
+        let lam = Mat::from_fn(2, 4, |i, j| if i == j { 1.0 } else { 0.0 });
         let model = ConstraintModel::new(lam).unwrap();
+        let mut j = jac();
+        for c in 0..5 {
+            j[(1, c)] = j[(0, c)];
+        }
         let mut ws = ProjectorWorkspace::new();
         let mut n = Mat::zeros(5, 5);
-        model.null_space_projector_into(jac().as_ref(), n.as_mut(), &mut ws).unwrap();
+        model.null_space_projector_into(j.as_ref(), n.as_mut(), &mut ws).unwrap();
         assert_eq!(ws.rank(), 1);
         assert!((&n * &n - &n).norm_max() < 1e-14);
     }
@@ -322,7 +387,13 @@ mod tests {
         let mut l = Mat::zeros(1, 3);
         l[(0, 1)] = f64::NAN;
         assert!(matches!(ConstraintModel::new(l), Err(Error::NonFinite { what: "lambda", .. })));
-        let model = ConstraintModel::new(Mat::from_fn(1, 3, |_, j| j as f64)).unwrap();
+        assert!(matches!(
+            ConstraintModel::new(Mat::identity(3, 3)),
+            Err(Error::InvalidRows { rows: 3, t: 3 })
+        ));
+        let e = ConstraintModel::new(Mat::from_fn(1, 3, |_, j| j as f64)).unwrap_err();
+        assert!(matches!(e, Error::NotOrthonormal { deviation, .. } if deviation == 4.0), "{e}");
+        let model = ConstraintModel::new(Mat::from_fn(1, 3, |_, j| (j == 2) as u8 as f64)).unwrap();
         assert!(matches!(
             model.null_space_projector(jac().as_ref()),
             Err(Error::DimensionMismatch { .. })

@@ -1,4 +1,4 @@
-//! Fitting parameters, validated once ([`FitParams::check`]).
+//! Fitting parameters, validated once ([`ConstraintParams::check`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -7,9 +7,44 @@ use crate::error::{Error, Result};
 /// Which learner to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum Method {
+pub enum ConstraintMethod {
     /// The paper's quadratic program (eq. 12-15) solved by our augmented-Lagrangian
     /// Newton method (`al-newton`).
+    ///
+    /// # Method
+    /// The paper's learner (Section III, eq. 12-15): minimise `1/2 lam^T D lam` subject to
+    /// `lambda_i^T lambda_j = delta_ij`, with `D = I_s (x) M`, by an augmented Lagrangian
+    /// whose subproblems are solved by a globalised Newton method with the exact Hessian.
+    ///
+    /// With `Y_ij = mu_ij + rho c_ij` (`c = Lambda Lambda^T - I`, one entry per pair `i <= j`)
+    /// and `Z` equal to `Y` with its diagonal doubled, the augmented Lagrangian
+    /// `L = 1/2 tr(Lambda M Lambda^T) + sum mu c + rho/2 sum c^2` has
+    /// - gradient `Lambda M + Z Lambda` (row `i` is the block of `lambda_i`),
+    /// - Hessian blocks `H_ii = M + Z_ii I + rho (4 l_i l_i^T + sum_{j != i} l_j l_j^T)` and
+    ///   `H_ij = Z_ij I + rho l_j l_i^T` (`i != j`), i.e. `D + sum_k Y_k H_k + rho sum_k g_k g_k^T`
+    ///   with `D`'s part taken block by block from `M` (never an `st x st` `D`).
+    ///
+    /// The objective and the constraints are invariant under `Lambda -> Q Lambda` (`Q`
+    /// orthogonal), so every minimiser lies on an `s(s-1)/2`-dimensional manifold and the
+    /// Hessian is singular along the rotations `delta lambda_i = lambda_j`,
+    /// `delta lambda_j = -lambda_i` (`i < j`). Left alone, Newton drifts along that flat
+    /// manifold each time the multipliers change. The Newton matrix therefore gets the gauge
+    /// term `gamma T T^T` over the orthonormalised rotation directions `T = [t_1 ...]`, the
+    /// step is `d = -P (H + gamma T T^T)^-1 P g` with `P = I - T T^T` (no motion along the
+    /// rotations), and the inner iterations stop on the gradient with its rotation part
+    /// projected out (that part is `O(|Z| |c|)` and vanishes with `c`). At a minimiser the
+    /// rotations are flat directions of a stationary point, so `H T = 0` there; near it this
+    /// step differs from Newton's step restricted to the complement of `T` (the solution with
+    /// `P H P + gamma T T^T`) by `O(|H T|)`, which keeps the quadratic convergence for a
+    /// quarter of the cost (a rank-`k` update instead of `W = H T` and a rank-`2k` update).
+    /// A shift `tau I` is added only when the matrix is indefinite (far from the solution),
+    /// and an Armijo backtracking line search on `L` globalises the step. Multipliers are updated with `mu += rho c`; `rho` grows tenfold
+    /// when `max |c|` fails to shrink fourfold.
+    ///
+    /// # Reference
+    /// L. Armesto, J. Bosga, V. Ivan, S. Vijayakumar, *Efficient Learning of Constraints
+    /// and Generic Null Space Policies*, ICRA 2017, Section III; the derivation in full is
+    /// in `docs/constraints.md`.
     #[default]
     AlNewton,
     /// Closed form: the `s` eigenvectors of `M` with the smallest eigenvalues (`eigen`).
@@ -19,33 +54,34 @@ pub enum Method {
     SphericalLm,
 }
 
-impl Method {
+impl ConstraintMethod {
     /// The name used on the command line and in JSON files.
     pub fn name(self) -> &'static str {
         match self {
-            Method::AlNewton => "al-newton",
-            Method::Eigen => "eigen",
-            Method::SphericalLm => "spherical-lm",
+            ConstraintMethod::AlNewton => "al-newton",
+            ConstraintMethod::Eigen => "eigen",
+            ConstraintMethod::SphericalLm => "spherical-lm",
         }
     }
 
     /// All methods, in Table I order.
-    pub const ALL: [Method; 3] = [Method::AlNewton, Method::Eigen, Method::SphericalLm];
+    pub const ALL: [ConstraintMethod; 3] =
+        [ConstraintMethod::AlNewton, ConstraintMethod::Eigen, ConstraintMethod::SphericalLm];
 }
 
-impl std::fmt::Display for Method {
+impl std::fmt::Display for ConstraintMethod {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
 }
 
-impl std::str::FromStr for Method {
+impl std::str::FromStr for ConstraintMethod {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         match s {
-            "al-newton" => Ok(Method::AlNewton),
-            "eigen" => Ok(Method::Eigen),
-            "spherical-lm" => Ok(Method::SphericalLm),
+            "al-newton" => Ok(ConstraintMethod::AlNewton),
+            "eigen" => Ok(ConstraintMethod::Eigen),
+            "spherical-lm" => Ok(ConstraintMethod::SphericalLm),
             _ => Err(Error::InvalidParameter {
                 name: "method",
                 reason: "expected al-newton, eigen or spherical-lm",
@@ -79,11 +115,11 @@ impl Default for SphericalLmParams {
 
 /// Parameters of [`crate::fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FitParams {
+pub struct ConstraintParams {
     /// The learner.
-    pub method: Method,
+    pub method: ConstraintMethod,
     /// Constraint rows `s`; `None` chooses `s` from the spectrum of `M` (see
-    /// [`crate::FitReport::rows_choice`]).
+    /// [`crate::ConstraintReport::rows_choice`]).
     pub rows: Option<usize>,
     /// Seed of the random initial point(s).
     pub seed: u64,
@@ -118,14 +154,14 @@ pub struct FitParams {
     /// solved problem keeps orthonormal rows in the scaled coordinates; the returned
     /// `Lambda` is re-orthonormalised in the task space (same row space).
     pub whiten_by_reach: bool,
-    /// Options of [`Method::SphericalLm`].
+    /// Options of [`ConstraintMethod::SphericalLm`].
     pub spherical: SphericalLmParams,
 }
 
-impl Default for FitParams {
+impl Default for ConstraintParams {
     fn default() -> Self {
         Self {
-            method: Method::AlNewton,
+            method: ConstraintMethod::AlNewton,
             rows: None,
             seed: 0,
             max_outer_iterations: 30,
@@ -144,13 +180,13 @@ impl Default for FitParams {
     }
 }
 
-/// Parameters that passed [`FitParams::check`].
+/// Parameters that passed [`ConstraintParams::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ValidParams(pub(crate) FitParams);
+pub struct ValidConstraintParams(pub(crate) ConstraintParams);
 
-impl ValidParams {
+impl ValidConstraintParams {
     /// The checked parameters.
-    pub fn get(&self) -> &FitParams {
+    pub fn get(&self) -> &ConstraintParams {
         &self.0
     }
 }
@@ -171,9 +207,9 @@ fn fraction(name: &'static str, x: f64) -> Result<()> {
     }
 }
 
-impl FitParams {
+impl ConstraintParams {
     /// Validates every field once.
-    pub fn check(&self) -> Result<ValidParams> {
+    pub fn check(&self) -> Result<ValidConstraintParams> {
         if self.rows == Some(0) {
             return Err(Error::InvalidParameter { name: "rows", reason: "must be at least 1" });
         }
@@ -210,7 +246,7 @@ impl FitParams {
                 reason: "must be at least 1",
             });
         }
-        Ok(ValidParams(*self))
+        Ok(ValidConstraintParams(*self))
     }
 }
 
@@ -221,21 +257,21 @@ mod tests {
 
     #[test]
     fn defaults_are_valid_and_bad_values_rejected() {
-        assert!(FitParams::default().check().is_ok());
-        let bad = FitParams { penalty: -1.0, ..Default::default() };
+        assert!(ConstraintParams::default().check().is_ok());
+        let bad = ConstraintParams { penalty: -1.0, ..Default::default() };
         assert!(matches!(bad.check(), Err(Error::InvalidParameter { name: "penalty", .. })));
-        let bad = FitParams { rows: Some(0), ..Default::default() };
+        let bad = ConstraintParams { rows: Some(0), ..Default::default() };
         assert!(matches!(bad.check(), Err(Error::InvalidParameter { name: "rows", .. })));
-        let bad = FitParams { null_tolerance: 2.0, ..Default::default() };
+        let bad = ConstraintParams { null_tolerance: 2.0, ..Default::default() };
         assert!(matches!(bad.check(), Err(Error::InvalidParameter { name: "null_tolerance", .. })));
     }
 
     #[test]
     fn method_names_round_trip() {
-        for m in Method::ALL {
-            assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        for m in ConstraintMethod::ALL {
+            assert_eq!(m.name().parse::<ConstraintMethod>().unwrap(), m);
             assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
         }
-        assert!("newton".parse::<Method>().is_err());
+        assert!("newton".parse::<ConstraintMethod>().is_err());
     }
 }

@@ -77,7 +77,7 @@ impl Problem {
     }
 
     /// Like [`Problem::new`], but also keeps every `v_n` (needed by
-    /// [`crate::Method::SphericalLm`]).
+    /// [`crate::ConstraintMethod::SphericalLm`]).
     pub fn with_samples(t: usize) -> Result<Self> {
         Self::build(t, true)
     }

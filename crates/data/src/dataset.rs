@@ -1,4 +1,4 @@
-//! The [`Dataset`] type: the arrays of SPEC section 7 and their consistency rules.
+//! The [`Dataset`] type: the arrays of `docs/data.md` and their consistency rules.
 
 use serde::{Deserialize, Serialize};
 
@@ -41,7 +41,7 @@ impl Metadata {
 }
 
 /// N samples of the model `u(x) = A(x)^+ b(x) + N(x) pi(x)`, `A(x) = Lambda J(x)`
-/// (paper eq. 1, 2, 9); the arrays and shapes of SPEC section 7. Row `n` of every
+/// (paper eq. 1, 2, 9); the arrays and shapes of `docs/data.md`. Row `n` of every
 /// per-sample array belongs to sample `n`.
 ///
 /// Fields are public so data can be built directly; [`Dataset::validate`] checks that

@@ -75,7 +75,7 @@ pub enum Error {
     /// A required array is absent from a file.
     #[error("required array `{array}` is missing")]
     MissingArray {
-        /// Name of the array (SPEC section 7).
+        /// Name of the array (`docs/data.md`).
         array: String,
     },
     /// An array has the wrong rank or a dimension inconsistent with the others.

@@ -59,6 +59,17 @@ pub use array::{Matrix, Stack, StackRef};
 pub use binary::{from_bin_bytes, to_bin_bytes};
 pub use dataset::{Dataset, Metadata, Split, FORMAT_VERSION};
 pub use error::{Error, Shape};
+
+/// Seed of sub-stream `index` of `seed` (the SplitMix64 finaliser). Every crate of the
+/// workspace derives its random streams (k-means restarts, episodes, trials, the random
+/// start of each constraint set) with it, so results do not depend on the order in which
+/// threads run.
+pub fn derive_seed(seed: u64, index: u64) -> u64 {
+    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 pub use npz::{from_npz_bytes, to_npz_bytes};
 
 /// A file format of this crate.

@@ -422,7 +422,7 @@ mod tests {
         assert!((v - (1.0 / 3.0) / var).abs() < 1e-15);
     }
 
-    /// SPEC section 2: nUPE, nCPE, nCCE divide by the variance of `pi`, nPPE and nPOE by
+    /// Eq. 4-8: nUPE, nCPE, nCCE divide by the variance of `pi`, nPPE and nPOE by
     /// that of `u`, and the numerator is the mean squared distance of the first two.
     #[test]
     fn each_metric_divides_by_its_documented_normaliser() {

@@ -32,11 +32,12 @@ use criterion::{
     Throughput,
 };
 use faer::prelude::Solve;
-use faer::{Mat, MatMut, MatRef, Side};
-use nullspace_constraints::{ConstraintModel, ProjectorWorkspace};
+use faer::{Mat, MatRef, Side};
+use nullspace_constraints::GroupedConstraints;
+use nullspace_data::{Split, StackRef};
 use nullspace_policy::policy::{DEFAULT_RIDGE_CCL, DEFAULT_RIDGE_CPL};
 use nullspace_policy::{
-    fit_with_weights, kmeans, Allocation, FieldParams, FitParams, KMeansParams, Policy, Projection,
+    kmeans, Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection,
     ReceptiveFields,
 };
 use nullspace_sim::{generate, WipingConfig};
@@ -69,57 +70,30 @@ impl Problem {
         MatRef::from_row_major_slice(&self.x_test, self.x_test.len() / self.d, self.d)
     }
     fn cpl(&self) -> Projection<'_> {
-        Projection::Cpl { projectors: &self.projectors, rows: self.q, cols: self.q }
+        let projectors = StackRef::new(&self.projectors, self.n, self.q, self.q);
+        Projection::Cpl(projectors.expect("one q x q projector per training sample"))
     }
 }
 
-/// The data of `xtask/src/table2.rs::run_trial` at noise 0.1, Nc = 12.
+/// The data of `xtask/src/table2.rs::run_trial` at noise 0.1, Nc = 12, with the true
+/// projectors of the training samples.
 fn problem() -> Problem {
     let cfg = WipingConfig { noise: 0.1, ..Default::default() };
     let data =
         generate(&cfg, CONFIGS, ORIENTATIONS, SEED).expect("simulating the wiping task").dataset;
     let held_out = ((ORIENTATIONS as f64 / 10.0).round() as usize).max(1);
-    let first_test = (ORIENTATIONS - held_out) as i64;
-    let (train_idx, test_idx): (Vec<usize>, Vec<usize>) =
-        (0..data.len()).partition(|&i| data.group_of(i) < first_test);
-    let train = data.try_subset(&train_idx).expect("training subset");
-    let test = data.try_subset(&test_idx).expect("test subset");
-    let (n, d, q, t) = (
-        train.len(),
-        train.state_dim(),
-        train.action_dim(),
-        train.jacobian.as_ref().expect("simulated data have Jacobians").rows(),
-    );
+    let Split { train, test } = data.hold_out_groups(held_out).expect("held-out orientations");
+    let jacobians = train.jacobian().expect("simulated data have Jacobians").view();
     let lambda = train.lambda.as_ref().expect("simulated data carry the true Lambda");
-    let models: Vec<ConstraintModel> = (0..lambda.len())
-        .map(|g| {
-            let l = MatRef::from_row_major_slice(lambda.matrix(g), lambda.rows(), lambda.cols());
-            ConstraintModel::new(l.to_owned()).expect("the true Lambda is a valid model")
-        })
-        .collect();
-    let mut projectors = vec![0.0; n * q * q];
-    let mut ws = ProjectorWorkspace::new();
-    for (i, block) in projectors.chunks_exact_mut(q * q).enumerate() {
-        let g = usize::try_from(train.group_of(i)).expect("simulated group ids are >= 0");
-        models[g]
-            .null_space_projector_into(
-                MatRef::from_row_major_slice(
-                    train.jacobian.as_ref().expect("simulated data have Jacobians").matrix(i),
-                    t,
-                    q,
-                ),
-                MatMut::from_row_major_slice_mut(block, q, q),
-                &mut ws,
-            )
-            .expect("projector of a training sample");
-    }
+    let truth = GroupedConstraints::from_lambdas(lambda.view()).expect("the true models");
+    let projectors = truth.projectors(jacobians, train.group.as_deref()).expect("projectors");
     Problem {
-        n,
-        d,
-        q,
+        n: train.len(),
+        d: train.state_dim(),
+        q: train.action_dim(),
         x: train.x.as_slice().to_vec(),
         u: train.u.as_slice().to_vec(),
-        projectors,
+        projectors: projectors.into_vec(),
         x_test: test.x.as_slice().to_vec(),
     }
 }
@@ -298,10 +272,11 @@ fn bench(c: &mut Criterion) {
         assert_eq!(bi.as_slice(), ti, "brute-force and table samples of model {m}");
         assert!(max_rel_diff(tw, bw) <= 1e-12, "brute-force and table weights of model {m}");
     }
-    let cpl_params = FitParams { ridge: DEFAULT_RIDGE_CPL, parallel: false };
-    let ccl_params = FitParams { ridge: DEFAULT_RIDGE_CCL, parallel: false };
-    let cpl =
-        fit_with_weights(pb.x(), pb.u(), pb.cpl(), &fields, &table, &cpl_params).expect("CPL fit");
+    let cpl_params = PolicyParams { ridge: DEFAULT_RIDGE_CPL, parallel: false };
+    let ccl_params = PolicyParams { ridge: DEFAULT_RIDGE_CCL, parallel: false };
+    let cpl_fit = cpl_params.fit_with_weights(pb.x(), pb.u(), pb.cpl(), &fields, &table);
+    let cpl_fit = cpl_fit.expect("CPL fit");
+    let cpl = &cpl_fit.policy;
     // The naive peer assembles the model with the median number of samples.
     let mut by_size: Vec<usize> = (0..fields.len()).collect();
     by_size.sort_by_key(|&m| table.model(m).0.len());
@@ -322,7 +297,7 @@ fn bench(c: &mut Criterion) {
     let n_test = pred.nrows();
     let mut out = vec![0.0; q];
     for i in 0..n_test {
-        brute_force_predict_into(&cpl, fp.cutoff, &pb.x_test[i * d..(i + 1) * d], &mut out);
+        brute_force_predict_into(cpl, fp.cutoff, &pb.x_test[i * d..(i + 1) * d], &mut out);
         let lib: Vec<f64> = (0..q).map(|a| pred[(i, a)]).collect();
         let err = max_rel_diff(&lib, &out);
         assert!(err <= 1e-10, "brute-force and library prediction of test state {i}: {err:e}");
@@ -334,8 +309,8 @@ fn bench(c: &mut Criterion) {
          equations {:.3} s, solves {:.3} s",
         pairs as f64 / n as f64,
         idx.len(),
-        cpl.report().seconds_normal_equations,
-        cpl.report().seconds_solves,
+        cpl_fit.timing.normal_equations,
+        cpl_fit.timing.solves,
     );
 
     let mut g = slow(c, "kmeans");
@@ -364,12 +339,17 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(pairs as u64));
     g.bench_function(BenchmarkId::new("cpl", format!("K={k},pairs={pairs}")), |bch| {
         bch.iter(|| {
-            fit_with_weights(pb.x(), pb.u(), pb.cpl(), &fields, &table, &cpl_params).expect("CPL")
+            cpl_params
+                .fit_with_weights(pb.x(), pb.u(), pb.cpl(), &fields, &table)
+                .map(|f| f.policy)
+                .expect("CPL")
         })
     });
     g.bench_function(BenchmarkId::new("ccl", format!("K={k},pairs={pairs}")), |bch| {
         bch.iter(|| {
-            fit_with_weights(pb.x(), pb.u(), Projection::Ccl, &fields, &table, &ccl_params)
+            ccl_params
+                .fit_with_weights(pb.x(), pb.u(), Projection::Ccl, &fields, &table)
+                .map(|f| f.policy)
                 .expect("CCL")
         })
     });
@@ -400,7 +380,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function(BenchmarkId::new("brute_force", format!("states={n_test}")), |bch| {
         bch.iter(|| {
             for xi in pb.x_test.chunks_exact(d) {
-                brute_force_predict_into(&cpl, fp.cutoff, black_box(xi), &mut out);
+                brute_force_predict_into(cpl, fp.cutoff, black_box(xi), &mut out);
             }
         })
     });
@@ -415,7 +395,7 @@ fn bench(c: &mut Criterion) {
         bch.iter(|| cpl.predict_into(black_box(x0), &mut out).expect("predict_into"))
     });
     g.bench_function(BenchmarkId::new("brute_force", "test_state_0"), |bch| {
-        bch.iter(|| brute_force_predict_into(&cpl, fp.cutoff, black_box(x0), &mut out))
+        bch.iter(|| brute_force_predict_into(cpl, fp.cutoff, black_box(x0), &mut out))
     });
     g.finish();
 }

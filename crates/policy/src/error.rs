@@ -68,36 +68,10 @@ pub enum Error {
         /// The failing Cholesky pivot.
         pivot: usize,
     },
-    /// A serialised policy was shorter than its header says.
-    #[error("truncated policy file: needed {needed} bytes, found {found}")]
-    Truncated {
-        /// Bytes needed.
-        needed: usize,
-        /// Bytes available.
-        found: usize,
-    },
-    /// The bytes do not start with the policy file magic.
-    #[error("not a nullspace policy file (bad magic)")]
-    BadMagic,
-    /// The file was written by an incompatible version of this crate.
-    #[error("unsupported policy file version {found} (this build reads {supported})")]
-    UnsupportedVersion {
-        /// Version in the file.
-        found: u32,
-        /// Version this build reads.
-        supported: u32,
-    },
-    /// The payload checksum does not match: the file is corrupt.
-    #[error(
-        "policy file checksum mismatch: header says {expected:#018x}, payload gives {found:#018x}"
-    )]
-    ChecksumMismatch {
-        /// Checksum stored in the header.
-        expected: u64,
-        /// Checksum of the payload read.
-        found: u64,
-    },
-    /// The payload decoded but does not describe a consistent policy, or did not decode.
+    /// A policy file of another kind or version, truncated, corrupt, or unwritable.
+    #[error(transparent)]
+    File(#[from] nullspace_data::Error),
+    /// A policy file whose payload passed its checksum but is not a consistent policy.
     #[error("corrupt policy file: {reason}")]
     Corrupt {
         /// What is inconsistent.

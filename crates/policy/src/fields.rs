@@ -19,7 +19,6 @@
 //! construction. [`Allocation::Fixed`] uses exactly the k-means centres.
 
 use std::collections::BinaryHeap;
-use std::time::Instant;
 
 use faer::MatRef;
 use serde::{Deserialize, Serialize};
@@ -139,7 +138,8 @@ impl FieldParams {
     }
 }
 
-/// What allocation did.
+/// What allocation did (no wall-clock times: the fields are part of a policy file, which
+/// must not change between two runs on the same data).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FieldReport {
     /// Centres placed by k-means.
@@ -152,10 +152,6 @@ pub struct FieldReport {
     pub kmeans_inertia: f64,
     /// k-means iterations.
     pub kmeans_iterations: usize,
-    /// Seconds in k-means.
-    pub seconds_kmeans: f64,
-    /// Seconds in the coverage pass and the index build.
-    pub seconds_coverage: f64,
 }
 
 /// The receptive fields: centres and a shared diagonal width.
@@ -326,12 +322,9 @@ impl ReceptiveFields {
         if k0 > n {
             return Err(Error::TooManyModels { models: k0, samples: n });
         }
-        let t0 = Instant::now();
         let km = KMeansParams { clusters: k0, ..params.kmeans.clone() };
         km.check(n)?;
         let run = kmeans_row_major(&z, d, &km);
-        let seconds_kmeans = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
         let mut centres = run.centres;
         let width = match params.width {
             WidthRule::Spread(h) => h,
@@ -357,8 +350,6 @@ impl ReceptiveFields {
             min_max_weight: (-0.5 * dmax / (width * width)).exp(),
             kmeans_inertia: run.inertia,
             kmeans_iterations: run.iterations,
-            seconds_kmeans,
-            seconds_coverage: t1.elapsed().as_secs_f64(),
         };
         let mut fields = Self {
             dim: d,

@@ -146,7 +146,7 @@ pub(crate) struct Run {
 pub(crate) fn kmeans_row_major(points: &[f64], d: usize, params: &KMeansParams) -> Run {
     let mut best: Option<Run> = None;
     for r in 0..params.restarts {
-        let mut rng = ChaCha8Rng::seed_from_u64(crate::derive_seed(params.seed, r as u64));
+        let mut rng = ChaCha8Rng::seed_from_u64(nullspace_data::derive_seed(params.seed, r as u64));
         let run = lloyd_hamerly(points, d, params, &mut rng);
         if best.as_ref().is_none_or(|b| run.inertia < b.inertia) {
             best = Some(run);

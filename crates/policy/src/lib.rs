@@ -18,7 +18,7 @@
 //!
 //! The crate computes sequentially and every type is `Send + Sync`; callers parallelise
 //! (e.g. one trial per rayon task). The optional parallel paths (`parallel: true` in
-//! [`KMeansParams`] and [`FitParams`]) give bit-identical results whatever the number of
+//! [`KMeansParams`] and [`PolicyParams`]) give bit-identical results whatever the number of
 //! threads.
 //!
 //! # Example
@@ -26,7 +26,8 @@
 //! sample, recovered by CPL with the true projectors:
 //! ```
 //! use faer::Mat;
-//! use nullspace_policy::{fit, Allocation, FieldParams, FitParams, Projection, ReceptiveFields};
+//! use nullspace_data::StackRef;
+//! use nullspace_policy::{Allocation, FieldParams, PolicyParams, Projection, ReceptiveFields};
 //!
 //! let n = 200;
 //! let x = Mat::from_fn(n, 2, |i, j| ((i * (j + 3)) as f64 * 0.37).sin());
@@ -47,13 +48,9 @@
 //!     x.as_ref(),
 //!     &FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() },
 //! )?;
-//! let policy = fit(
-//!     x.as_ref(),
-//!     ns_u.as_ref(),
-//!     Projection::Cpl { projectors: &projectors, rows: 2, cols: 2 },
-//!     &fields,
-//!     &FitParams { ridge: 1e-12, ..Default::default() },
-//! )?;
+//! let projectors = StackRef::new(&projectors, n, 2, 2)?;
+//! let params = PolicyParams { ridge: 1e-12, ..Default::default() };
+//! let policy = params.fit(x.as_ref(), ns_u.as_ref(), Projection::Cpl(projectors), &fields)?.policy;
 //! let mut out = [0.0; 2];
 //! policy.predict_into(&[0.3, -0.2], &mut out)?;
 //! let want = pi(&[0.3, -0.2]);
@@ -77,17 +74,9 @@ pub use error::{Error, Result};
 pub use fields::{Allocation, FieldParams, FieldReport, ReceptiveFields, WeightTable, WidthRule};
 pub use kmeans::{kmeans, KMeans, KMeansParams};
 pub use policy::{
-    fit, fit_with_weights, FitParams, FitReport, Method, ModelReport, Policy, Projection,
+    ModelReport, Policy, PolicyFit, PolicyMethod, PolicyParams, PolicyReport, PolicyTiming,
+    Projection,
 };
-
-/// Seed of sub-stream `index` of `seed` (SplitMix64; the same formula as the experiment
-/// driver's), so every restart or trial has its own RNG whatever the thread schedule.
-pub fn derive_seed(seed: u64, index: u64) -> u64 {
-    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
 
 #[cfg(test)]
 mod tests {

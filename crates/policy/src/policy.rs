@@ -7,7 +7,7 @@
 //! normal equations are well scaled and the ridge shrinks each model towards its local
 //! mean rather than towards a zero slope in raw units.
 //!
-//! Each model solves its own weighted least-squares problem (SPEC section 4):
+//! Each model solves its own weighted least-squares problem (eq. 17; `docs/policy.md`):
 //! `min_B sum_n w_m(x_n) ||ns_u_n - R_n B phi_n||^2` with `R_n = N̂_n` (CPL, eq. 17) or
 //! `R_n = P_n = û_n û_nᵀ` (CCL, Howard et al. 2009). With `b = vec(B)` row-major the
 //! normal equations are
@@ -22,7 +22,6 @@
 //! The system is solved by Cholesky (faer) after adding `ridge x mean(diag)` to the
 //! diagonal.
 
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
@@ -34,22 +33,18 @@ use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use nullspace_data::container::Kind;
+use nullspace_data::StackRef;
+
 use crate::error::{check_finite, to_row_major, Error, Result};
 use crate::fields::{ReceptiveFields, WeightTable};
 
 /// Which projection the local models are fitted through.
 #[derive(Debug, Clone, Copy)]
 pub enum Projection<'a> {
-    /// Constrained policy learning (eq. 17): one projector `N̂_n` per sample, row-major
-    /// `q x q` matrices stored one after the other (`len = N rows cols`).
-    Cpl {
-        /// The stacked projectors.
-        projectors: &'a [f64],
-        /// Rows of each projector (must be `q`).
-        rows: usize,
-        /// Columns of each projector (must be `q`).
-        cols: usize,
-    },
+    /// Constrained policy learning (eq. 17): one projector `N̂_n` (`q x q`) per sample,
+    /// e.g. from `nullspace_constraints::GroupedConstraints::projectors`.
+    Cpl(StackRef<'a>),
     /// Constraint consistent learning: `P_n = û_n û_nᵀ`, `û_n = ns_u_n / ||ns_u_n||`,
     /// built here from the targets.
     Ccl,
@@ -57,16 +52,16 @@ pub enum Projection<'a> {
 
 /// The method a policy was fitted with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Method {
+pub enum PolicyMethod {
     /// LWCPL.
     Cpl,
     /// LWCCL.
     Ccl,
 }
 
-/// Parameters of [`fit`].
+/// Parameters of the local least-squares fits ([`PolicyParams::fit`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitParams {
+pub struct PolicyParams {
     /// Ridge, relative to the mean diagonal of each model's normal matrix.
     pub ridge: f64,
     /// Fit the local models on the rayon pool (results do not change).
@@ -79,10 +74,10 @@ pub const DEFAULT_RIDGE_CPL: f64 = 1e-1;
 /// one direction per sample, and strong shrinkage towards the minimum-norm solution is
 /// what keeps its unobserved components small.
 pub const DEFAULT_RIDGE_CCL: f64 = 1.0;
-/// Default relative ridge of [`FitParams`] (LWCPL's).
+/// Default relative ridge of [`PolicyParams`] (LWCPL's).
 pub const DEFAULT_RIDGE: f64 = DEFAULT_RIDGE_CPL;
 
-impl Default for FitParams {
+impl Default for PolicyParams {
     fn default() -> Self {
         Self { ridge: DEFAULT_RIDGE, parallel: false }
     }
@@ -102,23 +97,38 @@ pub struct ModelReport {
     pub condition_estimate: f64,
 }
 
-/// Fit diagnostics and where the time went.
+/// Fit diagnostics. They hold no wall-clock time, so a policy fitted twice from the same
+/// data is the same file byte for byte (the times are [`PolicyFit::timing`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitReport {
+pub struct PolicyReport {
     /// LWCPL or LWCCL.
-    pub method: Method,
+    pub method: PolicyMethod,
     /// The relative ridge used.
     pub ridge: f64,
     /// One entry per local model.
     pub models: Vec<ModelReport>,
     /// Stored (sample, model) pairs with non-negligible weight.
     pub pairs: usize,
-    /// Seconds computing the weights.
-    pub seconds_weights: f64,
+}
+
+/// Where the time of a fit went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PolicyTiming {
+    /// Seconds computing the weights (0 when they were given).
+    pub weights: f64,
     /// Seconds (summed over models) accumulating the normal equations.
-    pub seconds_normal_equations: f64,
+    pub normal_equations: f64,
     /// Seconds (summed over models) in Cholesky and the triangular solves.
-    pub seconds_solves: f64,
+    pub solves: f64,
+}
+
+/// A fitted policy and where the time of its fit went.
+#[derive(Debug, Clone)]
+pub struct PolicyFit {
+    /// The policy.
+    pub policy: Policy,
+    /// Seconds per stage.
+    pub timing: PolicyTiming,
 }
 
 /// A fitted locally weighted linear policy.
@@ -132,7 +142,7 @@ pub struct Policy {
     actions: usize,
     /// `K` blocks of `q x (n+1)` row-major coefficient matrices `B_m`.
     coefficients: Vec<f64>,
-    report: FitReport,
+    report: PolicyReport,
 }
 
 /// The stored form of [`Policy`]: the same fields in the same order, checked on the way in.
@@ -141,7 +151,7 @@ struct StoredPolicy {
     fields: ReceptiveFields,
     actions: usize,
     coefficients: Vec<f64>,
-    report: FitReport,
+    report: PolicyReport,
 }
 
 impl TryFrom<StoredPolicy> for Policy {
@@ -155,7 +165,32 @@ impl TryFrom<StoredPolicy> for Policy {
 }
 
 /// One local model's coefficients, report, and seconds in assembly and in the solve.
-type LocalFit = (Vec<f64>, ModelReport, f64, f64);
+struct LocalFit {
+    coefficients: Vec<f64>,
+    report: ModelReport,
+    seconds_assembly: f64,
+    seconds_solve: f64,
+}
+
+/// What every local fit of one policy shares: the fields, the standardised training
+/// states, the per-sample targets, and the ridge.
+struct LocalProblems<'a> {
+    fields: &'a ReceptiveFields,
+    /// Standardised states, row-major `N x n`.
+    zs: &'a [f64],
+    targets: &'a Targets,
+    q: usize,
+    ridge: f64,
+}
+
+/// The checked training data of a fit, row-major.
+struct TrainingSet<'a> {
+    xs: Vec<f64>,
+    us: Vec<f64>,
+    q: usize,
+    method: PolicyMethod,
+    projection: Projection<'a>,
+}
 
 /// Samples per GEMM chunk when accumulating the normal equations.
 const CHUNK: usize = 128;
@@ -221,8 +256,8 @@ fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
         let g = &mut gram[s * pg..(s + 1) * pg];
         let h = &mut rhs[s * q..(s + 1) * q];
         match projection {
-            Projection::Cpl { projectors, .. } => {
-                let r = &projectors[s * q * q..(s + 1) * q * q];
+            Projection::Cpl(projectors) => {
+                let r = projectors.block(s);
                 for a in 0..q {
                     for b in a..q {
                         g[packed(a, b, q)] = (0..q).map(|c| r[c * q + a] * r[c * q + b]).sum();
@@ -247,316 +282,300 @@ fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
     Targets { gram, rhs }
 }
 
-/// Fits a locally weighted policy to the targets `ns_u` (`N x q`) at states `x`
-/// (`N x n`), on the given receptive fields.
-///
-/// # Errors
-/// Empty data, shape mismatches (states, targets, fields, projectors), non-finite values,
-/// invalid parameters, and (only with `ridge = 0`) a singular local model.
-pub fn fit(
-    x: MatRef<'_, f64>,
-    ns_u: MatRef<'_, f64>,
-    projection: Projection<'_>,
-    fields: &ReceptiveFields,
-    params: &FitParams,
-) -> Result<Policy> {
-    let (_, q, method) = check_inputs(x, ns_u, &projection, fields, params)?;
-    let xs = to_row_major("states x", x)?;
-    let us = to_row_major("ns_u", ns_u)?;
-    let t0 = Instant::now();
-    let table = fields.weights_row_major(&xs);
-    let seconds_weights = t0.elapsed().as_secs_f64();
-    fit_inner(&xs, &us, q, method, projection, fields, &table, seconds_weights, params)
-}
+impl PolicyParams {
+    /// Fits a locally weighted policy to the targets `ns_u` (`N x q`) at states `x`
+    /// (`N x n`), on the given receptive fields.
+    ///
+    /// # Errors
+    /// Empty data, shape mismatches (states, targets, fields, projectors), non-finite
+    /// values, invalid parameters, and (only with `ridge = 0`) a singular local model.
+    pub fn fit(
+        &self,
+        x: MatRef<'_, f64>,
+        ns_u: MatRef<'_, f64>,
+        projection: Projection<'_>,
+        fields: &ReceptiveFields,
+    ) -> Result<PolicyFit> {
+        let data = self.training_set(x, ns_u, projection, fields)?;
+        let t0 = Instant::now();
+        let table = fields.weights_row_major(&data.xs);
+        let weights = t0.elapsed().as_secs_f64();
+        let mut fit = self.fit_local_models(&data, fields, &table)?;
+        fit.timing.weights = weights;
+        Ok(fit)
+    }
 
-/// [`fit`] with the weights of the training states already computed by
-/// [`ReceptiveFields::weights`] (for example once for both LWCPL and LWCCL on the same
-/// fields, as Table II does).
-///
-/// # Errors
-/// As [`fit`]; also a table that does not match the fields or the number of samples.
-pub fn fit_with_weights(
-    x: MatRef<'_, f64>,
-    ns_u: MatRef<'_, f64>,
-    projection: Projection<'_>,
-    fields: &ReceptiveFields,
-    table: &WeightTable,
-    params: &FitParams,
-) -> Result<Policy> {
-    let (n, q, method) = check_inputs(x, ns_u, &projection, fields, params)?;
-    if table.models() != fields.len() {
-        return Err(Error::DimensionMismatch {
-            what: "weight table models",
-            expected: fields.len(),
-            found: table.models(),
-        });
-    }
-    if table.max_weight().len() != n {
-        return Err(Error::DimensionMismatch {
-            what: "weight table samples",
-            expected: n,
-            found: table.max_weight().len(),
-        });
-    }
-    let xs = to_row_major("states x", x)?;
-    let us = to_row_major("ns_u", ns_u)?;
-    fit_inner(&xs, &us, q, method, projection, fields, table, 0.0, params)
-}
-
-/// Validates the inputs of a fit; returns `(N, q, method)`.
-fn check_inputs(
-    x: MatRef<'_, f64>,
-    ns_u: MatRef<'_, f64>,
-    projection: &Projection<'_>,
-    fields: &ReceptiveFields,
-    params: &FitParams,
-) -> Result<(usize, usize, Method)> {
-    let (n, d, q) = (x.nrows(), x.ncols(), ns_u.ncols());
-    if n == 0 {
-        return Err(Error::EmptyData { what: "training samples" });
-    }
-    if q == 0 {
-        return Err(Error::EmptyData { what: "action dimension" });
-    }
-    if ns_u.nrows() != n {
-        return Err(Error::DimensionMismatch {
-            what: "ns_u rows",
-            expected: n,
-            found: ns_u.nrows(),
-        });
-    }
-    if d != fields.dim() {
-        return Err(Error::DimensionMismatch {
-            what: "states x columns",
-            expected: fields.dim(),
-            found: d,
-        });
-    }
-    if !(params.ridge >= 0.0 && params.ridge.is_finite()) {
-        return Err(Error::InvalidParameter {
-            name: "ridge",
-            reason: format!("must be >= 0, got {}", params.ridge),
-        });
-    }
-    let method = match *projection {
-        Projection::Cpl { projectors, rows, cols } => {
-            if rows != q || cols != q {
-                return Err(Error::ProjectorShape { sample: 0, expected: q, rows, cols });
-            }
-            if projectors.len() != n * q * q {
-                return Err(Error::DimensionMismatch {
-                    what: "projectors length (N q q)",
-                    expected: n * q * q,
-                    found: projectors.len(),
-                });
-            }
-            check_finite("projectors", projectors, q * q)?;
-            Method::Cpl
+    /// [`PolicyParams::fit`] with the weights of the training states already computed
+    /// by [`ReceptiveFields::weights`] (for example once for both LWCPL and LWCCL on the
+    /// same fields, as Table II does).
+    ///
+    /// # Errors
+    /// As [`PolicyParams::fit`]; also a table that does not match the fields or the
+    /// number of samples.
+    pub fn fit_with_weights(
+        &self,
+        x: MatRef<'_, f64>,
+        ns_u: MatRef<'_, f64>,
+        projection: Projection<'_>,
+        fields: &ReceptiveFields,
+        table: &WeightTable,
+    ) -> Result<PolicyFit> {
+        let data = self.training_set(x, ns_u, projection, fields)?;
+        if table.models() != fields.len() {
+            return Err(Error::DimensionMismatch {
+                what: "weight table models",
+                expected: fields.len(),
+                found: table.models(),
+            });
         }
-        Projection::Ccl => Method::Ccl,
-    };
-    Ok((n, q, method))
-}
-
-#[allow(clippy::too_many_arguments)]
-fn fit_inner(
-    xs: &[f64],
-    us: &[f64],
-    q: usize,
-    method: Method,
-    projection: Projection<'_>,
-    fields: &ReceptiveFields,
-    table: &WeightTable,
-    seconds_weights: f64,
-    params: &FitParams,
-) -> Result<Policy> {
-    let d = fields.dim();
-    let tg = targets(us, q, &projection);
-    // Each sample appears in many local models: standardise it once.
-    let zs = fields.standardise_rows(xs);
-
-    let p = d + 1;
-    let k = fields.len();
-    let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
-        let (idx, w) = table.model(m);
-        fit_local(ws, fields, m, idx, w, &zs, &tg, q, params.ridge)
-    };
-    let results: Vec<Result<LocalFit>> = if params.parallel {
-        (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
-    } else {
-        let mut ws = Workspace::new(q, p);
-        (0..k).map(|m| fit_one(&mut ws, m)).collect()
-    };
-    let mut coefficients = Vec::with_capacity(k * q * p);
-    let mut models = Vec::with_capacity(k);
-    let (mut t_ne, mut t_sol) = (0.0, 0.0);
-    for r in results {
-        let (c, rep, a, b) = r?;
-        coefficients.extend_from_slice(&c);
-        models.push(rep);
-        t_ne += a;
-        t_sol += b;
+        if table.max_weight().len() != x.nrows() {
+            return Err(Error::DimensionMismatch {
+                what: "weight table samples",
+                expected: x.nrows(),
+                found: table.max_weight().len(),
+            });
+        }
+        self.fit_local_models(&data, fields, table)
     }
-    Ok(Policy {
-        fields: fields.clone(),
-        actions: q,
-        coefficients,
-        report: FitReport {
-            method,
-            ridge: params.ridge,
-            models,
-            pairs: table.pairs(),
-            seconds_weights,
-            seconds_normal_equations: t_ne,
-            seconds_solves: t_sol,
-        },
-    })
-}
 
-#[allow(clippy::too_many_arguments)]
-fn fit_local(
-    ws: &mut Workspace,
-    fields: &ReceptiveFields,
-    m: usize,
-    idx: &[u32],
-    w: &[f64],
-    zs: &[f64],
-    tg: &Targets,
-    q: usize,
-    ridge: f64,
-) -> Result<LocalFit> {
-    let t0 = Instant::now();
-    let d = fields.dim();
-    let p = d + 1;
-    let pg = q * (q + 1) / 2;
-    let centre = &fields.centres[m * d..(m + 1) * d];
-    let inv_h = 1.0 / fields.width;
-    ws.m.fill(0.0);
-    ws.r.fill(0.0);
-    let (mut wsum, mut w2sum) = (0.0, 0.0);
-    for (ci, wc) in idx.chunks(CHUNK).zip(w.chunks(CHUNK)) {
-        let rows = ci.len();
-        for (row, (&s, &wt)) in ci.iter().zip(wc).enumerate() {
-            let s = s as usize;
-            wsum += wt;
-            w2sum += wt * wt;
-            let phi = ws.phit.col_as_slice_mut(row);
-            for ((f, z), c) in phi.iter_mut().zip(&zs[s * d..(s + 1) * d]).zip(centre) {
-                *f = (z - c) * inv_h;
-            }
-            phi[d] = 1.0;
-            let phi = ws.phit.col_as_slice(row);
-            // Packed upper triangle, row by row: the order of `packed(i, j, p)`.
-            let kcol = ws.kt.col_as_slice_mut(row);
-            let mut at = 0;
-            for i in 0..p {
-                let fi = phi[i];
-                for (kv, fj) in kcol[at..at + p - i].iter_mut().zip(&phi[i..]) {
-                    *kv = fi * fj;
+    /// Validates the inputs of a fit and copies them row-major.
+    fn training_set<'a>(
+        &self,
+        x: MatRef<'_, f64>,
+        ns_u: MatRef<'_, f64>,
+        projection: Projection<'a>,
+        fields: &ReceptiveFields,
+    ) -> Result<TrainingSet<'a>> {
+        let (n, d, q) = (x.nrows(), x.ncols(), ns_u.ncols());
+        if n == 0 {
+            return Err(Error::EmptyData { what: "training samples" });
+        }
+        if q == 0 {
+            return Err(Error::EmptyData { what: "action dimension" });
+        }
+        if ns_u.nrows() != n {
+            return Err(Error::DimensionMismatch {
+                what: "ns_u rows",
+                expected: n,
+                found: ns_u.nrows(),
+            });
+        }
+        if d != fields.dim() {
+            return Err(Error::DimensionMismatch {
+                what: "states x columns",
+                expected: fields.dim(),
+                found: d,
+            });
+        }
+        if !(self.ridge >= 0.0 && self.ridge.is_finite()) {
+            return Err(Error::InvalidParameter {
+                name: "ridge",
+                reason: format!("must be >= 0, got {}", self.ridge),
+            });
+        }
+        let method = match projection {
+            Projection::Cpl(projectors) => {
+                let (rows, cols) = (projectors.rows(), projectors.cols());
+                if rows != q || cols != q {
+                    return Err(Error::ProjectorShape { sample: 0, expected: q, rows, cols });
                 }
-                at += p - i;
+                if projectors.len() != n {
+                    return Err(Error::DimensionMismatch {
+                        what: "projectors (one per sample)",
+                        expected: n,
+                        found: projectors.len(),
+                    });
+                }
+                check_finite("projectors", projectors.as_slice(), q * q)?;
+                PolicyMethod::Cpl
             }
-            let g = &tg.gram[s * pg..(s + 1) * pg];
-            for (y, gv) in ws.yt.col_as_slice_mut(row).iter_mut().zip(g) {
-                *y = wt * gv;
-            }
-            let h = &tg.rhs[s * q..(s + 1) * q];
-            for (hv, hs) in ws.ht.col_as_slice_mut(row).iter_mut().zip(h) {
-                *hv = wt * hs;
-            }
-        }
-        matmul(
-            ws.m.as_mut(),
-            Accum::Add,
-            ws.yt.as_ref().subcols(0, rows),
-            ws.kt.as_ref().subcols(0, rows).transpose(),
-            1.0,
-            Par::Seq,
-        );
-        matmul(
-            ws.r.as_mut(),
-            Accum::Add,
-            ws.ht.as_ref().subcols(0, rows),
-            ws.phit.as_ref().subcols(0, rows).transpose(),
-            1.0,
-            Par::Seq,
-        );
+            Projection::Ccl => PolicyMethod::Ccl,
+        };
+        let xs = to_row_major("states x", x)?;
+        let us = to_row_major("ns_u", ns_u)?;
+        Ok(TrainingSet { xs, us, q, method, projection })
     }
-    let dim = q * p;
-    for a in 0..q {
-        for b in 0..q {
-            let ab = packed(a, b, q);
-            for i in 0..p {
-                for j in 0..p {
-                    ws.a[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
+
+    /// One weighted least-squares fit per receptive field.
+    fn fit_local_models(
+        &self,
+        data: &TrainingSet<'_>,
+        fields: &ReceptiveFields,
+        table: &WeightTable,
+    ) -> Result<PolicyFit> {
+        let q = data.q;
+        let targets = targets(&data.us, q, &data.projection);
+        // Each sample appears in many local models: standardise it once.
+        let zs = fields.standardise_rows(&data.xs);
+        let problems = LocalProblems { fields, zs: &zs, targets: &targets, q, ridge: self.ridge };
+        let p = fields.dim() + 1;
+        let k = fields.len();
+        let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
+            let (idx, w) = table.model(m);
+            problems.fit(ws, m, idx, w)
+        };
+        let results: Vec<Result<LocalFit>> = if self.parallel {
+            (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
+        } else {
+            let mut ws = Workspace::new(q, p);
+            (0..k).map(|m| fit_one(&mut ws, m)).collect()
+        };
+        let mut coefficients = Vec::with_capacity(k * q * p);
+        let mut models = Vec::with_capacity(k);
+        let mut timing = PolicyTiming::default();
+        for r in results {
+            let local = r?;
+            coefficients.extend_from_slice(&local.coefficients);
+            models.push(local.report);
+            timing.normal_equations += local.seconds_assembly;
+            timing.solves += local.seconds_solve;
+        }
+        let report =
+            PolicyReport { method: data.method, ridge: self.ridge, models, pairs: table.pairs() };
+        let policy = Policy { fields: fields.clone(), actions: q, coefficients, report };
+        Ok(PolicyFit { policy, timing })
+    }
+}
+
+impl LocalProblems<'_> {
+    /// The fit of local model `m` from its samples `idx` with weights `w`.
+    fn fit(&self, ws: &mut Workspace, m: usize, idx: &[u32], w: &[f64]) -> Result<LocalFit> {
+        let LocalProblems { fields, zs, targets: tg, q, ridge } = *self;
+        let t0 = Instant::now();
+        let d = fields.dim();
+        let p = d + 1;
+        let pg = q * (q + 1) / 2;
+        let centre = &fields.centres[m * d..(m + 1) * d];
+        let inv_h = 1.0 / fields.width;
+        ws.m.fill(0.0);
+        ws.r.fill(0.0);
+        let (mut wsum, mut w2sum) = (0.0, 0.0);
+        for (ci, wc) in idx.chunks(CHUNK).zip(w.chunks(CHUNK)) {
+            let rows = ci.len();
+            for (row, (&s, &wt)) in ci.iter().zip(wc).enumerate() {
+                let s = s as usize;
+                wsum += wt;
+                w2sum += wt * wt;
+                let phi = ws.phit.col_as_slice_mut(row);
+                for ((f, z), c) in phi.iter_mut().zip(&zs[s * d..(s + 1) * d]).zip(centre) {
+                    *f = (z - c) * inv_h;
+                }
+                phi[d] = 1.0;
+                let phi = ws.phit.col_as_slice(row);
+                // Packed upper triangle, row by row: the order of `packed(i, j, p)`.
+                let kcol = ws.kt.col_as_slice_mut(row);
+                let mut at = 0;
+                for i in 0..p {
+                    let fi = phi[i];
+                    for (kv, fj) in kcol[at..at + p - i].iter_mut().zip(&phi[i..]) {
+                        *kv = fi * fj;
+                    }
+                    at += p - i;
+                }
+                let g = &tg.gram[s * pg..(s + 1) * pg];
+                for (y, gv) in ws.yt.col_as_slice_mut(row).iter_mut().zip(g) {
+                    *y = wt * gv;
+                }
+                let h = &tg.rhs[s * q..(s + 1) * q];
+                for (hv, hs) in ws.ht.col_as_slice_mut(row).iter_mut().zip(h) {
+                    *hv = wt * hs;
                 }
             }
+            matmul(
+                ws.m.as_mut(),
+                Accum::Add,
+                ws.yt.as_ref().subcols(0, rows),
+                ws.kt.as_ref().subcols(0, rows).transpose(),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                ws.r.as_mut(),
+                Accum::Add,
+                ws.ht.as_ref().subcols(0, rows),
+                ws.phit.as_ref().subcols(0, rows).transpose(),
+                1.0,
+                Par::Seq,
+            );
         }
-        for i in 0..p {
-            ws.b[(a * p + i, 0)] = ws.r[(a, i)];
+        let dim = q * p;
+        for a in 0..q {
+            for b in 0..q {
+                let ab = packed(a, b, q);
+                for i in 0..p {
+                    for j in 0..p {
+                        ws.a[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
+                    }
+                }
+            }
+            for i in 0..p {
+                ws.b[(a * p + i, 0)] = ws.r[(a, i)];
+            }
         }
-    }
-    let t1 = Instant::now();
-    let trace: f64 = (0..dim).map(|i| ws.a[(i, i)]).sum();
-    let report_empty = || ModelReport {
-        samples: idx.len(),
-        weight_sum: wsum,
-        effective_samples: if w2sum > 0.0 { wsum * wsum / w2sum } else { 0.0 },
-        condition_estimate: f64::INFINITY,
-    };
-    if !(trace > 0.0) {
-        // No information: the model predicts zero (ridge-only solution).
+        let t1 = Instant::now();
+        let trace: f64 = (0..dim).map(|i| ws.a[(i, i)]).sum();
+        let report_empty = || ModelReport {
+            samples: idx.len(),
+            weight_sum: wsum,
+            effective_samples: if w2sum > 0.0 { wsum * wsum / w2sum } else { 0.0 },
+            condition_estimate: f64::INFINITY,
+        };
+        if !(trace > 0.0) {
+            // No information: the model predicts zero (ridge-only solution).
+            let t2 = Instant::now();
+            return Ok(LocalFit {
+                coefficients: vec![0.0; dim],
+                report: report_empty(),
+                seconds_assembly: (t1 - t0).as_secs_f64(),
+                seconds_solve: (t2 - t1).as_secs_f64(),
+            });
+        }
+        let lambda = ridge * trace / dim as f64;
+        for i in 0..dim {
+            ws.a[(i, i)] += lambda;
+        }
+        let stack = MemStack::new(&mut ws.mem);
+        match cholesky_in_place(
+            ws.a.as_mut(),
+            Default::default(),
+            Par::Seq,
+            stack,
+            Default::default(),
+        ) {
+            Ok(_) => {}
+            Err(LltError::NonPositivePivot { index }) => {
+                return Err(Error::NotPositiveDefinite { model: m, pivot: index });
+            }
+        }
+        let stack = MemStack::new(&mut ws.mem);
+        solve_in_place(ws.a.as_ref(), ws.b.as_mut(), Par::Seq, stack);
+        let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
+        for i in 0..dim {
+            lmax = lmax.max(ws.a[(i, i)]);
+            lmin = lmin.min(ws.a[(i, i)]);
+        }
+        let coeffs: Vec<f64> = (0..dim).map(|i| ws.b[(i, 0)]).collect();
         let t2 = Instant::now();
-        return Ok((
-            vec![0.0; dim],
-            report_empty(),
-            (t1 - t0).as_secs_f64(),
-            (t2 - t1).as_secs_f64(),
-        ));
+        let mut report = report_empty();
+        report.condition_estimate = (lmax / lmin).powi(2);
+        Ok(LocalFit {
+            coefficients: coeffs,
+            report,
+            seconds_assembly: (t1 - t0).as_secs_f64(),
+            seconds_solve: (t2 - t1).as_secs_f64(),
+        })
     }
-    let lambda = ridge * trace / dim as f64;
-    for i in 0..dim {
-        ws.a[(i, i)] += lambda;
-    }
-    let stack = MemStack::new(&mut ws.mem);
-    match cholesky_in_place(ws.a.as_mut(), Default::default(), Par::Seq, stack, Default::default())
-    {
-        Ok(_) => {}
-        Err(LltError::NonPositivePivot { index }) => {
-            return Err(Error::NotPositiveDefinite { model: m, pivot: index });
-        }
-    }
-    let stack = MemStack::new(&mut ws.mem);
-    solve_in_place(ws.a.as_ref(), ws.b.as_mut(), Par::Seq, stack);
-    let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
-    for i in 0..dim {
-        lmax = lmax.max(ws.a[(i, i)]);
-        lmin = lmin.min(ws.a[(i, i)]);
-    }
-    let coeffs: Vec<f64> = (0..dim).map(|i| ws.b[(i, 0)]).collect();
-    let t2 = Instant::now();
-    let mut report = report_empty();
-    report.condition_estimate = (lmax / lmin).powi(2);
-    Ok((coeffs, report, (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64()))
 }
 
 /// Largest state dimension standardised into a stack buffer by [`Policy::predict_into`].
 const STACK_DIM: usize = 64;
 
-/// File magic of serialised policies.
-const MAGIC: &[u8; 8] = b"NSPOLICY";
-/// Format version of serialised policies.
-pub const FORMAT_VERSION: u32 = 2;
-const HEADER: usize = 8 + 4 + 8 + 8;
+/// Format version of serialised policies (3: the shared container header with CRC-32, and
+/// no wall-clock times in the report).
+pub const FORMAT_VERSION: u32 = 3;
 
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
+/// The framing of policy files in the shared container layout of `nullspace-data`.
+const KIND: Kind = Kind { name: "nullspace policy", magic: *b"NSPOLICY", version: FORMAT_VERSION };
 
 impl Policy {
     /// State dimension `n`.
@@ -576,7 +595,7 @@ impl Policy {
         &self.fields
     }
     /// Fit diagnostics: per-model sample counts, effective weights, conditioning, timings.
-    pub fn report(&self) -> &FitReport {
+    pub fn report(&self) -> &PolicyReport {
         &self.report
     }
     /// `B_m` (`q x (n+1)` row-major), acting on `phi_m(x) = [(z - c_m)/h; 1]`.
@@ -695,60 +714,26 @@ impl Policy {
         Ok(out)
     }
 
-    /// Serialises the policy: magic, format version, payload length, FNV-1a checksum,
-    /// then the bincode 2 payload.
+    /// Serialises the policy: the container header (magic, format version, CRC-32,
+    /// payload length), then the bincode 2 payload.
+    ///
+    /// # Errors
+    /// [`Error::Encode`].
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let payload = bincode::serde::encode_to_vec(self, bincode::config::standard())
+        let mut out = KIND.begin(8 * self.coefficients.len() + 1024);
+        bincode::serde::encode_into_std_write(self, &mut out, bincode::config::standard())
             .map_err(|e| Error::Encode { reason: e.to_string() })?;
-        let mut out = Vec::with_capacity(HEADER + payload.len());
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
-        out.extend_from_slice(&payload);
-        Ok(out)
+        Ok(KIND.seal(out))
     }
 
     /// Reads a policy written by [`Policy::to_bytes`], checking every header field and
     /// the consistency of the decoded model.
+    ///
+    /// # Errors
+    /// [`Error::File`] for a file of another kind or version, truncated or corrupt
+    /// (checksum), [`Error::Corrupt`] for a payload that does not decode to a policy.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        if bytes.len() < HEADER {
-            if !MAGIC.starts_with(&bytes[..bytes.len().min(8)]) {
-                return Err(Error::BadMagic);
-            }
-            return Err(Error::Truncated { needed: HEADER, found: bytes.len() });
-        }
-        if &bytes[..8] != MAGIC {
-            return Err(Error::BadMagic);
-        }
-        let word = |a: usize, b: usize| -> [u8; 8] {
-            let mut w = [0u8; 8];
-            w.copy_from_slice(&bytes[a..b]);
-            w
-        };
-        let mut v = [0u8; 4];
-        v.copy_from_slice(&bytes[8..12]);
-        let version = u32::from_le_bytes(v);
-        if version != FORMAT_VERSION {
-            return Err(Error::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
-        }
-        let len = u64::from_le_bytes(word(12, 20));
-        let sum = u64::from_le_bytes(word(20, 28));
-        let available = (bytes.len() - HEADER) as u64;
-        if len > available {
-            return Err(Error::Truncated {
-                needed: HEADER.saturating_add(usize::try_from(len).unwrap_or(usize::MAX)),
-                found: bytes.len(),
-            });
-        }
-        if len < available {
-            return Err(Error::Corrupt { reason: format!("{} trailing bytes", available - len) });
-        }
-        let payload = &bytes[HEADER..];
-        let found = fnv1a64(payload);
-        if found != sum {
-            return Err(Error::ChecksumMismatch { expected: sum, found });
-        }
+        let payload = KIND.open(bytes)?;
         let (policy, used): (Policy, usize) =
             bincode::serde::decode_from_slice(payload, bincode::config::standard())
                 .map_err(|e| Error::Corrupt { reason: e.to_string() })?;
@@ -781,34 +766,13 @@ impl Policy {
         Ok(())
     }
 
-    /// Writes the policy to `path` (atomically: a temporary file, then a rename).
+    /// Writes the policy to `path` atomically (a synced temporary file renamed over it,
+    /// then the folder synced): the old file or the new one, never a part.
+    ///
+    /// # Errors
+    /// [`Error::Encode`], or [`Error::File`] naming the path.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let bytes = self.to_bytes()?;
-        let io = |source| Error::Io { path: path.to_path_buf(), source };
-        // A uniquely named temporary file in the target's folder (so the rename never
-        // crosses file systems and two outputs with the same stem cannot collide); it is
-        // removed if anything fails.
-        let folder = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        let mut builder = tempfile::Builder::new();
-        builder.prefix(".nullspace-policy-").suffix(".tmp");
-        // Temporary files are private (0600); the policy gets what `File::create` gives
-        // (0666 less the umask), or keeps the permissions of the file it replaces.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            builder.permissions(std::fs::Permissions::from_mode(0o666));
-        }
-        let mut tmp = builder.tempfile_in(folder).map_err(io)?;
-        if let Ok(old) = std::fs::metadata(path) {
-            tmp.as_file().set_permissions(old.permissions()).map_err(io)?;
-        }
-        tmp.write_all(&bytes).map_err(io)?;
-        tmp.as_file().sync_all().map_err(io)?;
-        tmp.persist(path).map_err(|e| io(e.error))?;
-        Ok(())
+        Ok(nullspace_data::write_bytes_atomic(path, &self.to_bytes()?)?)
     }
 
     /// Reads a policy from `path`.
@@ -830,7 +794,10 @@ mod tests {
         let u = Mat::from_fn(60, 2, |i, j| ((i + j) as f64 * 0.1).cos());
         let p = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
         let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
-        fit(x.as_ref(), u.as_ref(), Projection::Ccl, &f, &FitParams::default()).unwrap()
+        PolicyParams::default()
+            .fit(x.as_ref(), u.as_ref(), Projection::Ccl, &f)
+            .map(|f| f.policy)
+            .unwrap()
     }
 
     /// Payloads that pass the checksum (to_bytes computes it) but describe an impossible

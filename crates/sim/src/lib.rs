@@ -58,5 +58,4 @@ pub use frame::EeFrame;
 pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
-pub use rng::derive_seed;
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};

@@ -5,14 +5,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-/// Seed of sub-stream `index` of `seed` (SplitMix64 finaliser), the formula the whole
-/// workspace uses (`xtask/src/common.rs`).
-pub fn derive_seed(seed: u64, index: u64) -> u64 {
-    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub(crate) use nullspace_data::derive_seed;
 
 /// What a stream is used for; the domain separates streams with equal indices.
 #[derive(Debug, Clone, Copy)]

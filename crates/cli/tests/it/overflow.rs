@@ -76,7 +76,7 @@ fn learn_constraint_names_the_array_that_overflows() {
         let out = learn_constraint(&data, dir.path());
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert_eq!(stdout.matches("nPPE/nPOE not computed").count(), 4, "{stdout}");
+        assert_eq!(stdout.matches("nPPE/nPOE not computed").count(), 1, "{stdout}");
         assert!(stdout.contains(&format!("`{array}`")) && stdout.contains("overflow"), "{stdout}");
         assert!(!stdout.contains("inf") && !stdout.contains("NaN"), "{stdout}");
     }

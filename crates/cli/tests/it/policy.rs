@@ -118,7 +118,7 @@ fn cpl_learns_the_toy_policy_and_beats_ccl() {
         scores.push((metric(&stdout, "nUPE"), metric(&stdout, "nCPE"), metric(&stdout, "nCCE")));
     }
     let (cpl, ccl) = (scores[0], scores[1]);
-    // Metric ordering of SPEC section 2, and CPL's accuracy on a smooth policy.
+    // Metric ordering nUPE >= nCPE >= nCCE (eq. 4-6), and CPL's accuracy on a smooth policy.
     assert!(cpl.0 >= cpl.1 && cpl.1 >= cpl.2 - 1e-12, "{cpl:?}");
     assert!(cpl.0 < 0.05 && cpl.1 < 0.02, "cpl {cpl:?}");
     // CCL sees one equation per sample, CPL two: CCL is worse on nUPE and nCPE (1.9x and
@@ -145,7 +145,7 @@ fn learn_policy_errors_are_clear() {
     .unwrap();
     let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("group 1 has no learned constraints"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("constraint set (group) 1 has no constraint model"));
     // More models than samples.
     let out = learn_policy(&train, &pol, &["--method", "ccl", "--models", "1000"]);
     assert!(!out.status.success());

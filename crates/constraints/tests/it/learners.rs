@@ -1,12 +1,12 @@
 //! Each learner on the wiping-like problem, the identifiability report and the errors.
 
 use faer::Mat;
-use nullspace_constraints::{fit, Error, FitParams, Method, Problem};
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, Error, Problem};
 
 use crate::common::{log10_nppe, row_projector, wiping};
 
-fn params(method: Method, seed: u64) -> FitParams {
-    FitParams { method, rows: Some(3), seed, ..Default::default() }
+fn params(method: ConstraintMethod, seed: u64) -> ConstraintParams {
+    ConstraintParams { method, rows: Some(3), seed, ..Default::default() }
 }
 
 #[test]
@@ -15,7 +15,7 @@ fn al_newton_recovers_the_wiping_constraint() {
     let problem = data.problem(false);
     let truth = row_projector(data.lambda.as_ref());
     for seed in 0..5 {
-        let f = fit(&problem, &params(Method::AlNewton, seed)).unwrap();
+        let f = params(ConstraintMethod::AlNewton, seed).fit(&problem).unwrap();
         let r = &f.report;
         assert!(r.max_constraint_violation < 1e-13, "c = {}", r.max_constraint_violation);
         assert!(r.kkt_residual < 1e-12, "kkt = {}", r.kkt_residual);
@@ -32,8 +32,8 @@ fn al_newton_recovers_the_wiping_constraint() {
 fn closed_form_matches_al_newton_and_truth() {
     let data = wiping(200, 2);
     let problem = data.problem(false);
-    let e = fit(&problem, &params(Method::Eigen, 0)).unwrap();
-    let a = fit(&problem, &params(Method::AlNewton, 9)).unwrap();
+    let e = params(ConstraintMethod::Eigen, 0).fit(&problem).unwrap();
+    let a = params(ConstraintMethod::AlNewton, 9).fit(&problem).unwrap();
     let (pe, pa) = (row_projector(e.model.lambda()), row_projector(a.model.lambda()));
     assert!((&pe - &pa).norm_max() < 1e-11);
     assert!((&pe - row_projector(data.lambda.as_ref())).norm_max() < 1e-11);
@@ -49,7 +49,7 @@ fn closed_form_matches_al_newton_and_truth() {
 fn identifiability_is_detected_and_resolved() {
     let data = wiping(200, 3);
     let problem = data.problem(false);
-    let f = fit(&problem, &params(Method::Eigen, 0)).unwrap();
+    let f = params(ConstraintMethod::Eigen, 0).fit(&problem).unwrap();
     let id = &f.report.identifiability;
     assert_eq!(id.near_zero, 5, "{id:?}");
     assert_eq!(id.unreached, 2);
@@ -61,8 +61,8 @@ fn identifiability_is_detected_and_resolved() {
     let sv = a.singular_values().unwrap();
     assert!(sv[2] > 1e-3 * sv[0]);
     // without the restriction the report says the subspace is not unique
-    let loose = FitParams { restrict_to_reach: false, ..params(Method::Eigen, 0) };
-    let g = fit(&problem, &loose).unwrap();
+    let loose = ConstraintParams { restrict_to_reach: false, ..params(ConstraintMethod::Eigen, 0) };
+    let g = loose.fit(&problem).unwrap();
     assert!(!g.report.identifiability.unique);
     assert_eq!(g.report.identifiability.near_zero_solved, 5);
     assert!(g.report.identifiability.note.contains("NOT unique"));
@@ -72,8 +72,11 @@ fn identifiability_is_detected_and_resolved() {
 fn rows_are_chosen_from_the_spectrum() {
     let data = wiping(100, 4);
     let problem = data.problem(true);
-    for method in [Method::AlNewton, Method::Eigen, Method::SphericalLm] {
-        let f = fit(&problem, &FitParams { method, rows: None, ..Default::default() }).unwrap();
+    for method in
+        [ConstraintMethod::AlNewton, ConstraintMethod::Eigen, ConstraintMethod::SphericalLm]
+    {
+        let f =
+            ConstraintParams { method, rows: None, ..Default::default() }.fit(&problem).unwrap();
         assert_eq!(f.report.rows, 3, "{method}: {}", f.report.rows_choice);
         assert!(
             f.report.rows_choice.contains("chosen") || f.report.rows_choice.contains("toolbox")
@@ -86,7 +89,7 @@ fn spherical_lm_recovers_the_wiping_constraint() {
     let data = wiping(150, 5);
     let problem = data.problem(true);
     let truth = row_projector(data.lambda.as_ref());
-    let f = fit(&problem, &params(Method::SphericalLm, 3)).unwrap();
+    let f = params(ConstraintMethod::SphericalLm, 3).fit(&problem).unwrap();
     assert_eq!(f.model.rows(), 3);
     assert!(f.report.max_constraint_violation < 1e-12);
     let p = row_projector(f.model.lambda());
@@ -116,8 +119,13 @@ fn spherical_lm_on_a_single_hidden_direction() {
         let u: Vec<f64> = r.iter().zip(&w).map(|(a, b)| a - d * b).collect();
         p.push(eye.as_ref(), &u).unwrap();
     }
-    let f = fit(&p, &FitParams { method: Method::SphericalLm, rows: None, ..Default::default() })
-        .unwrap();
+    let f = ConstraintParams {
+        method: ConstraintMethod::SphericalLm,
+        rows: None,
+        ..Default::default()
+    }
+    .fit(&p)
+    .unwrap();
     assert_eq!(f.model.rows(), 1, "{}", f.report.rows_choice);
     let dot: f64 = (0..4).map(|i| f.model.lambda()[(0, i)] * w[i]).sum();
     assert!((dot.abs() - 1.0).abs() < 1e-10, "dot = {dot}");
@@ -128,26 +136,29 @@ fn bad_inputs_are_typed_errors() {
     let data = wiping(30, 6);
     let problem = data.problem(false);
     assert!(matches!(
-        fit(&problem, &FitParams { rows: Some(9), ..Default::default() }),
+        ConstraintParams { rows: Some(9), ..Default::default() }.fit(&problem),
         Err(Error::InvalidRows { rows: 9, t: 9 })
     ));
     assert!(matches!(
-        fit(&problem, &params(Method::SphericalLm, 0)),
+        params(ConstraintMethod::SphericalLm, 0).fit(&problem),
         Err(Error::SamplesRequired { method: "spherical-lm" })
     ));
     let empty = Problem::new(9).unwrap();
-    assert!(matches!(fit(&empty, &params(Method::Eigen, 0)), Err(Error::TooFewSamples { .. })));
+    assert!(matches!(
+        params(ConstraintMethod::Eigen, 0).fit(&empty),
+        Err(Error::TooFewSamples { .. })
+    ));
     let zeros =
         Problem::from_row_major(9, 7, &data.jacobians[..63 * 5], &[0.0; 35], false).unwrap();
     assert!(matches!(
-        fit(&zeros, &params(Method::AlNewton, 0)),
+        params(ConstraintMethod::AlNewton, 0).fit(&zeros),
         Err(Error::AllZeroActions { samples: 5 })
     ));
     // Finite inputs whose squares overflow: named as overflow, not as zero actions.
     let mut u_huge = data.u[..35].to_vec();
     u_huge[3] = 1e300;
     let huge = Problem::from_row_major(9, 7, &data.jacobians[..63 * 5], &u_huge, false).unwrap();
-    let err = fit(&huge, &params(Method::AlNewton, 0)).unwrap_err();
+    let err = params(ConstraintMethod::AlNewton, 0).fit(&huge).unwrap_err();
     assert!(matches!(err, Error::Overflow { what } if what.starts_with("M ")), "{err:?}");
     assert!(err.to_string().contains("overflow"));
     let mut j_huge = data.jacobians[..63 * 5].to_vec();
@@ -156,17 +167,17 @@ fn bad_inputs_are_typed_errors() {
     u_zero_there[..7].iter_mut().for_each(|v| *v = 0.0);
     let huge_j = Problem::from_row_major(9, 7, &j_huge, &u_zero_there, false).unwrap();
     assert!(matches!(
-        fit(&huge_j, &params(Method::Eigen, 0)),
+        params(ConstraintMethod::Eigen, 0).fit(&huge_j),
         Err(Error::Overflow { what: "G = sum J J^T" })
     ));
     let few =
         Problem::from_row_major(9, 7, &data.jacobians[..63 * 2], &data.u[..14], false).unwrap();
     assert!(matches!(
-        fit(&few, &params(Method::Eigen, 0)),
+        params(ConstraintMethod::Eigen, 0).fit(&few),
         Err(Error::TooFewSamples { needed: 4, found: 2 })
     ));
-    let bad = FitParams { penalty: 0.0, ..Default::default() };
-    assert!(matches!(fit(&problem, &bad), Err(Error::InvalidParameter { name: "penalty", .. })));
+    let bad = ConstraintParams { penalty: 0.0, ..Default::default() };
+    assert!(matches!(bad.fit(&problem), Err(Error::InvalidParameter { name: "penalty", .. })));
 }
 
 #[test]
@@ -178,8 +189,8 @@ fn partial_problems_merge_to_the_same_fit() {
     let b = Problem::from_row_major(9, 7, &data.jacobians[60 * 63..], &data.u[60 * 7..], false)
         .unwrap();
     a.merge(&b).unwrap();
-    let fa = fit(&a, &params(Method::Eigen, 0)).unwrap();
-    let fw = fit(&whole, &params(Method::Eigen, 0)).unwrap();
+    let fa = params(ConstraintMethod::Eigen, 0).fit(&a).unwrap();
+    let fw = params(ConstraintMethod::Eigen, 0).fit(&whole).unwrap();
     assert!(
         (row_projector(fa.model.lambda()) - row_projector(fw.model.lambda())).norm_max() < 1e-11
     );

@@ -2,7 +2,7 @@
 //! subspace (and N̂) as the closed form, on random problems.
 
 use faer::Mat;
-use nullspace_constraints::{fit, FitParams, Method, Problem};
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, Problem};
 use proptest::prelude::*;
 
 use crate::common::row_projector;
@@ -41,9 +41,9 @@ proptest! {
         let q = t + 1;
         let planted = planted * s; // either none or exactly s hidden rows
         let problem = random_problem(t, q, t + n_extra, planted, seed);
-        let base = FitParams { rows: Some(s), seed: init, ..Default::default() };
-        let a = fit(&problem, &FitParams { method: Method::AlNewton, ..base }).unwrap();
-        let e = fit(&problem, &FitParams { method: Method::Eigen, ..base }).unwrap();
+        let base = ConstraintParams { rows: Some(s), seed: init, ..Default::default() };
+        let a = ConstraintParams { method: ConstraintMethod::AlNewton, ..base }.fit(&problem).unwrap();
+        let e = ConstraintParams { method: ConstraintMethod::Eigen, ..base }.fit(&problem).unwrap();
         prop_assert!(a.report.max_constraint_violation < 1e-13, "c = {}", a.report.max_constraint_violation);
         prop_assert!(a.report.kkt_residual < 1e-11, "kkt = {}", a.report.kkt_residual);
         prop_assert!(a.report.optimality_gap < 1e-10, "gap = {}", a.report.optimality_gap);
@@ -61,9 +61,22 @@ proptest! {
     fn projector_laws(t in 2usize..8, q in 2usize..8, seed in any::<u64>()) {
         let mut state = seed | 1;
         let mut next = || { state ^= state << 13; state ^= state >> 7; state ^= state << 17; (state % 2000) as f64 / 1000.0 - 1.0 };
-        let s = 1 + (seed as usize % t.min(q));
-        let s = s.min(t);
-        let lam = Mat::from_fn(s, t, |_, _| next());
+        // a model has 1 <= s < t orthonormal rows (Gram-Schmidt of random rows)
+        let s = 1 + (seed as usize % (t - 1).min(q));
+        let mut lam = Mat::from_fn(s, t, |_, _| next());
+        for i in 0..s {
+            for k in 0..i {
+                let d: f64 = (0..t).map(|c| lam[(i, c)] * lam[(k, c)]).sum();
+                for c in 0..t {
+                    lam[(i, c)] -= d * lam[(k, c)];
+                }
+            }
+            let norm = (0..t).map(|c| lam[(i, c)] * lam[(i, c)]).sum::<f64>().sqrt();
+            prop_assume!(norm > 1e-6);
+            for c in 0..t {
+                lam[(i, c)] /= norm;
+            }
+        }
         let j = Mat::from_fn(t, q, |_, _| next());
         let model = nullspace_constraints::ConstraintModel::new(lam.clone()).unwrap();
         let n = model.null_space_projector(j.as_ref()).unwrap();

@@ -1,4 +1,4 @@
-//! Integration tests: the metric orderings of SPEC section 2 on random constrained data.
+//! Integration tests: the metric orderings nUPE >= nCPE >= nCCE, nPPE >= nPOE on random constrained data.
 #![allow(clippy::unwrap_used)]
 
 use faer::{Mat, MatRef};

@@ -2,9 +2,15 @@
 #![allow(clippy::unwrap_used)]
 
 use faer::Mat;
+use nullspace_data::StackRef;
 use nullspace_policy::{
-    fit, Allocation, Error, FieldParams, FitParams, Policy, Projection, ReceptiveFields, WidthRule,
+    Allocation, Error, FieldParams, Policy, PolicyParams, Projection, ReceptiveFields, WidthRule,
 };
+
+/// CPL through the row-major `r x c` projectors stacked in `p`.
+fn cpl(p: &[f64], r: usize, c: usize) -> Projection<'_> {
+    Projection::Cpl(StackRef::new(p, p.len() / (r * c), r, c).unwrap())
+}
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -85,14 +91,10 @@ fn cpl_recovers_a_noise_free_linear_policy_exactly() {
         },
     )
     .unwrap();
-    let policy = fit(
-        pb.x.as_ref(),
-        pb.ns_u.as_ref(),
-        Projection::Cpl { projectors: &pb.projectors, rows: 7, cols: 7 },
-        &fields,
-        &FitParams { ridge: 1e-13, parallel: false },
-    )
-    .unwrap();
+    let policy = PolicyParams { ridge: 1e-13, parallel: false }
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&pb.projectors, 7, 7), &fields)
+        .map(|f| f.policy)
+        .unwrap();
     let pred = policy.predict(pb.x.as_ref()).unwrap();
     let err = max_abs_diff(&pred, &pb.pi);
     assert!(err < 1e-7, "max error {err}");
@@ -110,19 +112,17 @@ fn cpl_recovers_a_noise_free_linear_policy_exactly() {
 fn parallel_fit_is_bit_identical() {
     let pb = linear_problem(600, 2, 3, 1, 5);
     let fields = ReceptiveFields::allocate(pb.x.as_ref(), &FieldParams::default()).unwrap();
-    let seq = fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &FitParams::default())
+    let seq = PolicyParams::default()
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+        .map(|f| f.policy)
         .unwrap();
     for threads in [1, 2, 4] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let par = pool
             .install(|| {
-                fit(
-                    pb.x.as_ref(),
-                    pb.ns_u.as_ref(),
-                    Projection::Ccl,
-                    &fields,
-                    &FitParams { parallel: true, ..Default::default() },
-                )
+                PolicyParams { parallel: true, ..Default::default() }
+                    .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+                    .map(|f| f.policy)
             })
             .unwrap();
         for m in 0..seq.models() {
@@ -141,27 +141,19 @@ fn ccl_is_consistent_with_the_true_policy() {
         &FieldParams { allocation: Allocation::Fixed { models: 8 }, ..Default::default() },
     )
     .unwrap();
-    let ccl = fit(
-        pb.x.as_ref(),
-        pb.ns_u.as_ref(),
-        Projection::Ccl,
-        &fields,
-        &FitParams { ridge: 1e-13, ..Default::default() },
-    )
-    .unwrap();
+    let ccl = PolicyParams { ridge: 1e-13, ..Default::default() }
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+        .map(|f| f.policy)
+        .unwrap();
     let e_ccl = max_abs_diff(&ccl.predict(pb.x.as_ref()).unwrap(), &pb.pi);
     assert!(e_ccl < 1e-6, "ccl {e_ccl}");
     // Fitting the observations as if unconstrained (identity projectors) is biased.
     let eye: Vec<f64> =
         (0..800).flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]).collect();
-    let naive = fit(
-        pb.x.as_ref(),
-        pb.ns_u.as_ref(),
-        Projection::Cpl { projectors: &eye, rows: 3, cols: 3 },
-        &fields,
-        &FitParams::default(),
-    )
-    .unwrap();
+    let naive = PolicyParams::default()
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&eye, 3, 3), &fields)
+        .map(|f| f.policy)
+        .unwrap();
     let e_naive = max_abs_diff(&naive.predict(pb.x.as_ref()).unwrap(), &pb.pi);
     assert!(e_naive > 1e3 * e_ccl.max(1e-9), "naive {e_naive}");
 }
@@ -173,7 +165,10 @@ fn small_policy() -> Policy {
         &FieldParams { allocation: Allocation::Fixed { models: 5 }, ..Default::default() },
     )
     .unwrap();
-    fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &FitParams::default()).unwrap()
+    PolicyParams::default()
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+        .map(|f| f.policy)
+        .unwrap()
 }
 
 /// Eq. 19 evaluated directly: every model whose weight exceeds the cutoff, in the
@@ -190,7 +185,9 @@ fn prediction_equals_eq19_over_the_models_above_the_cutoff() {
         },
     )
     .unwrap();
-    let p = fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &FitParams::default())
+    let p = PolicyParams::default()
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+        .map(|f| f.policy)
         .unwrap();
     let (d, q) = (3, 2);
     let spread = fields.widths();
@@ -244,7 +241,7 @@ fn save_and_load_round_trip() {
         assert_eq!(mode(&path), mode(&plain));
         std::fs::remove_file(&plain).unwrap();
     }
-    assert!(matches!(policy.save(&dir.join("no-such-folder/p.bin")), Err(Error::Io { .. })));
+    assert!(matches!(policy.save(&dir.join("no-such-folder/p.bin")), Err(Error::File(_))));
     let back = Policy::load(&path).unwrap();
     assert_eq!(policy, back);
     let mut a = [0.0; 2];
@@ -264,20 +261,33 @@ fn tempfile_dir() -> std::path::PathBuf {
 
 #[test]
 fn header_errors_are_typed() {
+    use nullspace_data::Error as File;
     let bytes = small_policy().to_bytes().unwrap();
-    assert!(matches!(Policy::from_bytes(&bytes[..5]), Err(Error::Truncated { .. })));
-    assert!(matches!(Policy::from_bytes(&bytes[..bytes.len() - 1]), Err(Error::Truncated { .. })));
-    assert!(matches!(
-        Policy::from_bytes(b"GARBAGE!xxxxxxxxxxxxxxxxxxxxxxxxxxxx"),
-        Err(Error::BadMagic)
-    ));
+    let file_error = |b: &[u8]| match Policy::from_bytes(b) {
+        Err(Error::File(e)) => e,
+        other => panic!("expected a file error, got {other:?}"),
+    };
+    assert!(matches!(file_error(&bytes[..5]), File::Truncated { .. }));
+    assert!(matches!(file_error(&bytes[..bytes.len() - 1]), File::Truncated { .. }));
+    let e = file_error(b"GARBAGE!xxxxxxxxxxxxxxxxxxxxxxxxxxxx");
+    assert!(matches!(e, File::BadMagic { kind: "nullspace policy", .. }), "{e}");
+    assert!(e.to_string().starts_with("not a nullspace policy file"), "{e}");
+    // a data file is not a policy file
+    let data = nullspace_data::Dataset::new(
+        nullspace_data::Matrix::zeros(2, 1),
+        nullspace_data::Matrix::zeros(2, 1),
+        nullspace_data::Stack::zeros(2, 1, 1),
+    )
+    .unwrap();
+    let bin = nullspace_data::to_bin_bytes(&data).unwrap();
+    assert!(matches!(file_error(&bin), File::BadMagic { .. }));
     let mut v = bytes.clone();
     v[8] = 99;
-    assert!(matches!(Policy::from_bytes(&v), Err(Error::UnsupportedVersion { found: 99, .. })));
+    assert!(matches!(file_error(&v), File::UnsupportedVersion { found: 99, .. }));
     let mut v = bytes.clone();
     let last = v.len() - 1;
     v[last] ^= 1;
-    assert!(matches!(Policy::from_bytes(&v), Err(Error::ChecksumMismatch { .. })));
+    assert!(matches!(file_error(&v), File::Checksum { .. }));
 }
 
 proptest! {
@@ -306,7 +316,7 @@ proptest! {
         let eye: Vec<f64> = (0..120).flat_map(|_| [1.0, 0.0, 0.0, 1.0]).collect();
         let u = Mat::from_fn(120, 2, |_, j| if j == 0 { c0 } else { c1 });
         let fields = ReceptiveFields::allocate(x.as_ref(), &FieldParams { allocation: Allocation::Fixed { models: 6 }, ..Default::default() }).unwrap();
-        let p = fit(x.as_ref(), u.as_ref(), Projection::Cpl { projectors: &eye, rows: 2, cols: 2 }, &fields, &FitParams { ridge: 1e-10, ..Default::default() }).unwrap();
+        let p = PolicyParams { ridge: 1e-10, ..Default::default() }.fit(x.as_ref(), u.as_ref(), cpl(&eye, 2, 2), &fields).map(|f| f.policy).unwrap();
         let mut out = [0.0; 2];
         p.predict_into(&[rng.random::<f64>() * 3.0 - 1.0, 0.5], &mut out).unwrap();
         prop_assert!((out[0] - c0).abs() < 1e-6 && (out[1] - c1).abs() < 1e-6);
@@ -321,57 +331,41 @@ fn bad_input_is_typed() {
         &FieldParams { allocation: Allocation::Fixed { models: 3 }, ..Default::default() },
     )
     .unwrap();
-    let fp = FitParams::default();
+    let fp = PolicyParams::default();
     // Rows disagree.
     let short = Mat::<f64>::zeros(49, 3);
     assert!(matches!(
-        fit(pb.x.as_ref(), short.as_ref(), Projection::Ccl, &fields, &fp),
+        fp.fit(pb.x.as_ref(), short.as_ref(), Projection::Ccl, &fields).map(|f| f.policy),
         Err(Error::DimensionMismatch { what: "ns_u rows", expected: 50, found: 49 })
     ));
     // State dimension disagrees with the fields.
     let wide = Mat::<f64>::zeros(50, 3);
     assert!(matches!(
-        fit(wide.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &fp),
+        fp.fit(wide.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields).map(|f| f.policy),
         Err(Error::DimensionMismatch { expected: 2, found: 3, .. })
     ));
     // Projector of the wrong shape, and the wrong count.
     assert!(matches!(
-        fit(
-            pb.x.as_ref(),
-            pb.ns_u.as_ref(),
-            Projection::Cpl { projectors: &pb.projectors, rows: 2, cols: 3 },
-            &fields,
-            &fp
-        ),
+        fp.fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&pb.projectors, 2, 3), &fields)
+            .map(|f| f.policy),
         Err(Error::ProjectorShape { expected: 3, rows: 2, cols: 3, .. })
     ));
     assert!(matches!(
-        fit(
-            pb.x.as_ref(),
-            pb.ns_u.as_ref(),
-            Projection::Cpl { projectors: &pb.projectors[9..], rows: 3, cols: 3 },
-            &fields,
-            &fp
-        ),
+        fp.fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&pb.projectors[9..], 3, 3), &fields)
+            .map(|f| f.policy),
         Err(Error::DimensionMismatch { .. })
     ));
     // NaN in the targets names its position.
     let mut bad = pb.ns_u.clone();
     bad[(7, 2)] = f64::NAN;
     assert!(matches!(
-        fit(pb.x.as_ref(), bad.as_ref(), Projection::Ccl, &fields, &fp),
+        fp.fit(pb.x.as_ref(), bad.as_ref(), Projection::Ccl, &fields).map(|f| f.policy),
         Err(Error::NonFinite { what: "ns_u", row: 7, col: 2 })
     ));
     let mut badp = pb.projectors.clone();
     badp[9 * 4 + 1] = f64::INFINITY;
     assert!(matches!(
-        fit(
-            pb.x.as_ref(),
-            pb.ns_u.as_ref(),
-            Projection::Cpl { projectors: &badp, rows: 3, cols: 3 },
-            &fields,
-            &fp
-        ),
+        fp.fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&badp, 3, 3), &fields).map(|f| f.policy),
         Err(Error::NonFinite { what: "projectors", row: 4, .. })
     ));
     // Empty data, more models than samples, negative ridge.
@@ -388,17 +382,16 @@ fn bad_input_is_typed() {
         Err(Error::TooManyModels { models: 51, samples: 50 })
     ));
     assert!(matches!(
-        fit(
-            pb.x.as_ref(),
-            pb.ns_u.as_ref(),
-            Projection::Ccl,
-            &fields,
-            &FitParams { ridge: -1.0, ..fp.clone() }
-        ),
+        PolicyParams { ridge: -1.0, ..fp.clone() }
+            .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+            .map(|f| f.policy),
         Err(Error::InvalidParameter { name: "ridge", .. })
     ));
     // Prediction with the wrong lengths or a NaN state.
-    let p = fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields, &fp).unwrap();
+    let p = fp
+        .fit(pb.x.as_ref(), pb.ns_u.as_ref(), Projection::Ccl, &fields)
+        .map(|f| f.policy)
+        .unwrap();
     let mut out = [0.0; 3];
     assert!(matches!(p.predict_into(&[0.0], &mut out), Err(Error::DimensionMismatch { .. })));
     assert!(matches!(p.predict_into(&[0.0, f64::NAN], &mut out), Err(Error::NonFinite { .. })));
