@@ -86,7 +86,7 @@ impl Jacobians {
         &self.geometric
     }
 
-    /// The 9 x n frame Jacobian `J(q) = d/dq [p; x_axis; y_axis]` of SPEC section 5
+    /// The 9 x n frame Jacobian `J(q) = d/dq [p; x_axis; y_axis]` (Armesto et al. 2017, eq. 26)
     /// (paper eq. 26), row-major: rows `J_pos`, then `-[x]_x J_rot`, then `-[y]_x J_rot`.
     pub fn frame(&self) -> &[f64] {
         &self.frame
@@ -165,7 +165,7 @@ impl Chain {
     ///
     /// # Reference
     /// The frame Jacobian is the `J(x)` of the paper's surface constraint
-    /// `A(x) = Lambda(n) J(x)` (Armesto et al. 2017, eq. 24-29; SPEC section 5);
+    /// `A(x) = Lambda(n) J(x)` (Armesto et al. 2017, eq. 24-29);
     /// `docs/kinematics.md` derives it.
     ///
     /// # Errors

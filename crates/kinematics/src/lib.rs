@@ -13,7 +13,7 @@
 //! and allocates nothing. Fixed transforms are multiplied out when the chain is built, so
 //! each moving joint costs one constant transform and one elementary rotation.
 //!
-//! Two models ship with the crate, written from the Denavit-Hartenberg tables of SPEC
+//! Two models ship with the crate, written from the Denavit-Hartenberg tables in `docs/kinematics.md`
 //! section 7 with the flange as tip: [`Chain::iiwa7`] (KUKA LBR iiwa 7 R800) and
 //! [`Chain::lwr4`] (KUKA LWR 4). See `docs/kinematics.md` for the conventions and the
 //! derivation.

@@ -1,4 +1,4 @@
-//! The shipped robot models and their Denavit-Hartenberg tables (SPEC section 7).
+//! The shipped robot models and their Denavit-Hartenberg tables (`docs/kinematics.md` lists them).
 
 use std::f64::consts::FRAC_PI_2;
 use std::sync::OnceLock;
