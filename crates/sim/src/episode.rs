@@ -199,7 +199,7 @@ pub(crate) struct Context<'a> {
 }
 
 /// A start draw: a configuration and the direction of the centre in the tool's x-y plane.
-fn draw_start(ctx: &Context<'_>, rng: &mut ChaCha8Rng) -> ([f64; DOF], f64) {
+pub(crate) fn draw_start(ctx: &Context<'_>, rng: &mut ChaCha8Rng) -> ([f64; DOF], f64) {
     let mut q = [0.0; DOF];
     for (i, qi) in q.iter_mut().enumerate() {
         let (lo, hi) = ctx.limits.start_interval(ctx.config, i);
@@ -212,8 +212,8 @@ fn draw_start(ctx: &Context<'_>, rng: &mut ChaCha8Rng) -> ([f64; DOF], f64) {
 /// Per-thread buffers.
 #[derive(Debug)]
 pub(crate) struct Workspace {
-    jac: Jacobians,
-    cond: Conditioning,
+    pub(crate) jac: Jacobians,
+    pub(crate) cond: Conditioning,
     samples: Samples,
 }
 
@@ -275,7 +275,11 @@ pub(crate) fn run_episode(
 
 type Attempt = Result<(Surface, [f64; 3], EpisodeStats), Rejection>;
 
-fn kinematics(ctx: &Context<'_>, q: &[f64; DOF], ws: &mut Workspace) -> Result<EeFrame, Error> {
+pub(crate) fn kinematics(
+    ctx: &Context<'_>,
+    q: &[f64; DOF],
+    ws: &mut Workspace,
+) -> Result<EeFrame, Error> {
     ctx.chain.jacobians_into(q, &mut ws.jac)?;
     EeFrame::from_jacobians(&ws.jac)
 }
@@ -283,7 +287,7 @@ fn kinematics(ctx: &Context<'_>, q: &[f64; DOF], ws: &mut Workspace) -> Result<E
 /// Drives the tool onto the plane through the start's tip with `z_ee = -n`, by damped
 /// Gauss-Newton steps on `[n^T (p - p_s); e1^T w; e2^T w]` (`w` the rotation taking
 /// `z_ee` to `-n`, `e1`, `e2` spanning the plane: the spin about `n` is left free).
-fn settle(
+pub(crate) fn settle(
     ctx: &Context<'_>,
     q: &mut [f64; DOF],
     surface: &Surface,

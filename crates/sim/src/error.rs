@@ -14,6 +14,17 @@ pub enum Error {
         /// What the admissible range is.
         reason: &'static str,
     },
+    /// A demonstration configuration value is out of its admissible range.
+    #[error("invalid demonstration configuration: `{field}` = {value} ({reason})")]
+    InvalidDemonstrationConfig {
+        /// The offending field of
+        /// [`DemonstrationConfig`](crate::DemonstrationConfig).
+        field: &'static str,
+        /// Its value, formatted.
+        value: String,
+        /// What the admissible range is.
+        reason: &'static str,
+    },
     /// A request (number of configurations, constraint sets, normals) is unusable.
     #[error("invalid generation request: `{what}` = {value} ({reason})")]
     InvalidRequest {
@@ -58,6 +69,21 @@ pub enum Error {
         group: usize,
         /// Start configuration index within the set.
         configuration: usize,
+        /// Attempts made.
+        attempts: usize,
+        /// Why the last attempt was rejected.
+        last: crate::Rejection,
+    },
+    /// No acceptable demonstration was found within the attempt budget.
+    #[error(
+        "demonstration (orientation {orientation}, repeat {repeat}) found no acceptable \
+         trajectory in {attempts} attempts (last rejection: {last})"
+    )]
+    DemonstrationFailed {
+        /// Surface orientation.
+        orientation: usize,
+        /// Demonstration index within the orientation.
+        repeat: usize,
         /// Attempts made.
         attempts: usize,
         /// Why the last attempt was rejected.

@@ -36,7 +36,7 @@ pub struct RejectionCounts {
 }
 
 impl RejectionCounts {
-    fn add(&mut self, r: Rejection) {
+    pub(crate) fn add(&mut self, r: Rejection) {
         match r {
             Rejection::SettleFailed => self.settle_failed += 1,
             Rejection::StartNearLimits => self.start_near_limits += 1,

@@ -42,6 +42,8 @@
 #![warn(missing_docs)]
 
 mod config;
+mod demonstrations;
+mod difference;
 mod episode;
 mod error;
 mod frame;
@@ -52,6 +54,11 @@ mod rng;
 mod surface;
 
 pub use config::{JointTerms, WipingConfig};
+pub use demonstrations::{
+    generate_demonstrations, Demonstration, DemonstrationConfig, DemonstrationReport,
+    DemonstrationStats, Demonstrations,
+};
+pub use difference::velocities_from_positions;
 pub use episode::{Episode, EpisodeStats, Rejection};
 pub use error::Error;
 pub use frame::EeFrame;

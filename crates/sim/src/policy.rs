@@ -49,6 +49,12 @@ impl WipingPolicy {
         })
     }
 
+    /// The same policy circling at radius `radius` and rate `angular_rate`: a person's
+    /// momentary intent when both drift (the demonstrations' ground truth).
+    pub(crate) fn with_circle(&self, radius: f64, angular_rate: f64) -> Self {
+        Self { radius, angular_rate, ..*self }
+    }
+
     /// The end-effector-frame tip velocity of eq. 20 (the terms right of `J_xy^+`).
     ///
     /// With `e = p_ts / |p_ts|` (towards the centre) and `e_perp` its left normal, this is

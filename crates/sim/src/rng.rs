@@ -23,6 +23,8 @@ pub(crate) enum Domain {
     Configuration = 1,
     /// Episode `(g, c)`: redraws and noise.
     Episode = 2,
+    /// Person-like demonstration `(orientation, repeat)`: redraws, drifts, encoder noise.
+    Demonstration = 3,
 }
 
 pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {
@@ -38,7 +40,7 @@ mod tests {
     #[test]
     fn streams_are_distinct_and_reproducible() {
         let mut seen = std::collections::BTreeSet::new();
-        for d in [Domain::Normal, Domain::Configuration, Domain::Episode] {
+        for d in [Domain::Normal, Domain::Configuration, Domain::Episode, Domain::Demonstration] {
             for a in 0..10 {
                 for b in 0..10 {
                     let x: u64 = stream(7, d, a, b).random();
