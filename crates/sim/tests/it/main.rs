@@ -4,5 +4,6 @@
 // Sample loops index several parallel arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+mod demonstrations;
 mod determinism;
 mod generated;
