@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use nullspace_kinematics::Chain;
-use nullspace_sim::WipingConfig;
+use nullspace_sim::{DemonstrationConfig, WipingConfig};
+
+use crate::fk::load_robot;
 
 /// Simulators.
 #[derive(Debug, clap::Subcommand)]
@@ -14,11 +15,60 @@ pub enum Simulate {
     /// The wiping task of the paper (Section V-A): a KUKA iiwa 7 circling on tilted
     /// surfaces; writes x, u (= N pi, noisy), jacobian, group, pi, ns_u, lambda, u_obs, ts_u.
     Wiping(WipingArgs),
+    /// Person-like demonstrations (Section V-C): a KUKA LWR 4 moved by hand over tilted
+    /// surfaces with drifting radius, rate and centre and a residual task part, recorded
+    /// as joint positions with encoder noise; writes t, x, u (differenced), jacobian,
+    /// group, pi, ns_u, ts_u, lambda.
+    Demonstrations(DemonstrationArgs),
+}
+
+/// Arguments of `nullspace simulate demonstrations`.
+#[derive(Debug, clap::Args)]
+pub struct DemonstrationArgs {
+    /// The robot: `lwr4`, `iiwa7` (shipped models) or the path of a URDF file with 7
+    /// limited revolute joints.
+    #[arg(long, value_name = "lwr4|iiwa7|PATH.urdf", default_value = "lwr4")]
+    robot: String,
+    /// Surface orientations (constraint sets), default 12 (overrides the configuration
+    /// file).
+    #[arg(long)]
+    orientations: Option<usize>,
+    /// Demonstrations per orientation, default 15 (overrides the configuration file).
+    #[arg(long)]
+    repeats: Option<usize>,
+    /// Sampling rate of the joint positions in Hz, 100 to 1000, default 100 (overrides
+    /// the configuration file).
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Residual task part: |A^+ b_res| = F |A^+ b_res + N pi|, default 0.03 (overrides the
+    /// configuration file).
+    #[arg(long, value_name = "F")]
+    residual: Option<f64>,
+    /// Standard deviation of the encoder noise in rad, default 1e-4 (overrides the
+    /// configuration file).
+    #[arg(long, value_name = "RAD")]
+    encoder_noise: Option<f64>,
+    /// Master seed; every demonstration draws from its own stream of it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores). The output does not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// A JSON file of DemonstrationConfig fields (missing fields take their defaults).
+    #[arg(long, value_name = "FILE.json")]
+    config: Option<PathBuf>,
+    /// Output data set: `.npz` (numpy) or `.bin`.
+    #[arg(long, value_name = "FILE.npz|FILE.bin")]
+    out: PathBuf,
 }
 
 /// Arguments of `nullspace simulate wiping`.
 #[derive(Debug, clap::Args)]
 pub struct WipingArgs {
+    /// The robot: `iiwa7`, `lwr4` (shipped models) or the path of a URDF file with 7
+    /// limited revolute joints.
+    #[arg(long, value_name = "iiwa7|lwr4|PATH.urdf", default_value = "iiwa7")]
+    robot: String,
     /// Start configurations per constraint set (the same draws in every set).
     #[arg(long, default_value_t = 100)]
     configs: usize,
@@ -50,19 +100,51 @@ pub struct WipingArgs {
 pub fn run(cmd: Simulate) -> anyhow::Result<()> {
     match cmd {
         Simulate::Wiping(args) => wiping(args),
+        Simulate::Demonstrations(args) => demonstrations(args),
     }
 }
 
-fn wiping(args: WipingArgs) -> anyhow::Result<()> {
-    let mut config = match &args.config {
+/// A JSON configuration file, or the defaults.
+fn read_config<T: serde::de::DeserializeOwned + Default>(
+    path: Option<&PathBuf>,
+) -> anyhow::Result<T> {
+    match path {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            serde_json::from_str::<WipingConfig>(&text)
-                .with_context(|| format!("parsing {}", path.display()))?
+            serde_json::from_str::<T>(&text).with_context(|| format!("parsing {}", path.display()))
         }
-        None => WipingConfig::default(),
-    };
+        None => Ok(T::default()),
+    }
+}
+
+fn thread_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        anyhow::ensure!(t > 0, "--threads must be at least 1");
+        pool = pool.num_threads(t);
+    }
+    pool.build().context("building the thread pool")
+}
+
+/// A progress bar over `len` episodes on a terminal, hidden otherwise.
+fn progress_bar(len: u64, message: &'static str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if std::io::stderr().is_terminal() {
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes (eta {eta})",
+        ) {
+            bar.set_style(style);
+        }
+        bar.set_message(message);
+    } else {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar
+}
+
+fn wiping(args: WipingArgs) -> anyhow::Result<()> {
+    let mut config: WipingConfig = read_config(args.config.as_ref())?;
     if let Some(p) = args.points {
         config.points = p;
     }
@@ -72,12 +154,8 @@ fn wiping(args: WipingArgs) -> anyhow::Result<()> {
     config.check().context("--points/--noise/--config")?;
     // Fail on a bad extension before spending time on the simulation.
     nullspace_data::Format::from_path(&args.out).context("--out")?;
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
-        anyhow::ensure!(t > 0, "--threads must be at least 1");
-        pool = pool.num_threads(t);
-    }
-    let pool = pool.build().context("building the thread pool")?;
+    let chain = load_robot(&args.robot, None, None)?;
+    let pool = thread_pool(args.threads)?;
     // Refuse requests whose arrays could not fit in memory before allocating anything
     // (about 0.9 kB a sample for the wiping task's arrays).
     const MAX_SAMPLES: usize = 10_000_000;
@@ -92,19 +170,8 @@ fn wiping(args: WipingArgs) -> anyhow::Result<()> {
             )
         })? as u64;
     let normals = nullspace_sim::surface_normals(&config, args.constraints, args.seed)?;
-    let bar = indicatif::ProgressBar::new(episodes);
-    if std::io::stderr().is_terminal() {
-        if let Ok(style) = indicatif::ProgressStyle::with_template(
-            "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes (eta {eta})",
-        ) {
-            bar.set_style(style);
-        }
-        bar.set_message("wiping");
-    } else {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = progress_bar(episodes, "wiping");
     let start = Instant::now();
-    let chain = Chain::iiwa7();
     let sim = pool
         .install(|| {
             nullspace_sim::generate_with(
@@ -132,6 +199,67 @@ fn wiping(args: WipingArgs) -> anyhow::Result<()> {
         100.0 * r.acceptance_rate,
         r.attempts,
         100.0 * r.max_radius_error,
+        elapsed,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn demonstrations(args: DemonstrationArgs) -> anyhow::Result<()> {
+    let mut config: DemonstrationConfig = read_config(args.config.as_ref())?;
+    // Each flag overrides its field of the configuration file.
+    config.orientations = args.orientations.unwrap_or(config.orientations);
+    config.repeats = args.repeats.unwrap_or(config.repeats);
+    config.rate = args.rate.unwrap_or(config.rate);
+    config.residual = args.residual.unwrap_or(config.residual);
+    config.encoder_noise = args.encoder_noise.unwrap_or(config.encoder_noise);
+    config
+        .check()
+        .context("--orientations/--repeats/--rate/--residual/--encoder-noise/--config")?;
+    nullspace_data::Format::from_path(&args.out).context("--out")?;
+    // As for wiping: refuse a request whose arrays could not fit in memory (the longest
+    // demonstration bounds the samples).
+    const MAX_SAMPLES: usize = 10_000_000;
+    let longest = (config.duration[1] * config.rate).ceil() as usize + 1;
+    let demos = config
+        .orientations
+        .checked_mul(config.repeats)
+        .filter(|d| d.checked_mul(longest).is_some_and(|n| n <= MAX_SAMPLES))
+        .with_context(|| {
+            format!(
+                "--orientations {} x --repeats {} x up to {longest} samples is more than \
+                 {MAX_SAMPLES} samples",
+                config.orientations, config.repeats
+            )
+        })? as u64;
+    let chain = load_robot(&args.robot, None, None)?;
+    let pool = thread_pool(args.threads)?;
+    let bar = progress_bar(demos, "demonstrations");
+    let start = Instant::now();
+    let sim = pool
+        .install(|| {
+            nullspace_sim::generate_demonstrations(&config, &chain, args.seed, &|| bar.inc(1))
+        })
+        .context("simulating")?;
+    bar.finish_and_clear();
+    let elapsed = start.elapsed().as_secs_f64();
+    nullspace_data::write(&args.out, &sim.dataset)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let r = &sim.report;
+    let within = sim.demonstrations.iter().filter(|d| d.stats.max_surface_distance <= 5e-3).count();
+    say!(
+        "demonstrations: {} samples ({} demonstrations, {} orientations, {} Hz), acceptance \
+         {:.1}% ({} attempts), residual {:.1}%, max distance to the surface {:.2} mm \
+         ({within} within 5 mm), u error {:.1}%, {:.2} s -> {}",
+        r.samples,
+        r.demonstrations,
+        sim.normals.len(),
+        config.rate,
+        100.0 * r.acceptance_rate,
+        r.attempts,
+        100.0 * r.residual_fraction,
+        1e3 * r.max_surface_distance,
+        100.0 * r.velocity_error,
         elapsed,
         args.out.display()
     );

@@ -1,4 +1,4 @@
-//! `nullspace simulate wiping`.
+//! `nullspace simulate wiping` and `nullspace simulate demonstrations`.
 
 use std::process::Command;
 
@@ -67,4 +67,88 @@ fn wiping_rejects_bad_arguments_with_a_message() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--out"));
+}
+
+#[test]
+fn wiping_runs_on_the_lwr4_and_names_a_missing_robot_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w.npz");
+    let run = nullspace()
+        .args(["simulate", "wiping", "--robot", "lwr4", "--configs", "1", "--constraints", "1"])
+        .args(["--points", "20", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let lwr = nullspace_data::read(&out).unwrap();
+    let iiwa = nullspace()
+        .args(["simulate", "wiping", "--configs", "1", "--constraints", "1", "--points", "20"])
+        .arg("--out")
+        .arg(dir.path().join("i.npz"))
+        .output()
+        .unwrap();
+    assert!(iiwa.status.success());
+    assert_ne!(nullspace_data::read(&dir.path().join("i.npz")).unwrap().x, lwr.x);
+    let missing = nullspace()
+        .args(["simulate", "wiping", "--robot", "no/such.urdf", "--out"])
+        .arg(dir.path().join("x.npz"))
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no/such.urdf"));
+}
+
+#[test]
+fn demonstrations_write_time_stamps_and_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.npz");
+    let config = dir.path().join("c.json");
+    std::fs::write(&config, r#"{"duration": [1.0, 1.5]}"#).unwrap();
+    let run = |threads: &str, out: &std::path::Path| {
+        nullspace()
+            .args(["simulate", "demonstrations", "--orientations", "2", "--repeats", "2"])
+            .args(["--rate", "200", "--residual", "0.05", "--seed", "4", "--threads", threads])
+            .arg("--config")
+            .arg(&config)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let first = run("2", &out);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(stdout.contains("4 demonstrations") && stdout.contains("residual 5.0%"), "{stdout}");
+    let d = nullspace_data::read(&out).unwrap();
+    let n = d.len();
+    assert!((4 * 201..=4 * 301).contains(&n), "{n} samples");
+    assert_eq!(d.t.as_ref().map(Vec::len), Some(n));
+    assert_eq!(d.jacobian.as_ref().unwrap().shape(), [n, 9, 7]);
+    assert_eq!(d.lambda.as_ref().map(|l| l.shape()), Some([2, 3, 9]));
+    assert_eq!(d.groups(), vec![0, 1]);
+    assert!(d.pi.is_some() && d.ns_u.is_some() && d.ts_u.is_some());
+    let t = d.t.as_ref().unwrap();
+    assert_eq!(t.iter().filter(|t| **t == 0.0).count(), 4);
+    assert!((t[1] - 0.005).abs() < 1e-12);
+    let bin = dir.path().join("d.bin");
+    assert!(run("1", &bin).status.success());
+    assert_eq!(nullspace_data::read(&bin).unwrap(), d);
+
+    for (args, needle) in [
+        (vec!["--rate", "50"], "rate"),
+        (vec!["--residual", "1.5"], "residual"),
+        (vec!["--robot", "no/such.urdf"], "no/such.urdf"),
+        (vec!["--orientations", "100000", "--repeats", "1000"], "samples"),
+    ] {
+        let bad = nullspace()
+            .args(["simulate", "demonstrations"])
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path().join("x.npz"))
+            .output()
+            .unwrap();
+        assert!(!bad.status.success());
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
 }

@@ -247,6 +247,16 @@ impl DemonstrationConfig {
         if !(self.centre_drift.is_finite() && (0.0..=0.1).contains(&self.centre_drift)) {
             return Err(bad("centre_drift", self.centre_drift, "must be in [0, 0.1] m"));
         }
+        // The policy's chord `w dt` (eq. 20) must stay below pi/2 at the fastest drifted
+        // rate; the drift factor is at most exp(2 sqrt(6) rate_drift).
+        let fastest = self.angular_rate[1] * (2.0 * 6f64.sqrt() * self.rate_drift).exp();
+        if fastest * self.policy_dt >= std::f64::consts::FRAC_PI_2 {
+            return Err(bad(
+                "angular_rate",
+                self.angular_rate,
+                "the fastest drifted rate times policy_dt must be < pi/2",
+            ));
+        }
         range(
             "drift_band",
             self.drift_band,
@@ -338,6 +348,7 @@ mod tests {
             ("duration", Box::new(|c| c.duration = [0.0, 1.0])),
             ("radius", Box::new(|c| c.radius = [0.03, f64::INFINITY])),
             ("angular_rate", Box::new(|c| c.angular_rate = [-1.0, 1.0])),
+            ("angular_rate", Box::new(|c| c.angular_rate = [1.0, 18.0])),
             ("radius_drift", Box::new(|c| c.radius_drift = 2.0)),
             ("rate_drift", Box::new(|c| c.rate_drift = -0.1)),
             ("centre_drift", Box::new(|c| c.centre_drift = 1.0)),
