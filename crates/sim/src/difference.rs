@@ -15,8 +15,8 @@ use crate::Error;
 /// Why a width: encoder noise of standard deviation `sigma` on each position becomes
 /// noise of about `sigma / (sqrt(2) k h)` on a central difference (`h` the sample
 /// period), while the truncation error grows as `(k h)^2 |q'''| / 6`. A span `2 k h` of
-/// about 20 ms suits a person's wiping (`DemonstrationConfig::difference_span`): at
-/// 100 Hz that is `k = 1`, at 1 kHz `k = 10`. When there are fewer than `2 k + 1` samples,
+/// about 0.1 s suits a person's wiping at 100 Hz to 1 kHz
+/// (`DemonstrationConfig::difference_span`). When there are fewer than `2 k + 1` samples,
 /// `k` shrinks to fit.
 ///
 /// # Errors

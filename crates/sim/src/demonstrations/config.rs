@@ -29,7 +29,10 @@ pub struct DemonstrationConfig {
     pub encoder_noise: f64,
     /// Span `2 k h` (s) of the differences that give `u` from the sampled positions
     /// ([`velocities_from_positions`](crate::velocities_from_positions) with
-    /// `k = max(1, round(span rate / 2))`). Default 0.02: `k = 1` at 100 Hz, 10 at 1 kHz.
+    /// `k = max(1, round(span rate / 2))`). Default 0.1: `k = 5` at 100 Hz, 50 at 1 kHz.
+    /// Encoder noise `sigma` becomes `sigma / (sqrt(2) k h)` on `u`, the truncation error
+    /// `(k h w)^2 / 6` of it: at the defaults about 2% and 0.4% of `|u|` (with span 0.02,
+    /// `k = 1` at 100 Hz, the noise alone was 7.6%).
     pub difference_span: f64,
     /// Largest integration step (s) of the underlying motion (classical Runge-Kutta,
     /// a whole number of steps per sample period). Default 2.5e-3.
@@ -118,7 +121,7 @@ impl Default for DemonstrationConfig {
             repeats: 15,
             rate: 100.0,
             encoder_noise: 1e-4,
-            difference_span: 0.02,
+            difference_span: 0.1,
             max_integration_step: 2.5e-3,
             residual: 0.03,
             residual_band: [0.3, 1.5],
@@ -327,9 +330,11 @@ mod tests {
     #[test]
     fn default_is_valid() {
         assert!(DemonstrationConfig::default().check().is_ok());
-        assert_eq!(DemonstrationConfig::default().difference_half_width(), 1);
+        assert_eq!(DemonstrationConfig::default().difference_half_width(), 5);
         let fast = DemonstrationConfig { rate: 1000.0, ..DemonstrationConfig::default() };
-        assert_eq!(fast.difference_half_width(), 10);
+        assert_eq!(fast.difference_half_width(), 50);
+        let short = DemonstrationConfig { difference_span: 1e-3, ..DemonstrationConfig::default() };
+        assert_eq!(short.difference_half_width(), 1);
     }
 
     #[test]

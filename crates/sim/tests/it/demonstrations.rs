@@ -158,25 +158,40 @@ fn differenced_velocity_is_second_order_at_noise_zero() {
 }
 
 #[test]
-fn encoder_noise_shows_in_u_as_expected() {
-    // sigma / (sqrt(2) h) per component from a central difference; the data set's u is
-    // the differences of its own x.
+fn u_is_the_differences_of_the_readings_and_carries_their_noise() {
+    // The data set's u is the differences of its own x, with the configured width.
     let demos = demos(0.03);
     let d = &demos.dataset;
+    let k = 5; // round(0.1 s x 100 Hz / 2)
     for demo in &demos.demonstrations {
         let rows = demo.first_sample..demo.first_sample + demo.samples;
         let t = &d.t.as_ref().unwrap()[rows.clone()];
         let q: Vec<f64> = rows.clone().flat_map(|i| d.x.row(i)[..DOF].to_vec()).collect();
-        let u = velocities_from_positions(t, &q, DOF, 1).unwrap();
-        assert_eq!(
-            u.as_slice(),
-            &d.u.as_slice()[demo.first_sample * DOF..(demo.first_sample + demo.samples) * DOF]
-        );
+        let u = velocities_from_positions(t, &q, DOF, k).unwrap();
+        assert_eq!(u.as_slice(), &d.u.as_slice()[rows.start * DOF..rows.end * DOF]);
     }
-    let expected = 1e-4 / (2f64.sqrt() * 0.01) * (DOF as f64).sqrt();
-    let rms_u = (dot(d.u.as_slice(), d.u.as_slice()) / d.len() as f64).sqrt();
-    let measured = demos.report.velocity_error * rms_u;
-    assert!((0.8 * expected..1.25 * expected).contains(&measured), "{measured} vs {expected}");
+    // Same trajectories with and without encoder noise: the difference of the two u is
+    // the differenced noise, sigma / (sqrt(2) k h) per component in the interior.
+    let run = |noise: f64| {
+        let cfg = DemonstrationConfig { encoder_noise: noise, ..config(0.03) };
+        generate_demonstrations(&cfg, &Chain::lwr4(), 3, &|| {}).unwrap()
+    };
+    let (clean, noisy) = (run(0.0), run(1e-4));
+    let paths = |d: &Demonstrations| {
+        d.demonstrations.iter().map(|d| d.tip_path.clone()).collect::<Vec<_>>()
+    };
+    assert!(paths(&clean) == paths(&noisy), "the noise changed the trajectories");
+    let (mut sum, mut count) = (0.0, 0.0);
+    for demo in &clean.demonstrations {
+        for i in demo.first_sample + k..demo.first_sample + demo.samples - k {
+            for j in 0..DOF {
+                sum += (noisy.dataset.u.get(i, j) - clean.dataset.u.get(i, j)).powi(2);
+                count += 1.0;
+            }
+        }
+    }
+    let (measured, expected) = ((sum / count).sqrt(), 1e-4 / (2f64.sqrt() * k as f64 * 0.01));
+    assert!((0.9 * expected..1.1 * expected).contains(&measured), "{measured} vs {expected}");
 }
 
 #[test]
