@@ -35,7 +35,10 @@ pub struct DemonstrationConfig {
     /// `k = 1` at 100 Hz, the noise alone was 7.6%).
     pub difference_span: f64,
     /// Largest integration step (s) of the underlying motion (classical Runge-Kutta,
-    /// a whole number of steps per sample period). Default 2.5e-3.
+    /// a whole number of steps per sample period). Default 5e-3: two steps per period at
+    /// 100 Hz; the fastest rate in the model, the radius feedback `K_r / policy_dt` =
+    /// 30 1/s, is then 0.15 per step. On the default set the sampled positions differ
+    /// from those with 2.5 ms steps by at most 1.1e-5 rad, a tenth of the encoder noise.
     pub max_integration_step: f64,
     /// Relative size `F` of the residual task part: `|A^+ b_res| = F |A^+ b_res + N pi|`
     /// at every instant. Default 0.03: the paper calls the task part of its person's
@@ -122,7 +125,7 @@ impl Default for DemonstrationConfig {
             rate: 100.0,
             encoder_noise: 1e-4,
             difference_span: 0.1,
-            max_integration_step: 2.5e-3,
+            max_integration_step: 5e-3,
             residual: 0.03,
             residual_band: [0.3, 1.5],
             duration: [3.0, 7.0],
