@@ -12,8 +12,13 @@
 //!   `u = N(x) pi_noisy(x)` (the observed null-space component), `ns_u = N(x) pi(x)`
 //!   (noise-free), `pi`, `u_obs = A^+ b + u`, `ts_u = A^+ b`, the frame Jacobian
 //!   `J(x)` (9 x 7) as `jacobian`, one `Lambda(n_g)` per constraint set and the groups.
+//! - [`generate_demonstrations`] imitates the paper's real-robot data (Section V-C): a
+//!   person wiping with a KUKA LWR 4 (or any 7-joint chain), radius, rate and centre
+//!   drifting, a residual task part of chosen size, joints sampled with encoder noise and
+//!   `u` differenced from them ([`velocities_from_positions`]).
 //!
-//! The constants and their reasons are in [`WipingConfig`] and `docs/simulator.md`.
+//! The constants and their reasons are in [`WipingConfig`], [`DemonstrationConfig`] and
+//! `docs/simulator.md`.
 //!
 //! # Reference
 //! L. Armesto, J. Bosga, V. Ivan, S. Vijayakumar, *Efficient Learning of Constraints and

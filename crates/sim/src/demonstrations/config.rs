@@ -91,8 +91,8 @@ pub struct DemonstrationConfig {
     pub cone_half_angle: f64,
     /// Centre of the start distribution (rad). Each orientation's surface passes through
     /// the tip at this posture. Default `(0, -0.6, 0, 1.45, 0, -1.1, 0)`: on the LWR 4
-    /// the flange points down 0.57 m in front of the base, 0.38 m up (on the iiwa 7,
-    /// whose joints 2, 4, 6 turn the other way, the same posture reaches behind it).
+    /// the flange points down 0.57 m in front of the base, 0.38 m up (the iiwa 7's DH
+    /// alphas have the opposite signs: on it the same posture reaches behind the base).
     pub start_nominal: [f64; 7],
     /// Half-width (rad) of the uniform start distribution, per joint. Default
     /// `(0.5, 0.3, 0.5, 0.3, 0.5, 0.3, 1.0)`, as the wiping simulator: the places on
