@@ -194,14 +194,13 @@ pub(super) fn attempt(
     rng: &mut ChaCha8Rng,
     ws: &mut Workspace,
 ) -> Result<Result<Accepted, Rejection>, Error> {
-    let cfg = ctx.config;
     let lim = &ctx.wiping.limits;
     let (mut q, phi) = draw_start(&ctx.wiping, rng);
-    let mut person = Person::draw(cfg, surface.normal, rng);
+    let mut person = Person::draw(ctx.config, surface.normal, rng);
     if !settle(&ctx.wiping, &mut q, &surface, ws)? {
         return Ok(Err(Rejection::SettleFailed));
     }
-    let half = 0.5 * cfg.limit_margin;
+    let half = 0.5 * ctx.config.limit_margin;
     if (0..DOF).any(|i| q[i] < lim.lower[i] + half || q[i] > lim.upper[i] - half) {
         return Ok(Err(Rejection::StartNearLimits));
     }
@@ -209,20 +208,49 @@ pub(super) fn attempt(
     let (s, c) = phi.sin_cos();
     person.centre0 = [0, 1, 2]
         .map(|k| f0.position[k] + person.radius0 * (c * f0.axes[0][k] + s * f0.axes[1][k]));
+    let path = match integrate(ctx, &person, &surface, q, ws)? {
+        Ok(path) => path,
+        Err(why) => return Ok(Err(why)),
+    };
+    record(ctx, &person, surface, path, rng, ws)
+}
 
+/// The true motion at the sample times, and its quality.
+struct Path {
+    q: Vec<[f64; DOF]>,
+    tip: Vec<[f64; 3]>,
+    centre: Vec<[f64; 3]>,
+    radius: Vec<f64>,
+    stats: DemonstrationStats,
+}
+
+/// Integrates the hand's command from the settled start `q` over the person's duration,
+/// checking every sample (limits, conditioning, contact, circle, sweep).
+fn integrate(
+    ctx: &DemoContext<'_>,
+    person: &Person,
+    surface: &Surface,
+    mut q: [f64; DOF],
+    ws: &mut Workspace,
+) -> Result<Result<Path, Rejection>, Error> {
+    let cfg = ctx.config;
+    let lim = &ctx.wiping.limits;
     let samples = (person.duration * cfg.rate).floor() as usize + 1;
     let period = 1.0 / cfg.rate;
-    let substeps = (period / cfg.max_integration_step).ceil().max(1.0) as usize;
-    let h = period / substeps as f64;
     let (e1, e2) = person.axes;
-    let mut stats = DemonstrationStats::empty();
-    let mut truth = Vec::with_capacity(samples);
+    let mut path = Path {
+        q: Vec::with_capacity(samples),
+        tip: Vec::with_capacity(samples),
+        centre: Vec::with_capacity(samples),
+        radius: Vec::with_capacity(samples),
+        stats: DemonstrationStats::empty(),
+    };
+    let stats = &mut path.stats;
     let mut last_angle: Option<f64> = None;
     let mut nominal_sweep = 0.0;
-    let mut rec = Recording::default();
     for k in 0..samples {
         let t = k as f64 * period;
-        let Some(cmd) = command(ctx, &person, &surface, &q, t, ws)? else {
+        let Some(cmd) = command(ctx, person, surface, &q, t, ws)? else {
             return Ok(Err(Rejection::NearSingularity));
         };
         for ((qi, lo), hi) in q.iter().zip(&lim.lower).zip(&lim.upper) {
@@ -266,61 +294,82 @@ pub(super) fn attempt(
         if v.iter().zip(&lim.velocity).any(|(v, l)| v.is_nan() || v.abs() > *l) {
             return Ok(Err(Rejection::VelocityLimit));
         }
-        truth.push(q);
-        rec.tip.push(cmd.frame.position);
-        rec.centre.push(centre);
-        rec.radius.push(r);
-        if k + 1 == samples {
-            break;
-        }
-        // Classical Runge-Kutta: the recorded motion is smooth, as a hand's is, so the
-        // differences below see the motion and not the integrator.
-        let mut first = Some(v);
-        for j in 0..substeps {
-            let t0 = t + j as f64 * h;
-            let Some(k1) = (match first.take() {
-                Some(v) => Some(v),
-                None => command(ctx, &person, &surface, &q, t0, ws)?.map(|c| c.velocity()),
-            }) else {
-                return Ok(Err(Rejection::NearSingularity));
-            };
-            let stage = |base: &[f64; DOF], d: &[f64; DOF], s: f64| -> [f64; DOF] {
-                let mut out = *base;
-                out.iter_mut().zip(d).for_each(|(o, d)| *o += s * d);
-                out
-            };
-            let Some(k2) =
-                command(ctx, &person, &surface, &stage(&q, &k1, 0.5 * h), t0 + 0.5 * h, ws)?
-            else {
-                return Ok(Err(Rejection::NearSingularity));
-            };
-            let k2 = k2.velocity();
-            let Some(k3) =
-                command(ctx, &person, &surface, &stage(&q, &k2, 0.5 * h), t0 + 0.5 * h, ws)?
-            else {
-                return Ok(Err(Rejection::NearSingularity));
-            };
-            let k3 = k3.velocity();
-            let Some(k4) = command(ctx, &person, &surface, &stage(&q, &k3, h), t0 + h, ws)? else {
-                return Ok(Err(Rejection::NearSingularity));
-            };
-            let k4 = k4.velocity();
-            for i in 0..DOF {
-                q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
-            if q.iter().any(|v| !v.is_finite()) {
-                return Ok(Err(Rejection::VelocityLimit));
-            }
+        path.q.push(q);
+        path.tip.push(cmd.frame.position);
+        path.centre.push(centre);
+        path.radius.push(r);
+        if k + 1 < samples && !advance(ctx, person, surface, &mut q, t, v, ws)? {
+            return Ok(Err(Rejection::NearSingularity));
         }
     }
     if stats.swept_angle.abs() < cfg.min_sweep_fraction * nominal_sweep {
         return Ok(Err(Rejection::NotSweeping));
     }
+    Ok(Ok(path))
+}
 
-    // The recording: encoder readings, and the ground truth at the recorded state (the
-    // Jacobian a user computes from the file is at the readings, so N must be too).
-    let mut measured = Vec::with_capacity(samples * DOF);
-    for (k, q_true) in truth.iter().enumerate() {
+/// Classical Runge-Kutta over one sample period from `(q, t)`, `v` the command there;
+/// false when the command is undefined on the way (a singular `A` or `J_xy`). The
+/// recorded motion is smooth, as a hand's is, so the differences see the motion and not
+/// the integrator.
+fn advance(
+    ctx: &DemoContext<'_>,
+    person: &Person,
+    surface: &Surface,
+    q: &mut [f64; DOF],
+    t: f64,
+    v: [f64; DOF],
+    ws: &mut Workspace,
+) -> Result<bool, Error> {
+    let period = 1.0 / ctx.config.rate;
+    let substeps = (period / ctx.config.max_integration_step).ceil().max(1.0) as usize;
+    let h = period / substeps as f64;
+    let f = |q: &[f64; DOF], t: f64, ws: &mut Workspace| -> Result<Option<[f64; DOF]>, Error> {
+        Ok(command(ctx, person, surface, q, t, ws)?.map(|c| c.velocity()))
+    };
+    let stage = |d: &[f64; DOF], s: f64, q: &[f64; DOF]| -> [f64; DOF] {
+        let mut out = *q;
+        out.iter_mut().zip(d).for_each(|(o, d)| *o += s * d);
+        out
+    };
+    for j in 0..substeps {
+        let t0 = t + j as f64 * h;
+        let k1 = if j == 0 { Some(v) } else { f(q, t0, ws)? };
+        let Some(k1) = k1 else { return Ok(false) };
+        let Some(k2) = f(&stage(&k1, 0.5 * h, q), t0 + 0.5 * h, ws)? else { return Ok(false) };
+        let Some(k3) = f(&stage(&k2, 0.5 * h, q), t0 + 0.5 * h, ws)? else { return Ok(false) };
+        let Some(k4) = f(&stage(&k3, h, q), t0 + h, ws)? else { return Ok(false) };
+        for i in 0..DOF {
+            q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        if q.iter().any(|v| !v.is_finite()) {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// The recording of an accepted path: encoder readings, `u` differenced from them, and
+/// the ground truth at the recorded state (the Jacobian a user computes from the file is
+/// at the readings, so `N` must be too).
+fn record(
+    ctx: &DemoContext<'_>,
+    person: &Person,
+    surface: Surface,
+    path: Path,
+    rng: &mut ChaCha8Rng,
+    ws: &mut Workspace,
+) -> Result<Result<Accepted, Rejection>, Error> {
+    let cfg = ctx.config;
+    let samples = path.q.len();
+    let mut rec = Recording {
+        tip: path.tip,
+        centre: path.centre,
+        radius: path.radius,
+        ..Recording::default()
+    };
+    let mut readings = Vec::with_capacity(samples * DOF);
+    for (k, q_true) in path.q.iter().enumerate() {
         let mut qm = *q_true;
         if cfg.encoder_noise > 0.0 {
             for v in qm.iter_mut() {
@@ -328,8 +377,9 @@ pub(super) fn attempt(
                 *v += cfg.encoder_noise * z;
             }
         }
-        let t = k as f64 * period;
-        let Some(cmd) = command(ctx, &person, &surface, &qm, t, ws)? else {
+        // The same stamps as the integration: `k * (1 / rate)`, not `k / rate`.
+        let t = k as f64 * (1.0 / cfg.rate);
+        let Some(cmd) = command(ctx, person, &surface, &qm, t, ws)? else {
             return Ok(Err(Rejection::NearSingularity));
         };
         rec.t.push(t);
@@ -340,11 +390,12 @@ pub(super) fn attempt(
         rec.ns_u.extend_from_slice(&cmd.null_space);
         rec.ts_u.extend_from_slice(&cmd.task);
         rec.residual.extend_from_slice(&cmd.residual);
-        measured.extend_from_slice(&qm);
+        readings.extend_from_slice(&qm);
     }
-    rec.u = velocities_from_positions(&rec.t, &measured, DOF, cfg.difference_half_width())?;
+    rec.u = velocities_from_positions(&rec.t, &readings, DOF, cfg.difference_half_width())?;
     debug_assert_eq!(rec.x.len(), samples * STATE_DIM);
     debug_assert_eq!(rec.jacobian.len(), samples * TASK_ROWS * DOF);
+    let mut stats = path.stats;
     stats.residual_fraction = rms_ratio(&rec.residual, &rec.ns_u);
     Ok(Ok(Accepted { surface, duration: person.duration, recording: rec, stats }))
 }
