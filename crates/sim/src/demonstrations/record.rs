@@ -145,6 +145,9 @@ pub(super) struct Accepted {
     pub stats: DemonstrationStats,
 }
 
+/// The hand's command at `(q, t)`: `pi` with the momentary radius and rate, `N pi`,
+/// the contact term `A^+ (-K te)` and the residual `A^+ b_res`; `None` where `A` or
+/// `J_xy` is singular.
 fn command(
     ctx: &DemoContext<'_>,
     person: &Person,
@@ -170,12 +173,12 @@ fn command(
     let f = ctx.config.residual;
     if f > 0.0 {
         let Ok(v) = pinv_apply(&a, &person.residual_direction(t), "A") else { return Ok(None) };
-        let size = norm3_7(&v);
+        let size = norm7(&v);
         // |A^+ b_res| = F / sqrt(1 - F^2) |N pi|, so that (the two being orthogonal)
         // |A^+ b_res| = F |A^+ b_res + N pi|. A direction signal at (numerically) zero
         // leaves no direction: no residual at that instant.
         if size > 1e-12 {
-            let scale = f / (1.0 - f * f).sqrt() * norm3_7(&null_space) / size;
+            let scale = f / (1.0 - f * f).sqrt() * norm7(&null_space) / size;
             residual = v.map(|v| scale * v);
         }
     }
@@ -183,7 +186,7 @@ fn command(
     Ok(Some(Command { frame, p_ts, task_error, pi, null_space, residual, task }))
 }
 
-fn norm3_7(v: &[f64; DOF]) -> f64 {
+fn norm7(v: &[f64; DOF]) -> f64 {
     dot(v, v).sqrt()
 }
 
