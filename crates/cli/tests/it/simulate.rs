@@ -152,3 +152,30 @@ fn demonstrations_write_time_stamps_and_ground_truth() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn demonstrations_take_a_urdf_path_for_the_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = dir.path().join("lwr4.urdf");
+    std::fs::write(&urdf, nullspace_kinematics::models::LWR4_URDF).unwrap();
+    let config = dir.path().join("c.json");
+    std::fs::write(&config, r#"{"duration": [0.5, 0.8], "orientations": 1, "repeats": 2}"#)
+        .unwrap();
+    let run = |robot: &std::ffi::OsStr, out: &std::path::Path| {
+        let o = nullspace()
+            .args(["simulate", "demonstrations", "--robot"])
+            .arg(robot)
+            .arg("--config")
+            .arg(&config)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        nullspace_data::read(out).unwrap()
+    };
+    let shipped = run("lwr4".as_ref(), &dir.path().join("a.npz"));
+    let from_file = run(urdf.as_os_str(), &dir.path().join("b.npz"));
+    assert_eq!(shipped, from_file);
+    assert_eq!(shipped.groups(), vec![0]);
+}
