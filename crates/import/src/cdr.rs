@@ -156,59 +156,21 @@ pub(crate) fn decode(message: &[u8]) -> Result<JointState<'_>, CdrProblem> {
     Ok(JointState { sec, nanosec, names, position, velocity })
 }
 
-/// Encodes a `JointState` in little-endian CDR, as ROS 2 does; for tests and benchmarks.
 #[cfg(test)]
-pub(crate) fn encode(
-    stamp: (i32, u32),
-    names: &[&str],
-    position: &[f64],
-    velocity: &[f64],
-    effort: &[f64],
-) -> Vec<u8> {
-    let mut out = vec![0u8, 1, 0, 0];
-    let pad = |out: &mut Vec<u8>, size: usize| {
-        while (out.len() - HEADER) % size != 0 {
-            out.push(0);
-        }
-    };
-    let u32_ = |out: &mut Vec<u8>, v: u32| {
-        pad(out, 4);
-        out.extend_from_slice(&v.to_le_bytes());
-    };
-    let string = |out: &mut Vec<u8>, s: &str| {
-        u32_(out, s.len() as u32 + 1);
-        out.extend_from_slice(s.as_bytes());
-        out.push(0);
-    };
-    let f64s = |out: &mut Vec<u8>, v: &[f64]| {
-        u32_(out, v.len() as u32);
-        if !v.is_empty() {
-            pad(out, 8);
-        }
-        for x in v {
-            out.extend_from_slice(&x.to_le_bytes());
-        }
-    };
-    u32_(&mut out, stamp.0 as u32);
-    u32_(&mut out, stamp.1);
-    string(&mut out, "base");
-    u32_(&mut out, names.len() as u32);
-    for n in names {
-        string(&mut out, n);
-    }
-    f64s(&mut out, position);
-    f64s(&mut out, velocity);
-    f64s(&mut out, effort);
-    out
-}
-
-#[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
     fn sample() -> Vec<u8> {
-        encode((12, 345), &["a", "bb", "ccc"], &[1.0, 2.0, 3.0], &[0.5, -0.5, 0.25], &[])
+        let names = ["a", "bb", "ccc"];
+        crate::writer::joint_state(
+            12_000_000_345,
+            &names,
+            &[1.0, 2.0, 3.0],
+            &[0.5, -0.5, 0.25],
+            &[],
+        )
     }
 
     #[test]

@@ -105,6 +105,7 @@ fn slope_weights(t: &[f64], at: f64, w: &mut [f64]) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};

@@ -50,6 +50,11 @@ mod error;
 mod params;
 mod recording;
 
+// The tests' CDR and MCAP writer, shared with the integration tests and the benchmark.
+#[cfg(test)]
+#[path = "../tests/it/writer.rs"]
+mod writer;
+
 pub use bag::{read_mcap, JOINT_STATE_SCHEMA};
 pub use csv::read_csv;
 pub use derivative::differentiate;

@@ -98,8 +98,7 @@ impl ImportParams {
                 }
             }
         }
-        // NaN fails this test too.
-        if !(self.gap_factor > 1.0) {
+        if self.gap_factor.is_nan() || self.gap_factor <= 1.0 {
             return bad("gap_factor", format!("{} is not a number above 1", self.gap_factor));
         }
         if let Smoothing::LocalQuadratic { half_width: 0 } = self.smoothing {
