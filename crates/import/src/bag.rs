@@ -252,14 +252,19 @@ impl<'p> State<'p> {
             }
         }
         let start = self.stamps[order[0]];
-        let gather = |values: &[f64]| -> Vec<f64> {
+        let sorted = order.iter().enumerate().all(|(k, &i)| k == i);
+        // Recordings are usually in order already: then the arrays move, not copy.
+        let gather = |values: Vec<f64>| -> Vec<f64> {
+            if sorted {
+                return values;
+            }
             order.iter().flat_map(|&i| &values[i * dof..(i + 1) * dof]).copied().collect()
         };
         let samples = Samples {
             // Differences of integer stamps first: f64 seconds since 1970 keep only ~0.2 us.
             t: order.iter().map(|&i| (self.stamps[i] - start) as f64 * 1e-9).collect(),
-            positions: gather(&self.positions),
-            velocities: gather(&self.velocities),
+            positions: gather(self.positions),
+            velocities: gather(self.velocities),
             joint_names,
             missing: self.missing,
             start_ns: Some(start),
@@ -275,6 +280,8 @@ impl<'p> State<'p> {
 #[derive(Debug, Default)]
 struct NameCache {
     valid: bool,
+    /// The last message's encoded name sequence ([`JointState::names_raw`]).
+    raw: Vec<u8>,
     /// The names of the last message, concatenated, and where each ends.
     bytes: Vec<u8>,
     ends: Vec<usize>,
@@ -283,9 +290,12 @@ struct NameCache {
 }
 
 impl NameCache {
-    fn same_names(&self, m: &JointState<'_>) -> bool {
+    fn same_names(&mut self, m: &JointState<'_>) -> bool {
         if !self.valid || m.name_count() != self.ends.len() {
             return false;
+        }
+        if self.raw == m.names_raw() {
+            return true;
         }
         let mut start = 0;
         for (name, &end) in m.names().zip(&self.ends) {
@@ -294,6 +304,9 @@ impl NameCache {
             }
             start = end;
         }
+        // The same names with other padding bytes: remember this encoding.
+        self.raw.clear();
+        self.raw.extend_from_slice(m.names_raw());
         true
     }
 
@@ -308,6 +321,8 @@ impl NameCache {
             return Ok(&self.columns);
         }
         self.valid = false;
+        self.raw.clear();
+        self.raw.extend_from_slice(m.names_raw());
         self.bytes.clear();
         self.ends.clear();
         let mut found = Vec::with_capacity(m.name_count());

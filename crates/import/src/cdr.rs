@@ -33,6 +33,13 @@ impl JointState<'_> {
         self.names.count
     }
 
+    /// The bytes of the `name` strings with their lengths and padding. They start 4-byte
+    /// aligned whatever `frame_id` is, so equal name lists give equal bytes (unless a writer
+    /// pads with garbage): one comparison tells a repeated list.
+    pub fn names_raw(&self) -> &[u8] {
+        self.names.body.get(self.names.start..self.names.end).unwrap_or(&[])
+    }
+
     /// The joint names (without their NUL), in message order.
     pub fn names(&self) -> impl Iterator<Item = &[u8]> + '_ {
         let mut cursor =
@@ -46,6 +53,7 @@ impl JointState<'_> {
 struct Names<'a> {
     body: &'a [u8],
     start: usize,
+    end: usize,
     count: usize,
     big: bool,
 }
@@ -100,7 +108,8 @@ impl<'a> Cursor<'a> {
         Ok(if self.big { u32::from_be_bytes(bytes) } else { u32::from_le_bytes(bytes) })
     }
 
-    /// A string without its NUL.
+    /// A string without its NUL. Not checked for UTF-8 here: names are compared as bytes
+    /// and converted (lossily) only when a new name list is matched.
     fn string(&mut self) -> Result<&'a [u8], CdrProblem> {
         let at = self.pos + HEADER;
         let len = self.u32()? as usize;
@@ -108,7 +117,7 @@ impl<'a> Cursor<'a> {
         match bytes.split_last() {
             // Some writers put a zero length for the empty string.
             None => Ok(bytes),
-            Some((0, text)) if std::str::from_utf8(text).is_ok() => Ok(text),
+            Some((0, text)) => Ok(text),
             Some(_) => Err(CdrProblem::BadString { offset: at }),
         }
     }
@@ -149,7 +158,7 @@ pub(crate) fn decode(message: &[u8]) -> Result<JointState<'_>, CdrProblem> {
     for _ in 0..count {
         c.string()?;
     }
-    let names = Names { body, start, count, big };
+    let names = Names { body, start, end: c.pos, count, big };
     let position = c.f64s()?;
     let velocity = c.f64s()?;
     c.f64s()?; // effort

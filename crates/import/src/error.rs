@@ -18,7 +18,7 @@ pub enum CdrProblem {
         /// The two representation-identifier bytes.
         id: [u8; 2],
     },
-    /// A string without its terminating NUL or not UTF-8.
+    /// A string without its terminating NUL.
     BadString {
         /// Byte offset of the string's length field.
         offset: usize,
@@ -42,7 +42,7 @@ impl fmt::Display for CdrProblem {
                 id[0], id[1]
             ),
             CdrProblem::BadString { offset } => {
-                write!(f, "the string at byte {offset} is not NUL-terminated UTF-8")
+                write!(f, "the string at byte {offset} does not end in NUL")
             }
             CdrProblem::Nanoseconds { value } => {
                 write!(f, "header.stamp.nanosec = {value} is not below 1e9")
