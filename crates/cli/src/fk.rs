@@ -67,12 +67,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn load(args: &Args) -> anyhow::Result<Chain> {
-    let (base, tip) = (args.base.as_deref(), args.tip.as_deref());
+    load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())
+}
+
+/// The chain of `--robot iiwa7|lwr4|PATH.urdf` between `base` and `tip` (default: the
+/// root link and the only leaf below it), for every command taking `--robot`.
+pub(crate) fn load_robot(
+    robot: &str,
+    base: Option<&str>,
+    tip: Option<&str>,
+) -> anyhow::Result<Chain> {
     let shipped = |xml: &str| {
-        Chain::from_urdf_str_between(xml, base, tip)
-            .with_context(|| format!("robot {}", args.robot))
+        Chain::from_urdf_str_between(xml, base, tip).with_context(|| format!("robot {robot}"))
     };
-    match (args.robot.as_str(), base, tip) {
+    match (robot, base, tip) {
         // The default ends need no parse: the constructors are cached.
         ("iiwa7", None, None) => Ok(Chain::iiwa7()),
         ("lwr4", None, None) => Ok(Chain::lwr4()),

@@ -42,6 +42,7 @@ fn check_output(out: &std::path::Path, data: &std::path::Path, wanted: &str) -> 
 }
 
 mod fk;
+mod import;
 mod learn_constraint;
 mod policy;
 mod scale;
@@ -74,6 +75,8 @@ enum Command {
     LearnPolicy(policy::LearnArgs),
     /// Predict the unconstrained policy on the states of a data file.
     Predict(policy::PredictArgs),
+    /// Read joint recordings (ROS 2 bags, CSV) into a data file of t, x, u.
+    Import(import::Args),
 }
 
 fn main() -> ExitCode {
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Command::LearnConstraint(args) => learn_constraint::run(args),
         Command::LearnPolicy(args) => policy::learn(args),
         Command::Predict(args) => policy::predict(args),
+        Command::Import(args) => import::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
