@@ -15,12 +15,16 @@ fn lwr4() -> ImportParams {
 }
 
 #[test]
-fn zstd_and_plain_chunks_read_the_same() {
+fn zstd_lz4_plain_and_unchunked_files_read_the_same() {
     let messages = lwr4_messages(500, 250.0);
     let plain = read_mcap(&bag(BagOptions::default(), &messages)[..], &lwr4()).unwrap();
     let zstd = BagOptions { zstd: true, chunk_size: 4096, ..BagOptions::default() };
     let packed = read_mcap(&bag(zstd, &messages)[..], &lwr4()).unwrap();
     assert_eq!(plain, packed);
+    let lz4 = BagOptions { lz4: true, chunk_size: 4096, ..BagOptions::default() };
+    assert_eq!(read_mcap(&bag(lz4, &messages)[..], &lwr4()).unwrap(), plain);
+    let flat = BagOptions { chunked: false, ..BagOptions::default() };
+    assert_eq!(read_mcap(&bag(flat, &messages)[..], &lwr4()).unwrap(), plain);
     assert_eq!(plain.len(), 500);
     assert!((plain.rate_hz().unwrap() - 250.0).abs() < 1e-6);
     // sin(t + j) and cos(t + j) at t = i / 250.

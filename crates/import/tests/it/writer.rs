@@ -67,6 +67,10 @@ pub struct BagOptions<'a> {
     pub encoding: &'a str,
     /// zstd chunks or uncompressed chunks.
     pub zstd: bool,
+    /// lz4 chunks (over `zstd`).
+    pub lz4: bool,
+    /// Messages inside chunks (as rosbag2 writes) or as top-level records.
+    pub chunked: bool,
     pub chunk_size: u64,
 }
 
@@ -77,6 +81,8 @@ impl Default for BagOptions<'_> {
             schema: "sensor_msgs/msg/JointState",
             encoding: "cdr",
             zstd: false,
+            lz4: false,
+            chunked: true,
             chunk_size: 64 * 1024,
         }
     }
@@ -85,10 +91,15 @@ impl Default for BagOptions<'_> {
 /// An MCAP file of `messages` (CDR payloads with their log time) on one channel.
 pub fn bag(options: BagOptions<'_>, messages: &[(u64, Vec<u8>)]) -> Vec<u8> {
     let mut buffer = Vec::new();
-    let compression = if options.zstd { Some(mcap::Compression::Zstd) } else { None };
+    let compression = match (options.lz4, options.zstd) {
+        (true, _) => Some(mcap::Compression::Lz4),
+        (false, true) => Some(mcap::Compression::Zstd),
+        (false, false) => None,
+    };
     let mut writer = mcap::WriteOptions::new()
         .compression(compression)
         .chunk_size(Some(options.chunk_size))
+        .use_chunks(options.chunked)
         .compression_threads(0)
         .create(Cursor::new(&mut buffer))
         .expect("writer");
