@@ -36,8 +36,10 @@ const MESSAGE_HEADER: usize = 22;
 /// joints, repeated stamps, gaps, no messages. See [`Error`].
 pub fn read_mcap<R: Read>(mut input: R, params: &ImportParams) -> Result<Recording, Error> {
     params.check()?;
+    // Chunk CRCs checked over the whole chunk before its first record: one fast pass instead
+    // of a hash update per record, and a corrupt chunk yields no messages at all.
     let options = LinearReaderOptions::default()
-        .with_validate_chunk_crcs(true)
+        .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(RECORD_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     let mut state = State::new(params);

@@ -201,3 +201,16 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_flipped_value_byte_fails_the_chunk_crc() {
+    let messages = lwr4_messages(50, 100.0);
+    let mut bytes = bag(BagOptions::default(), &messages);
+    // Position of joint 3 at sample 20, as stored in the uncompressed chunk.
+    let needle = (0.2f64 + 3.0).sin().to_le_bytes();
+    let at = bytes.windows(8).position(|w| w == needle).unwrap();
+    bytes[at + 3] ^= 0x10;
+    let err = read_mcap(&bytes[..], &lwr4()).unwrap_err();
+    assert!(matches!(err, Error::Mcap { .. }), "{err:?}");
+    assert!(err.to_string().to_lowercase().contains("crc"), "{err}");
+}
