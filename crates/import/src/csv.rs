@@ -34,6 +34,8 @@ pub fn read_csv<R: BufRead>(input: R, params: &ImportParams) -> Result<Recording
     let Some((header_line, header)) = header else {
         return Err(Error::Empty { what: "the CSV file has no header line".into() });
     };
+    // Spreadsheet exports often start with a UTF-8 byte order mark.
+    let header = header.trim_start_matches('\u{feff}');
     let columns: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
     if columns[0] != "t" {
         return Err(Error::Csv {

@@ -22,6 +22,9 @@ fn generic_columns_take_the_given_names_in_order() {
     for row in rec.velocities.chunks(2) {
         assert!((row[0] - 2.0).abs() < 1e-12 && row[1].abs() < 1e-12, "{row:?}");
     }
+    // A byte order mark and CRLF line ends, as spreadsheets write them.
+    let windows = "\u{feff}t,q1,q2\r\n0,1,2\r\n0.5,2,2\r\n1,3,2\r\n";
+    assert_eq!(read_csv(windows.as_bytes(), &names(&["a", "b"])).unwrap(), rec);
     let e = err(text, &names(&["a", "b", "c"]));
     assert!(matches!(e, Error::Csv { line: 2, .. }), "{e:?}");
 }
