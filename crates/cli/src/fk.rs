@@ -70,8 +70,8 @@ fn load(args: &Args) -> anyhow::Result<Chain> {
     load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())
 }
 
-/// The robot of a `--robot iiwa7|lwr4|PATH.urdf` argument, between optional `--base` and
-/// `--tip` links (the other commands that take `--robot` share it).
+/// The chain of `--robot iiwa7|lwr4|PATH.urdf` between `base` and `tip` (default: the
+/// root link and the only leaf below it), for every command taking `--robot`.
 pub(crate) fn load_robot(
     robot: &str,
     base: Option<&str>,
