@@ -100,6 +100,9 @@ pub struct Chain {
     /// From the last joint's z-aligned frame (or the base, for a chain with no moving
     /// joint) to the tip link frame.
     pub(crate) tip_fixed: Fixed,
+    /// Every moving joint rotates (no prismatic joint): the Jacobians' hot path then
+    /// needs no translation columns.
+    pub(crate) revolute: bool,
 }
 
 impl Chain {
@@ -237,6 +240,7 @@ impl Chain {
             joints,
             links,
             axes,
+            revolute: steps.iter().all(|s: &Step| s.motion == Motion::Rotation),
             steps,
             tip_fixed: Fixed::new(&acc),
         })

@@ -177,13 +177,14 @@ impl Chain {
         if out.dof != n {
             return Err(Error::BufferSize { expected: n, found: out.dof });
         }
-        // The common arm sizes get code with the size known at compile time, so the
-        // sines and cosines are computed in one vectorised loop and the joint data
-        // stays on the stack.
         let tip = match n {
-            6 => self.jacobians_fixed::<6>(q, out),
-            7 => self.jacobians_fixed::<7>(q, out),
-            _ => {
+            6 => self.jacobians_revolute::<6>(q, out),
+            7 => self.jacobians_revolute::<7>(q, out),
+            _ => None,
+        };
+        let tip = match tip {
+            Some(tip) => tip,
+            None => {
                 let joints = &mut out.joints;
                 let tip = self.sweep(
                     q,
@@ -198,13 +199,43 @@ impl Chain {
         Ok(())
     }
 
-    /// [`Chain::jacobians_into`] for `N` joints.
+    /// [`Chain::jacobians_into`] for a chain of `N` revolute joints, or `None` if the
+    /// chain is not one.
     #[inline(always)]
-    fn jacobians_fixed<const N: usize>(&self, q: &[f64], out: &mut Jacobians) -> Frame {
-        let mut joints = JointRows::<[f64; N]>::zeroed();
-        let tip = self.sweep_fixed::<N>(q, |i, step, frame| joints.record(i, step, frame));
-        joints.assemble(&tip, &mut out.geometric, &mut out.frame);
-        tip
+    fn jacobians_revolute<const N: usize>(&self, q: &[f64], out: &mut Jacobians) -> Option<Frame> {
+        let (tip, axes) = self.revolute_sweep::<N>(q)?;
+        axes.position(&tip.origin, &mut out.geometric[..3 * N]);
+        axes.angular(&mut out.geometric[3 * N..6 * N]);
+        out.frame[..3 * N].copy_from_slice(&out.geometric[..3 * N]);
+        axes.axis_rate(&tip.axes[0], &mut out.frame[3 * N..6 * N]);
+        axes.axis_rate(&tip.axes[1], &mut out.frame[6 * N..9 * N]);
+        Some(tip)
+    }
+
+    /// The forward sweep of a chain of `N` revolute joints (`None` for any other chain),
+    /// specialised so that the sines and cosines are computed in one loop, every array
+    /// has its size at compile time and each joint's axis and origin go straight into
+    /// the rows the Jacobians are written from.
+    #[inline(always)]
+    fn revolute_sweep<const N: usize>(&self, q: &[f64]) -> Option<(Frame, JointAxes<N>)> {
+        if !self.revolute {
+            return None;
+        }
+        let steps: &[Step; N] = self.steps.as_slice().try_into().ok()?;
+        let q: &[f64; N] = q.try_into().ok()?;
+        let (s, c) = math::sin_cos_array(q);
+        let mut frame = Frame::IDENTITY;
+        let mut axes = JointAxes { z: [[0.0; N]; 3], o: [[0.0; N]; 3] };
+        for i in 0..N {
+            frame.then(&steps[i].fixed);
+            frame.rotate_z(s[i], c[i]);
+            for k in 0..3 {
+                axes.z[k][i] = frame.axes[2][k];
+                axes.o[k][i] = frame.origin[k];
+            }
+        }
+        frame.then(&self.tip_fixed);
+        Some((frame, axes))
     }
 
     /// The forward sweep: `visit(i, step, frame)` sees joint `i`'s frame after its motion;
@@ -250,6 +281,50 @@ impl Chain {
     }
 }
 
+/// The world axis `z_i` and origin `o_i` of each of `N` revolute joints, as rows over
+/// the joints (structure of arrays), so that each Jacobian row is one loop.
+#[derive(Clone, Copy, Debug)]
+struct JointAxes<const N: usize> {
+    z: [[f64; N]; 3],
+    o: [[f64; N]; 3],
+}
+
+impl<const N: usize> JointAxes<N> {
+    /// The 3 x N position Jacobian `z_i x (p - o_i)` into `out` (length `3 N`).
+    #[inline(always)]
+    fn position(&self, p: &[f64; 3], out: &mut [f64]) {
+        let out = &mut out[..3 * N];
+        let ([zx, zy, zz], [ox, oy, oz]) = (&self.z, &self.o);
+        for i in 0..N {
+            let (dx, dy, dz) = (p[0] - ox[i], p[1] - oy[i], p[2] - oz[i]);
+            out[i] = zy[i] * dz - zz[i] * dy;
+            out[N + i] = zz[i] * dx - zx[i] * dz;
+            out[2 * N + i] = zx[i] * dy - zy[i] * dx;
+        }
+    }
+
+    /// The 3 x N angular Jacobian (the axes `z_i`) into `out` (length `3 N`).
+    #[inline(always)]
+    fn angular(&self, out: &mut [f64]) {
+        let out = &mut out[..3 * N];
+        for (row, z) in out.chunks_exact_mut(N).zip(&self.z) {
+            row.copy_from_slice(z);
+        }
+    }
+
+    /// The 3 x N rate of a tip axis `a`, `z_i x a`, into `out` (length `3 N`).
+    #[inline(always)]
+    fn axis_rate(&self, a: &[f64; 3], out: &mut [f64]) {
+        let out = &mut out[..3 * N];
+        let [zx, zy, zz] = &self.z;
+        for i in 0..N {
+            out[i] = zy[i] * a[2] - zz[i] * a[1];
+            out[N + i] = zz[i] * a[0] - zx[i] * a[2];
+            out[2 * N + i] = zx[i] * a[1] - zy[i] * a[0];
+        }
+    }
+}
+
 /// What pass 2 of [`Chain::jacobians_into`] needs of every joint, as rows over joints
 /// (structure of arrays), so each output row is one loop over contiguous data:
 /// `w` the angular velocity direction (the axis of a rotation, else zero), `u` the
@@ -259,12 +334,6 @@ pub(crate) struct JointRows<R> {
     w: [R; 3],
     u: [R; 3],
     o: [R; 3],
-}
-
-impl<const N: usize> JointRows<[f64; N]> {
-    fn zeroed() -> Self {
-        JointRows { w: [[0.0; N]; 3], u: [[0.0; N]; 3], o: [[0.0; N]; 3] }
-    }
 }
 
 impl JointRows<Vec<f64>> {
@@ -348,4 +417,49 @@ fn fill(row: &mut [f64], entry: impl Fn(usize) -> f64) {
 #[inline(always)]
 fn head<R: AsRef<[f64]>>(row: &R, n: usize) -> &[f64] {
     &row.as_ref()[..n]
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The general sweep's answer, which the specialised paths must reproduce.
+    fn general(chain: &Chain, q: &[f64]) -> Jacobians {
+        let mut out = Jacobians::new(chain.dof());
+        let joints = &mut out.joints;
+        let tip = chain.sweep(
+            q,
+            |_, qi| math::sin_cos(qi),
+            |i, step, frame| joints.record(i, step, frame),
+        );
+        joints.assemble(&tip, &mut out.geometric, &mut out.frame);
+        out.pose = tip.to_rigid().into();
+        out
+    }
+
+    #[test]
+    fn revolute_path_is_the_general_sweep() {
+        let sub =
+            Chain::from_urdf_str_between(crate::models::IIWA7_URDF, Some("iiwa7_link_1"), None)
+                .unwrap();
+        for chain in [Chain::iiwa7(), Chain::lwr4(), sub] {
+            assert!(chain.revolute && matches!(chain.dof(), 6 | 7));
+            for k in 0..50 {
+                let q: Vec<f64> = (0..chain.dof())
+                    .map(|i| 2.5 * (0.7 * f64::from(k) + 1.9 * i as f64).sin())
+                    .collect();
+                let want = general(&chain, &q);
+                let got = chain.jacobians(&q).unwrap();
+                assert_eq!(got.pose(), want.pose());
+                // Equal but for the sign of zeros: the general path adds `+ 0.0`.
+                for (a, b) in got.frame.iter().zip(&want.frame) {
+                    assert!(a == b, "{a} vs {b}");
+                }
+                for (a, b) in got.geometric.iter().zip(&want.geometric) {
+                    assert!(a == b, "{a} vs {b}");
+                }
+            }
+        }
+    }
 }
