@@ -178,8 +178,8 @@ impl Chain {
             return Err(Error::BufferSize { expected: n, found: out.dof });
         }
         let tip = match n {
-            6 => self.jacobians_revolute::<6>(q, out),
-            7 => self.jacobians_revolute::<7>(q, out),
+            6 => pulp::Arch::new().dispatch(Revolute::<6> { chain: self, q, out }),
+            7 => pulp::Arch::new().dispatch(Revolute::<7> { chain: self, q, out }),
             _ => None,
         };
         let tip = match tip {
@@ -278,6 +278,24 @@ impl Chain {
         let mut out = Jacobians::new(self.dof());
         self.jacobians_into(q, &mut out)?;
         Ok(out)
+    }
+}
+
+/// [`Chain::jacobians_revolute`] as a `pulp::WithSimd` (a struct, not a closure, so the
+/// inlined sweep and row loops are compiled for the widest instruction set the CPU has:
+/// on AVX2 the sines and cosines and the Jacobian rows go four joints at a time). No
+/// fused multiply-adds are formed, so the result is the same on every instruction set.
+struct Revolute<'a, const N: usize> {
+    chain: &'a Chain,
+    q: &'a [f64],
+    out: &'a mut Jacobians,
+}
+
+impl<const N: usize> pulp::WithSimd for Revolute<'_, N> {
+    type Output = Option<Frame>;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Option<Frame> {
+        self.chain.jacobians_revolute::<N>(self.q, self.out)
     }
 }
 

@@ -163,10 +163,14 @@ impl Frame {
         }
         match fixed.rotation {
             FixedRotation::Identity => {}
+            // Loops rather than `array::map`, which is not inlined into code compiled
+            // for another instruction set (the AVX2 path of the Jacobians).
             FixedRotation::QuarterTurnX { sign } => {
                 let [_, y, z] = a;
-                self.axes[1] = z.map(|v| v * sign);
-                self.axes[2] = y.map(|v| -v * sign);
+                for k in 0..3 {
+                    self.axes[1][k] = z[k] * sign;
+                    self.axes[2][k] = -y[k] * sign;
+                }
             }
             FixedRotation::Permutation { source, sign } => {
                 // A match, not `a[source[j]]`: indexing with a runtime value would keep
@@ -177,7 +181,10 @@ impl Frame {
                     _ => a[2],
                 };
                 for j in 0..3 {
-                    self.axes[j] = pick(source[j]).map(|v| v * sign[j]);
+                    let column = pick(source[j]);
+                    for k in 0..3 {
+                        self.axes[j][k] = column[k] * sign[j];
+                    }
                 }
             }
             FixedRotation::General(m) => {
