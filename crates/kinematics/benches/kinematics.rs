@@ -1,13 +1,15 @@
 //! Forward kinematics and Jacobians of the iiwa 7, this crate beside the `k` crate.
 //!
 //! Both load the same file, `models/kuka_iiwa7_r800.urdf`, each with its own URDF
-//! reader. Run with `cargo bench -p nullspace-kinematics --bench kinematics`; the
+//! reader. Groups: `fk` (tip pose), `fk_jacobians` (pose and both Jacobians),
+//! `fk_frame_jacobian` (pose and the 9 x n frame Jacobian), `batch` (64 configurations
+//! per call, reported per configuration). Run with `cargo bench -p nullspace-kinematics --bench kinematics`; the
 //! figures are recorded in `docs/kinematics.md`.
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use nullspace_kinematics::{Chain, Jacobians};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nullspace_kinematics::{Chain, JacobianRows, Jacobians};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/kuka_iiwa7_r800.urdf");
 const TIP_JOINT: &str = "iiwa7_flange_joint";
@@ -64,6 +66,54 @@ fn bench(c: &mut Criterion) {
             arm.set_joint_positions_unchecked(black_box(&qs[i]));
             let jacobian = k::jacobian(&arm);
             black_box((jacobian, tip.world_transform()))
+        })
+    });
+    group.finish();
+
+    // The surface constraint's J(x): tip pose and the 9 x n frame Jacobian only.
+    let mut group = c.benchmark_group("fk_frame_jacobian");
+    let mut frame = vec![0.0; 9 * ours.dof()];
+    group.bench_function(BenchmarkId::new("nullspace", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            let pose = ours
+                .jacobian_into(black_box(&qs[i]), JacobianRows::Frame, &mut frame)
+                .expect("valid q");
+            black_box((pose, &frame));
+        })
+    });
+    group.bench_function(BenchmarkId::new("k", "iiwa7"), |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            arm.set_joint_positions_unchecked(black_box(&qs[i]));
+            let jacobian = k::jacobian(&arm);
+            black_box((jacobian, tip.world_transform()))
+        })
+    });
+    group.finish();
+
+    // Many configurations per call; criterion reports the time per configuration.
+    let flat: Vec<f64> = qs.iter().flatten().copied().collect();
+    let mut group = c.benchmark_group("batch");
+    group.throughput(Throughput::Elements(qs.len() as u64));
+    for rows in [JacobianRows::Frame, JacobianRows::Geometric, JacobianRows::Position] {
+        let mut out = vec![0.0; qs.len() * rows.rows() * ours.dof()];
+        group.bench_function(
+            BenchmarkId::new("nullspace", format!("iiwa7/{rows}/{}", qs.len())),
+            |b| {
+                b.iter(|| {
+                    ours.jacobians_batch(black_box(&flat), rows, &mut out).expect("valid q");
+                    black_box(&out);
+                })
+            },
+        );
+    }
+    group.bench_function(BenchmarkId::new("k", format!("iiwa7/geometric/{}", qs.len())), |b| {
+        b.iter(|| {
+            for q in &qs {
+                arm.set_joint_positions_unchecked(black_box(q));
+                black_box(k::jacobian(&arm));
+            }
         })
     });
     group.finish();

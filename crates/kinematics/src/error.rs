@@ -163,6 +163,34 @@ pub enum Error {
         /// The entry.
         value: f64,
     },
+    /// A batch of configurations is not a whole number of rows of `n` values.
+    #[error(
+        "batch of configurations has {found} values, not a multiple of the chain's {dof} joints"
+    )]
+    BatchConfigurations {
+        /// The chain's degrees of freedom `n`.
+        dof: usize,
+        /// The number of values given.
+        found: usize,
+    },
+    /// A Jacobian output buffer has the wrong length (`N x rows x n` for a batch).
+    #[error("Jacobian output buffer has {found} values but {expected} are needed")]
+    BatchBufferSize {
+        /// The length needed.
+        expected: usize,
+        /// The length given.
+        found: usize,
+    },
+    /// A configuration of a batch has a NaN or infinite entry.
+    #[error("configuration {sample}: joint value q[{index}] = {value} is not finite")]
+    NonFiniteInBatch {
+        /// The sample (row of the batch), 0-based.
+        sample: usize,
+        /// The joint, 0-based.
+        index: usize,
+        /// The entry.
+        value: f64,
+    },
     /// An output buffer was sized for another chain.
     #[error("output buffer is sized for {found} joints but the chain has {expected}")]
     BufferSize {

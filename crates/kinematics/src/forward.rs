@@ -50,9 +50,9 @@ impl From<Rigid> for Pose {
 #[derive(Clone, Debug)]
 pub struct Jacobians {
     dof: usize,
-    pose: Pose,
-    geometric: Vec<f64>,
-    frame: Vec<f64>,
+    pub(crate) pose: Pose,
+    pub(crate) geometric: Vec<f64>,
+    pub(crate) frame: Vec<f64>,
     /// Scratch of [`Chain::jacobians_into`] for chains of unusual size.
     joints: JointRows<Vec<f64>>,
 }
@@ -184,19 +184,23 @@ impl Chain {
         };
         let tip = match tip {
             Some(tip) => tip,
-            None => {
-                let joints = &mut out.joints;
-                let tip = self.sweep(
-                    q,
-                    |_, qi| math::sin_cos(qi),
-                    |i, step, frame| joints.record(i, step, frame),
-                );
-                joints.assemble(&tip, &mut out.geometric, &mut out.frame);
-                tip
-            }
+            None => self.general_into(q, out),
         };
         out.pose = tip.to_rigid().into();
         Ok(())
+    }
+
+    /// Both Jacobians of a checked `q` by the general sweep (any joints, any number);
+    /// leaves `out.pose` alone and returns the tip frame.
+    pub(crate) fn general_into(&self, q: &[f64], out: &mut Jacobians) -> Frame {
+        let joints = &mut out.joints;
+        let tip = self.sweep(
+            q,
+            |_, qi| math::sin_cos(qi),
+            |i, step, frame| joints.record(i, step, frame),
+        );
+        joints.assemble(&tip, &mut out.geometric, &mut out.frame);
+        tip
     }
 
     /// [`Chain::jacobians_into`] for a chain of `N` revolute joints, or `None` if the
@@ -217,7 +221,10 @@ impl Chain {
     /// has its size at compile time and each joint's axis and origin go straight into
     /// the rows the Jacobians are written from.
     #[inline(always)]
-    fn revolute_sweep<const N: usize>(&self, q: &[f64]) -> Option<(Frame, JointAxes<N>)> {
+    pub(crate) fn revolute_sweep<const N: usize>(
+        &self,
+        q: &[f64],
+    ) -> Option<(Frame, JointAxes<N>)> {
         if !self.revolute {
             return None;
         }
@@ -302,7 +309,7 @@ impl<const N: usize> pulp::WithSimd for Revolute<'_, N> {
 /// The world axis `z_i` and origin `o_i` of each of `N` revolute joints, as rows over
 /// the joints (structure of arrays), so that each Jacobian row is one loop.
 #[derive(Clone, Copy, Debug)]
-struct JointAxes<const N: usize> {
+pub(crate) struct JointAxes<const N: usize> {
     z: [[f64; N]; 3],
     o: [[f64; N]; 3],
 }
@@ -310,7 +317,7 @@ struct JointAxes<const N: usize> {
 impl<const N: usize> JointAxes<N> {
     /// The 3 x N position Jacobian `z_i x (p - o_i)` into `out` (length `3 N`).
     #[inline(always)]
-    fn position(&self, p: &[f64; 3], out: &mut [f64]) {
+    pub(crate) fn position(&self, p: &[f64; 3], out: &mut [f64]) {
         let out = &mut out[..3 * N];
         let ([zx, zy, zz], [ox, oy, oz]) = (&self.z, &self.o);
         for i in 0..N {
@@ -323,7 +330,7 @@ impl<const N: usize> JointAxes<N> {
 
     /// The 3 x N angular Jacobian (the axes `z_i`) into `out` (length `3 N`).
     #[inline(always)]
-    fn angular(&self, out: &mut [f64]) {
+    pub(crate) fn angular(&self, out: &mut [f64]) {
         let out = &mut out[..3 * N];
         for (row, z) in out.chunks_exact_mut(N).zip(&self.z) {
             row.copy_from_slice(z);
@@ -332,7 +339,7 @@ impl<const N: usize> JointAxes<N> {
 
     /// The 3 x N rate of a tip axis `a`, `z_i x a`, into `out` (length `3 N`).
     #[inline(always)]
-    fn axis_rate(&self, a: &[f64; 3], out: &mut [f64]) {
+    pub(crate) fn axis_rate(&self, a: &[f64; 3], out: &mut [f64]) {
         let out = &mut out[..3 * N];
         let [zx, zy, zz] = &self.z;
         for i in 0..N {

@@ -38,12 +38,14 @@
 
 #![warn(missing_docs)]
 
+mod batch;
 mod chain;
 mod error;
 mod forward;
 mod math;
 pub mod models;
 
+pub use batch::JacobianRows;
 pub use chain::{Chain, Joint, JointKind, Limits};
 pub use error::Error;
 pub use forward::{Jacobians, Pose};
