@@ -40,7 +40,7 @@ struct Output {
 
 /// Runs `nullspace fk`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let chain = load(&args)?;
+    let chain = load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())?;
     let q = parse_configuration(&args.q)?;
     let mut jacobians = Jacobians::new(chain.dof());
     chain
@@ -66,13 +66,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::io::stdout().write_all(text.as_bytes()).context("writing to stdout")
 }
 
-fn load(args: &Args) -> anyhow::Result<Chain> {
-    let (base, tip) = (args.base.as_deref(), args.tip.as_deref());
+/// The chain of `--robot iiwa7|lwr4|PATH.urdf [--base LINK --tip LINK]`, shared by every
+/// command that takes a robot.
+pub(crate) fn load_robot(
+    robot: &str,
+    base: Option<&str>,
+    tip: Option<&str>,
+) -> anyhow::Result<Chain> {
     let shipped = |xml: &str| {
-        Chain::from_urdf_str_between(xml, base, tip)
-            .with_context(|| format!("robot {}", args.robot))
+        Chain::from_urdf_str_between(xml, base, tip).with_context(|| format!("robot {robot}"))
     };
-    match (args.robot.as_str(), base, tip) {
+    match (robot, base, tip) {
         // The default ends need no parse: the constructors are cached.
         ("iiwa7", None, None) => Ok(Chain::iiwa7()),
         ("lwr4", None, None) => Ok(Chain::lwr4()),

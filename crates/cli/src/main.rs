@@ -42,6 +42,7 @@ fn check_output(out: &std::path::Path, data: &std::path::Path, wanted: &str) -> 
 }
 
 mod fk;
+mod jacobians;
 mod learn_constraint;
 mod policy;
 mod scale;
@@ -59,6 +60,8 @@ struct Cli {
 enum Command {
     /// Forward kinematics and Jacobians of a robot at one configuration.
     Fk(fk::Args),
+    /// Add the Jacobian at the joint positions of a recording (the first n columns of x).
+    Jacobians(jacobians::Args),
     /// Generate demonstration data with a simulator.
     #[command(subcommand)]
     Simulate(simulate::Simulate),
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Fk(args) => fk::run(args),
+        Command::Jacobians(args) => jacobians::run(args),
         Command::Simulate(cmd) => simulate::run(cmd),
         Command::LearnConstraint(args) => learn_constraint::run(args),
         Command::LearnPolicy(args) => policy::learn(args),

@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod fk;
+mod jacobians;
 mod learn_constraint;
 mod overflow;
 mod policy;
