@@ -72,8 +72,15 @@ impl Chain {
         if out.len() != expected {
             return Err(Error::BatchBufferSize { expected, found: out.len() });
         }
-        let mut scratch = None;
-        let tip = self.dispatch(q, rows, out, &mut scratch);
+        let fast = match q.len() {
+            6 => pulp::Arch::new().dispatch(One::<6> { chain: self, q, rows, out: &mut *out }),
+            7 => pulp::Arch::new().dispatch(One::<7> { chain: self, q, rows, out: &mut *out }),
+            _ => None,
+        };
+        let tip = match fast {
+            Some(tip) => tip,
+            None => self.general_rows(q, rows, out, &mut Jacobians::new(self.dof())),
+        };
         Ok(tip.to_rigid().into())
     }
 
@@ -131,37 +138,27 @@ impl Chain {
                 pulp::Arch::new().dispatch(Batch::<7> { chain: self, q, rows, out });
             }
             _ => {
-                let mut scratch = None;
+                let mut scratch = Jacobians::new(n);
                 for (qk, ok) in q.chunks_exact(n).zip(out.chunks_exact_mut(block)) {
-                    self.dispatch(qk, rows, ok, &mut scratch);
+                    self.general_rows(qk, rows, ok, &mut scratch);
                 }
             }
         }
         Ok(())
     }
 
-    /// One checked sample: the revolute fast path for 6 and 7 joints, else the general
-    /// sweep through `scratch` (made on first use).
-    fn dispatch(
+    /// One checked sample by the general sweep (any chain), through `scratch`.
+    fn general_rows(
         &self,
         q: &[f64],
         rows: JacobianRows,
         out: &mut [f64],
-        scratch: &mut Option<Jacobians>,
+        scratch: &mut Jacobians,
     ) -> Frame {
-        let fast = match q.len() {
-            6 => pulp::Arch::new().dispatch(One::<6> { chain: self, q, rows, out: &mut *out }),
-            7 => pulp::Arch::new().dispatch(One::<7> { chain: self, q, rows, out: &mut *out }),
-            _ => None,
-        };
-        if let Some(tip) = fast {
-            return tip;
-        }
-        let jacobians = scratch.get_or_insert_with(|| Jacobians::new(self.dof()));
-        let tip = self.general_into(q, jacobians);
+        let tip = self.general_into(q, scratch);
         let source = match rows {
-            JacobianRows::Frame => &jacobians.frame[..],
-            JacobianRows::Geometric | JacobianRows::Position => &jacobians.geometric[..],
+            JacobianRows::Frame => &scratch.frame[..],
+            JacobianRows::Geometric | JacobianRows::Position => &scratch.geometric[..],
         };
         out.copy_from_slice(&source[..out.len()]);
         tip
