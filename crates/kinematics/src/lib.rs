@@ -9,8 +9,10 @@
 //!   constraint `A(x) = Lambda(n) J(x)` is built on (Armesto et al. 2017, eq. 24-29), with
 //!   rows `J_pos`, `-[x_ee]_x J_rot`, `-[y_ee]_x J_rot`.
 //!
-//! [`Chain::jacobians_into`] is the hot path: it fills caller-owned [`Jacobians`] buffers
-//! and allocates nothing. Fixed transforms are multiplied out when the chain is built, so
+//! [`Chain::jacobians_into`] fills caller-owned [`Jacobians`] buffers and allocates
+//! nothing; [`Chain::jacobian_into`] writes one Jacobian ([`JacobianRows`]: frame,
+//! geometric or position), and [`Chain::jacobians_batch`] does so for many
+//! configurations per call. Fixed transforms are multiplied out when the chain is built, so
 //! each moving joint costs one constant transform and one elementary rotation.
 //!
 //! Two models ship with the crate, written from the Denavit-Hartenberg tables of SPEC
@@ -20,7 +22,7 @@
 //!
 //! # Example
 //! ```
-//! use nullspace_kinematics::{Chain, Jacobians};
+//! use nullspace_kinematics::{Chain, JacobianRows, Jacobians};
 //!
 //! let robot = Chain::iiwa7();
 //! let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];
@@ -33,6 +35,13 @@
 //! assert_eq!(out.geometric()[..3 * 7], out.frame()[..3 * 7]);
 //! // Bad input is an error, not a panic.
 //! assert!(robot.forward(&[0.0; 6]).is_err());
+//!
+//! // Three configurations, (3, 7) row-major, to three 9 x 7 frame Jacobians.
+//! let batch: Vec<f64> = q.iter().chain(&[0.0; 7]).chain(&q).copied().collect();
+//! let mut frames = vec![0.0; 3 * 9 * 7];
+//! robot.jacobians_batch(&batch, JacobianRows::Frame, &mut frames)?;
+//! assert_eq!(frames[..63], frames[2 * 63..]);
+//! assert_eq!(&frames[..63], out.frame());
 //! # Ok::<(), nullspace_kinematics::Error>(())
 //! ```
 
