@@ -40,7 +40,7 @@ struct Output {
 
 /// Runs `nullspace fk`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let chain = load(&args)?;
+    let chain = load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())?;
     let q = parse_configuration(&args.q)?;
     let mut jacobians = Jacobians::new(chain.dof());
     chain
@@ -64,10 +64,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     // Not `print!`, which panics when stdout is closed early (`| head`).
     std::io::stdout().write_all(text.as_bytes()).context("writing to stdout")
-}
-
-fn load(args: &Args) -> anyhow::Result<Chain> {
-    load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())
 }
 
 /// The chain of `--robot iiwa7|lwr4|PATH.urdf` between `base` and `tip` (default: the

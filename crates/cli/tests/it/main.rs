@@ -3,6 +3,7 @@
 
 mod fk;
 mod import;
+mod jacobians;
 mod learn_constraint;
 mod overflow;
 mod policy;
