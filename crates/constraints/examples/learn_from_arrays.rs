@@ -12,10 +12,7 @@ use nullspace_data::StackRef;
 fn jacobian(q: [f64; 3]) -> [f64; 6] {
     let a = [q[0], q[0] + q[1], q[0] + q[1] + q[2]];
     let (s, c) = (a.map(f64::sin), a.map(f64::cos));
-    [
-        -(s[0] + s[1] + s[2]), -(s[1] + s[2]), -s[2],
-        c[0] + c[1] + c[2], c[1] + c[2], c[2],
-    ]
+    [-(s[0] + s[1] + s[2]), -(s[1] + s[2]), -s[2], c[0] + c[1] + c[2], c[1] + c[2], c[2]]
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -10,7 +10,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // A 2-D policy pi(x) = (x, 1 - x) observed under N = diag(1, 0) or diag(0, 1).
     let n = 6;
     let pi = Mat::from_fn(n, 2, |i, j| if j == 0 { i as f64 } else { 1.0 - i as f64 });
-    let blocks: Vec<f64> = (0..n).flat_map(|i| if i % 2 == 0 { [1., 0., 0., 0.] } else { [0., 0., 0., 1.] }).collect();
+    let blocks: Vec<f64> =
+        (0..n).flat_map(|i| if i % 2 == 0 { [1., 0., 0., 0.] } else { [0., 0., 0., 1.] }).collect();
     let projectors = StackRef::new(&blocks, n, 2, 2)?;
     let ns_u = nullspace_eval::project(projectors, pi.as_ref())?;
     // A prediction that is right where it was observed and wrong elsewhere.

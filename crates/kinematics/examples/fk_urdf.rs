@@ -9,7 +9,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let default = concat!(env!("CARGO_MANIFEST_DIR"), "/models/kuka_lwr4.urdf");
     let path = std::env::args().nth(1).unwrap_or_else(|| default.to_owned());
     let chain = Chain::from_urdf_file(&path)?;
-    println!("{}: {} joints from {} to {}", chain.robot_name(), chain.dof(), chain.base_link(), chain.tip_link());
+    println!(
+        "{}: {} joints from {} to {}",
+        chain.robot_name(),
+        chain.dof(),
+        chain.base_link(),
+        chain.tip_link()
+    );
     let q: Vec<f64> = (0..chain.dof()).map(|i| 0.1 * (i + 1) as f64).collect();
     let pose = chain.forward(&q)?;
     println!("tip position at q = {q:?}: {:?}", pose.position);

@@ -45,7 +45,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     for g in constraints.groups() {
         let r = g.report.as_ref().ok_or("a learned group has a report")?;
-        println!("orientation {}: {} samples, KKT residual {:.1e}", g.group, r.samples, r.kkt_residual);
+        println!(
+            "orientation {}: {} samples, KKT residual {:.1e}",
+            g.group, r.samples, r.kkt_residual
+        );
     }
     println!("{} local models; on the unseen orientation:", fit.policy.models());
     println!(

@@ -145,7 +145,8 @@ fn learn_policy_errors_are_clear() {
     .unwrap();
     let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("constraint set (group) 1 has no constraint model"));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("constraint set (group) 1 has no constraint model"));
     // More models than samples.
     let out = learn_policy(&train, &pol, &["--method", "ccl", "--models", "1000"]);
     assert!(!out.status.success());
