@@ -94,7 +94,7 @@ impl ConstraintModel {
                 deviation = crate::linalg::worse(deviation, dot - if a == b { 1.0 } else { 0.0 });
             }
         }
-        if !(deviation <= ORTHONORMAL_TOLERANCE) {
+        if deviation.is_nan() || deviation > ORTHONORMAL_TOLERANCE {
             return Err(Error::NotOrthonormal { deviation, tolerance: ORTHONORMAL_TOLERANCE });
         }
         Ok(Self { lambda })

@@ -155,7 +155,7 @@ impl Problem {
     pub fn extend_row_major(&mut self, q: usize, jacobians: &[f64], u: &[f64]) -> Result<()> {
         self.set_q(q)?;
         let t = self.t;
-        if u.len() % q != 0 {
+        if !u.len().is_multiple_of(q) {
             return Err(Error::DimensionMismatch {
                 what: "length of u (a multiple of q)",
                 expected: q * (u.len() / q + 1),

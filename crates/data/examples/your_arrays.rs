@@ -22,7 +22,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // A mistake is an error that names the array.
     data.t = Some(vec![0.0]);
-    let err = write(&dir.join("nullspace-bad.npz"), &data).unwrap_err();
-    println!("refused: {err}");
+    match write(&dir.join("nullspace-bad.npz"), &data) {
+        Err(err) => println!("refused: {err}"),
+        Ok(()) => return Err("a `t` of the wrong length was written".into()),
+    }
     Ok(())
 }

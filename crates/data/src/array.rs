@@ -33,7 +33,7 @@ mod f64_le {
         }
 
         fn visit_bytes<E: serde::de::Error>(self, b: &[u8]) -> Result<Vec<f64>, E> {
-            if b.len() % 8 != 0 {
+            if !b.len().is_multiple_of(8) {
                 return Err(E::custom(format!(
                     "{} bytes is not a whole number of float64",
                     b.len()

@@ -29,8 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut qh = q.clone();
         qh[k] += h;
         let p = chain.forward(&qh)?.position;
-        for r in 0..3 {
-            let fd = (p[r] - pose.position[r]) / h;
+        for (r, (moved, at)) in p.iter().zip(&pose.position).enumerate() {
+            let fd = (moved - at) / h;
             assert!((fd - jac.geometric_row(r)[k]).abs() < 1e-5, "joint {k}, row {r}");
         }
     }

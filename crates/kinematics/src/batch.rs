@@ -114,7 +114,7 @@ impl Chain {
                 (found, _) => Err(Error::BatchConfigurations { dof: 0, found }),
             };
         }
-        if q.len() % n != 0 {
+        if !q.len().is_multiple_of(n) {
             return Err(Error::BatchConfigurations { dof: n, found: q.len() });
         }
         let samples = q.len() / n;

@@ -535,7 +535,7 @@ impl ReceptiveFields {
         if d == 0 || self.offset.len() != d || self.scale.len() != d {
             return Err("field dimensions disagree".into());
         }
-        if self.centres.is_empty() || self.centres.len() % d != 0 {
+        if self.centres.is_empty() || !self.centres.len().is_multiple_of(d) {
             return Err("centre array has the wrong length".into());
         }
         if !(self.width > 0.0

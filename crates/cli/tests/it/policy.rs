@@ -300,3 +300,27 @@ fn learn_policy_help_explains_the_degenerate_fields() {
         assert!(help.contains(needle), "{needle:?} not in\n{help}");
     }
 }
+
+#[test]
+fn policy_files_are_byte_identical_across_runs_and_thread_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(40, 0)).unwrap();
+    let model = dir.path().join("truth.json");
+    write_constraints(&model);
+    for method in ["cpl", "ccl"] {
+        let mut files = Vec::new();
+        for threads in ["1", "2", "2"] {
+            let out = dir.path().join(format!("{method}-{}.bin", files.len()));
+            let res = bin()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["learn-policy", "--method", method, "--models", "6"])
+                .args(["--constraints", path(&model), "--data", path(&train), "--out", path(&out)])
+                .output()
+                .unwrap();
+            assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+            files.push(std::fs::read(&out).unwrap());
+        }
+        assert!(files.windows(2).all(|w| w[0] == w[1]), "{method}: policy files differ");
+    }
+}

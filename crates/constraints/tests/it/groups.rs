@@ -9,7 +9,15 @@ use nullspace_data::StackRef;
 use crate::common::{log10_nppe, wiping, Wiping};
 
 /// Two wiping-like sets, interleaved so that neither group's samples are contiguous.
-fn two_sets() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<i64>, [Wiping; 2]) {
+struct Interleaved {
+    jac: Vec<f64>,
+    u: Vec<f64>,
+    pi: Vec<f64>,
+    groups: Vec<i64>,
+    sets: [Wiping; 2],
+}
+
+fn two_sets() -> Interleaved {
     let sets = [wiping(120, 3), wiping(120, 4)];
     let (mut jac, mut u, mut pi, mut groups) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for k in 0..120 {
@@ -20,12 +28,12 @@ fn two_sets() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<i64>, [Wiping; 2]) {
             groups.push(g as i64);
         }
     }
-    (jac, u, pi, groups, sets)
+    Interleaved { jac, u, pi, groups, sets }
 }
 
 #[test]
 fn each_group_gets_the_fit_of_its_own_samples_to_the_bit() {
-    let (jac, u, _, groups, sets) = two_sets();
+    let Interleaved { jac, u, groups, sets, .. } = two_sets();
     let params = ConstraintParams { rows: Some(3), seed: 5, ..Default::default() };
     let jac = StackRef::new(&jac, 240, 9, 7).unwrap();
     let u = MatRef::from_row_major_slice(&u, 240, 7);
@@ -44,7 +52,7 @@ fn each_group_gets_the_fit_of_its_own_samples_to_the_bit() {
 
 #[test]
 fn projectors_and_scores_follow_each_samples_group() {
-    let (jac, u, pi, groups, _) = two_sets();
+    let Interleaved { jac, u, pi, groups, .. } = two_sets();
     let params = ConstraintParams { rows: Some(3), ..Default::default() };
     let jac = StackRef::new(&jac, 240, 9, 7).unwrap();
     let (u, pi) =
@@ -90,7 +98,7 @@ fn projectors_and_scores_follow_each_samples_group() {
 
 #[test]
 fn the_file_reads_back_equal_and_bad_files_say_why() {
-    let (jac, u, _, groups, _) = two_sets();
+    let Interleaved { jac, u, groups, .. } = two_sets();
     let params = ConstraintParams { rows: Some(3), ..Default::default() };
     let jac = StackRef::new(&jac, 240, 9, 7).unwrap();
     let u = MatRef::from_row_major_slice(&u, 240, 7);

@@ -24,7 +24,7 @@ pub fn joint_state(
     // Four-byte encapsulation header (CDR little endian); alignment counts from its end.
     let mut out = vec![0u8, 1, 0, 0];
     fn pad(out: &mut Vec<u8>, size: usize) {
-        while (out.len() - 4) % size != 0 {
+        while !(out.len() - 4).is_multiple_of(size) {
             out.push(0);
         }
     }
