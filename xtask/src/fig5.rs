@@ -43,10 +43,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let series = |f: &dyn Fn(usize, usize) -> f64| -> Vec<Vec<f64>> {
         (0..q).map(|j| (0..points).map(|i| f(i, j)).collect()).collect()
     };
-    let learned_ns = |i: usize, j: usize| -> f64 {
-        let n = out.true_n.matrix(i);
-        (0..q).map(|b| n[j * q + b] * out.cpl_pred[(i, b)]).sum()
-    };
+    let projected = nullspace_eval::project(out.true_n.view(), out.cpl_pred.as_ref())?;
+    let learned_ns = |i: usize, j: usize| -> f64 { projected[(i, j)] };
     let data = Output {
         nc,
         noise,

@@ -17,7 +17,7 @@ use nullspace_policy::{
 
 /// The two policy learners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PolicyMethod {
+pub enum Learner {
     /// Constrained policy learning (learned constraints; LWCPL).
     Cpl,
     /// Constraint consistent learning (LWCCL).
@@ -33,7 +33,7 @@ pub struct LearnArgs {
     pub data: PathBuf,
     /// cpl (needs --constraints) or ccl.
     #[arg(long, value_enum)]
-    pub method: PolicyMethod,
+    pub method: Learner,
     /// Learned constraints (JSON written by `learn-constraint`); required for cpl.
     #[arg(long)]
     pub constraints: Option<PathBuf>,
@@ -96,11 +96,11 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     crate::scale::check_squares("x", data.x.as_slice(), data.state_dim())
         .and_then(|()| crate::scale::check_squares("u", data.u.as_slice(), q))
         .and_then(|()| match args.method {
-            PolicyMethod::Cpl => {
+            Learner::Cpl => {
                 let jacobian = data.jacobian()?;
                 crate::scale::check_squares("jacobian", jacobian.as_slice(), jacobian.rows() * q)
             }
-            PolicyMethod::Ccl => Ok(()),
+            Learner::Ccl => Ok(()),
         })
         .with_context(|| args.data.display().to_string())?;
     // Outside this range h^2 or 1/h^2 of the weights (eq. 19) under- or overflows.
@@ -123,12 +123,12 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     let fields = ReceptiveFields::allocate(data.x.view(), &field_params)
         .context("placing the receptive fields")?;
     let ridge = args.ridge.unwrap_or(match args.method {
-        PolicyMethod::Cpl => nullspace_policy::policy::DEFAULT_RIDGE_CPL,
-        PolicyMethod::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
+        Learner::Cpl => nullspace_policy::policy::DEFAULT_RIDGE_CPL,
+        Learner::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
     });
     let fit_params = PolicyParams { ridge, parallel: true };
     let projectors = match args.method {
-        PolicyMethod::Cpl => {
+        Learner::Cpl => {
             let Some(path) = &args.constraints else {
                 bail!("--method cpl needs --constraints MODEL.json (from `nullspace learn-constraint`)");
             };
@@ -139,7 +139,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("projectors from {}", path.display()))?;
             Some(projectors)
         }
-        PolicyMethod::Ccl => None,
+        Learner::Ccl => None,
     };
     let projection = projectors.as_ref().map_or(Projection::Ccl, |p| Projection::Cpl(p.view()));
     let policy = fit_params

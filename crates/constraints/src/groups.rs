@@ -190,7 +190,7 @@ impl GroupedConstraints {
         let mut learned = Vec::with_capacity(members.len());
         for (group, idx) in members {
             let problem = group_problem(jacobians, u, &idx, params.method)?;
-            let seed = nullspace_data::derive_seed(params.seed, 1 + group as u64);
+            let seed = nullspace_data::derive_seed(params.seed, (group as u64).wrapping_add(1));
             let fitted = ConstraintParams { seed, ..*params }.fit(&problem)?;
             learned.push(GroupConstraint {
                 group,
@@ -259,11 +259,13 @@ impl GroupedConstraints {
             let g = groups.map_or(0, |g| g[i]);
             let model = self.find(g).ok_or(Error::UnknownGroup { group: g, sample: i })?;
             let j = MatRef::from_row_major_slice(jacobians.block(i), t, q);
-            model.null_space_projector_into(
-                j,
-                MatMut::from_row_major_slice_mut(block, q, q),
-                &mut ws,
-            )?;
+            model
+                .null_space_projector_into(
+                    j,
+                    MatMut::from_row_major_slice_mut(block, q, q),
+                    &mut ws,
+                )
+                .map_err(|e| at_sample(e, i))?;
         }
         Ok(out)
     }
@@ -363,12 +365,8 @@ impl ConstraintModel {
                 for a in 0..q {
                     v[a] = m[(k, a)];
                 }
-                self.project_into(
-                    MatRef::from_row_major_slice(jacobians.block(i), t, q),
-                    &v,
-                    &mut out,
-                    &mut ws,
-                )?;
+                let j = MatRef::from_row_major_slice(jacobians.block(i), t, q);
+                self.project_into(j, &v, &mut out, &mut ws).map_err(|e| at_sample(e, i))?;
                 for a in 0..q {
                     projected[(k, a)] = out[a];
                 }
@@ -381,6 +379,14 @@ impl ConstraintModel {
             nppe: nullspace_eval::nppe(ns_u.as_ref(), npi.as_ref(), u.as_ref())?,
             npoe: nullspace_eval::npoe(ns_u.as_ref(), nns.as_ref(), u.as_ref())?,
         })
+    }
+}
+
+/// A per-matrix error of the model's projector, pointed at the sample it came from.
+fn at_sample(e: Error, sample: usize) -> Error {
+    match e {
+        Error::NonFinite { what, .. } => Error::NonFinite { what, sample },
+        e => e,
     }
 }
 

@@ -173,11 +173,12 @@ impl ConstraintModel {
         let mut max_norm = 0.0f64;
         for i in 0..s {
             let n = norm(&ws.basis[i * q..(i + 1) * q]);
+            // `f64::max` would skip a NaN row: test each norm.
+            if !n.is_finite() {
+                return Err(Error::NonFinite { what: "jacobian", sample: 0 });
+            }
             ws.norms[i] = n;
             max_norm = max_norm.max(n);
-        }
-        if !max_norm.is_finite() {
-            return Err(Error::NonFinite { what: "jacobian", sample: 0 });
         }
         let tol = RANK_TOLERANCE * max_norm;
         let mut rank = 0;

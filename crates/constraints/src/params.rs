@@ -113,7 +113,7 @@ impl Default for SphericalLmParams {
     }
 }
 
-/// Parameters of [`crate::fit`].
+/// Parameters of [`ConstraintParams::fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ConstraintParams {
     /// The learner.
@@ -137,7 +137,9 @@ pub struct ConstraintParams {
     /// minimum (a saddle; detected with the Ky Fan bound on the spectrum of `M`).
     pub max_restarts: usize,
     /// AL-Newton: finish with a symmetric re-orthonormalisation of the rows (documented
-    /// polish; the report shows the KKT residuals after it).
+    /// polish; the report shows the KKT residuals after it). Without it, a run that stops
+    /// with rows further than [`crate::ORTHONORMAL_TOLERANCE`] from orthonormal is
+    /// [`Error::NotOrthonormal`]: a model always has orthonormal rows.
     pub polish: bool,
     /// An eigenvalue of `M` (or `G`) below this fraction of the largest counts as zero.
     pub null_tolerance: f64,

@@ -9,7 +9,7 @@
 //! | 16 | 8 | payload length in bytes (`u64`, little-endian) |
 //! | 24 | ... | payload |
 //!
-//! [`open`] checks the fields in that order, so a file of another kind, a newer version,
+//! [`Kind::open`] checks the fields in that order, so a file of another kind, a newer version,
 //! a cut-off copy and a flipped bit each get their own error.
 
 use crate::error::Error;

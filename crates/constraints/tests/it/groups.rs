@@ -94,6 +94,13 @@ fn projectors_and_scores_follow_each_samples_group() {
         truth_models.projectors(StackRef::new(&j3, 3, 3, 3).unwrap(), Some(&bad_groups[..2])),
         Err(Error::DimensionMismatch { .. })
     ));
+    // a non-finite Jacobian is named by its sample
+    let mut nan = vec![1.0; 3 * 9];
+    nan[2 * 9 + 4] = f64::NAN;
+    assert!(matches!(
+        truth_models.projectors(StackRef::new(&nan, 3, 3, 3).unwrap(), Some(&[0, 1, 1])),
+        Err(Error::NonFinite { what: "jacobian", sample: 2 })
+    ));
 }
 
 #[test]
