@@ -6,18 +6,33 @@ use std::io::Write as _;
 use anyhow::{bail, Context};
 use nullspace_kinematics::{models, Chain, Jacobians};
 
+/// `--robot iiwa7|lwr4|PATH.urdf [--base LINK --tip LINK]`, for every command that takes
+/// a chain between two links.
+#[derive(Debug, clap::Args)]
+pub(crate) struct ChainArgs {
+    /// The robot: `iiwa7`, `lwr4` (shipped models) or the path of a URDF file.
+    #[arg(long, value_name = "iiwa7|lwr4|PATH.urdf")]
+    pub(crate) robot: String,
+    /// Base link of the chain (default: the root link).
+    #[arg(long, value_name = "LINK")]
+    pub(crate) base: Option<String>,
+    /// Tip link of the chain (default: the only leaf below the base).
+    #[arg(long, value_name = "LINK")]
+    pub(crate) tip: Option<String>,
+}
+
+impl ChainArgs {
+    /// The chain these arguments name.
+    pub(crate) fn load(&self) -> anyhow::Result<Chain> {
+        load_robot(&self.robot, self.base.as_deref(), self.tip.as_deref())
+    }
+}
+
 /// Arguments of `nullspace fk`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The robot: `iiwa7`, `lwr4` (shipped models) or the path of a URDF file.
-    #[arg(long, value_name = "iiwa7|lwr4|PATH.urdf")]
-    robot: String,
-    /// Base link of the chain (default: the root link).
-    #[arg(long, value_name = "LINK")]
-    base: Option<String>,
-    /// Tip link of the chain (default: the only leaf below the base).
-    #[arg(long, value_name = "LINK")]
-    tip: Option<String>,
+    #[command(flatten)]
+    chain: ChainArgs,
     /// Joint values, comma-separated, base to tip (rad for revolute, m for prismatic).
     #[arg(long, value_name = "q1,...,qn", allow_hyphen_values = true)]
     q: String,
@@ -40,12 +55,12 @@ struct Output {
 
 /// Runs `nullspace fk`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let chain = load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())?;
+    let chain = args.chain.load()?;
     let q = parse_configuration(&args.q)?;
     let mut jacobians = Jacobians::new(chain.dof());
     chain
         .jacobians_into(&q, &mut jacobians)
-        .with_context(|| format!("--q for {} ({} joints)", args.robot, chain.dof()))?;
+        .with_context(|| format!("--q for {} ({} joints)", args.chain.robot, chain.dof()))?;
     let n = chain.dof();
     let rows = |buffer: &[f64], count: usize| -> Vec<Vec<f64>> {
         (0..count).map(|r| buffer[r * n..(r + 1) * n].to_vec()).collect()

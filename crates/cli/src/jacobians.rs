@@ -18,15 +18,8 @@ use rayon::prelude::*;
 /// Arguments of `nullspace jacobians`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The robot: `iiwa7`, `lwr4` (shipped models) or the path of a URDF file.
-    #[arg(long, value_name = "iiwa7|lwr4|PATH.urdf")]
-    robot: String,
-    /// Base link of the chain (default: the root link).
-    #[arg(long, value_name = "LINK")]
-    base: Option<String>,
-    /// Tip link of the chain (default: the only leaf below the base).
-    #[arg(long, value_name = "LINK")]
-    tip: Option<String>,
+    #[command(flatten)]
+    chain: crate::fk::ChainArgs,
     /// Which Jacobian: `frame` (9 x n, d/dq [p; x_axis; y_axis]), `geometric` (6 x n,
     /// linear then angular velocity) or `position` (3 x n).
     #[arg(long, value_enum, default_value_t = Rows::Frame)]
@@ -65,7 +58,7 @@ const CHUNK: usize = 2048;
 /// Runs `nullspace jacobians`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     crate::check_output(&args.out, &args.data, "npz")?;
-    let chain = crate::fk::load_robot(&args.robot, args.base.as_deref(), args.tip.as_deref())?;
+    let chain = args.chain.load()?;
     let rows = JacobianRows::from(args.rows);
     let mut data = nullspace_data::read(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
@@ -109,7 +102,7 @@ fn check_shapes(
     if n == 0 {
         bail!(
             "robot {}: no moving joint between {} and {}, so there is no Jacobian",
-            args.robot,
+            args.chain.robot,
             chain.base_link(),
             chain.tip_link()
         );
@@ -120,7 +113,7 @@ fn check_shapes(
             "{file}: `x` has {} columns but robot {} has {n} joints ({}); the first {n} columns \
              of `x` must be the joint positions",
             data.state_dim(),
-            args.robot,
+            args.chain.robot,
             names()
         );
     }
@@ -129,7 +122,7 @@ fn check_shapes(
             "{file}: `u` has {} columns but the Jacobian of robot {} has {n} (one per joint); \
              `jacobian` is (N, t, q) with q the columns of `u`",
             data.action_dim(),
-            args.robot
+            args.chain.robot
         );
     }
     if let Some(lambda) = &data.lambda {
