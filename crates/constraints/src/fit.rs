@@ -216,6 +216,9 @@ impl ReachedSpace {
 /// the closed form) and in the whole task space, with their near-zero counts.
 struct Spectrum {
     m_r: Mat<f64>,
+    /// `max |M_r|`, and `M_r` divided by it: what the solvers and the KKT residual use.
+    scale: f64,
+    m_scaled: Mat<f64>,
     w_r: Vec<f64>,
     u_r: Mat<f64>,
     whole: Vec<f64>,
@@ -244,8 +247,20 @@ impl Spectrum {
         } else {
             sym_eigenvalues(m.as_ref())?
         };
-        Ok(Spectrum { m_r, w_r, u_r, whole, near_zero: 0, near_zero_solved: 0, w_max: 0.0 }
-            .with_counts(p.null_tolerance))
+        let scale = m_r.norm_max();
+        let m_scaled = Mat::from_fn(m_r.nrows(), m_r.ncols(), |i, j| m_r[(i, j)] / scale);
+        let spectrum = Spectrum {
+            m_r,
+            scale,
+            m_scaled,
+            w_r,
+            u_r,
+            whole,
+            near_zero: 0,
+            near_zero_solved: 0,
+            w_max: 0.0,
+        };
+        Ok(spectrum.with_counts(p.null_tolerance))
     }
 
     fn with_counts(mut self, null_tolerance: f64) -> Self {
@@ -313,9 +328,7 @@ fn solve(
     p: &ConstraintParams,
 ) -> Result<Solution> {
     let rdim = reach.dimension;
-    let m_r = &spectrum.m_r;
-    let scale = m_r.norm_max();
-    let m_scaled = Mat::from_fn(rdim, rdim, |i, j| m_r[(i, j)] / scale);
+    let (scale, m_scaled) = (spectrum.scale, &spectrum.m_scaled);
     let s = rows.s;
     match p.method {
         ConstraintMethod::Eigen => {
@@ -428,8 +441,7 @@ impl Report<'_> {
         let s = lam_r.nrows();
         let (t, rdim) = (m.nrows(), reach.dimension);
         let w_r = &spectrum.w_r;
-        let scale = spectrum.m_r.norm_max();
-        let m_scaled = Mat::from_fn(rdim, rdim, |i, j| spectrum.m_r[(i, j)] / scale);
+        let m_scaled = &spectrum.m_scaled;
         // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
         let violation_solved = orthonormality_error(&lam_r);
         let kkt = kkt_residual(m_scaled.as_ref(), &lam_r, &solution.z);

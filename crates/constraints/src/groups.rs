@@ -418,12 +418,13 @@ fn members(
     let Some(groups) = groups else {
         return Ok(if jacobians == 0 { Vec::new() } else { vec![(0, (0..jacobians).collect())] });
     };
-    let mut ids: Vec<i64> = groups.to_vec();
-    ids.sort_unstable();
-    ids.dedup();
-    Ok(ids
-        .into_iter()
-        .map(|g| (g, (0..groups.len()).filter(|&i| groups[i] == g).collect()))
+    // One stable sort by group keeps each group's samples in order (one pass per group
+    // would be quadratic in the number of groups).
+    let mut order: Vec<usize> = (0..groups.len()).collect();
+    order.sort_by_key(|&i| groups[i]);
+    Ok(order
+        .chunk_by(|&a, &b| groups[a] == groups[b])
+        .map(|run| (groups[run[0]], run.to_vec()))
         .collect())
 }
 
