@@ -57,6 +57,7 @@ mod linalg;
 mod policy;
 mod rng;
 mod surface;
+mod toys;
 
 pub use config::{JointTerms, WipingConfig};
 pub use demonstrations::{
@@ -71,3 +72,7 @@ pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Re
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};
+pub use toys::{
+    generate_planar_arm, generate_toy, planar_jacobian, planar_policy, PlanarArmConfig, ToyConfig,
+    ToyPolicy, PLANAR_REST,
+};

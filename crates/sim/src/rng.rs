@@ -18,6 +18,10 @@ pub(crate) enum Domain {
     Episode = 2,
     /// Person-like demonstration `(orientation, repeat)`: redraws, drifts, encoder noise.
     Demonstration = 3,
+    /// The 2-D toy benchmark (one stream for the whole set).
+    Toy = 4,
+    /// Planar-arm benchmark trajectory `g`.
+    Planar = 5,
 }
 
 pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {
@@ -33,7 +37,14 @@ mod tests {
     #[test]
     fn streams_are_distinct_and_reproducible() {
         let mut seen = std::collections::BTreeSet::new();
-        for d in [Domain::Normal, Domain::Configuration, Domain::Episode, Domain::Demonstration] {
+        for d in [
+            Domain::Normal,
+            Domain::Configuration,
+            Domain::Episode,
+            Domain::Demonstration,
+            Domain::Toy,
+            Domain::Planar,
+        ] {
             for a in 0..10 {
                 for b in 0..10 {
                     let x: u64 = stream(7, d, a, b).random();
