@@ -237,8 +237,8 @@ pub fn run_trial(
     let tf = Instant::now();
     let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
     timing.fields = tf.elapsed().as_secs_f64();
-    let cpl_params = PolicyParams { ridge: learner.ridge, parallel: false };
-    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, parallel: false };
+    let cpl_params = PolicyParams { ridge: learner.ridge, ..Default::default() };
+    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, ..Default::default() };
     let tw = Instant::now();
     let table = fields.weights(train.x.view())?;
     timing.weights = tw.elapsed().as_secs_f64();

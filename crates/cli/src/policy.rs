@@ -11,9 +11,7 @@ use anyhow::{bail, ensure, Context};
 use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Dataset, Matrix};
 use nullspace_eval::PolicyTruth;
-use nullspace_policy::{
-    Allocation, FieldParams, Policy, PolicyParams, Projection, ReceptiveFields, WidthRule,
-};
+use nullspace_policy::{Allocation, FieldParams, Policy, Projection, SelectionParams};
 
 /// The two policy learners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -22,6 +20,15 @@ pub enum Learner {
     Cpl,
     /// Constraint consistent learning (LWCCL).
     Ccl,
+}
+
+/// The policy model families.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelArg {
+    /// Locally weighted affine models (eq. 18-19).
+    LocalLinear,
+    /// A jointly fitted model on normalised RBF features.
+    GlobalRbf,
 }
 
 /// Arguments of `nullspace learn-policy`.
@@ -48,16 +55,24 @@ pub struct LearnArgs {
     #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL, conflicts_with = "models")]
     pub samples_per_model: f64,
     /// Receptive-field width h, in standard deviations of each state dimension, between
-    /// 1e-150 and 1e150. Too small: local models get few or no samples (with the coverage
-    /// rule, about one model per sample); too large: every field covers all samples and
-    /// the policy is one global linear model. Both are warned about; a width that leaves
-    /// every model without samples is an error.
-    #[arg(long, default_value_t = nullspace_policy::fields::DEFAULT_WIDTH)]
-    pub width: f64,
-    /// Ridge, relative to the mean diagonal of each local normal matrix (default: 0.1 for
-    /// cpl, 1 for ccl, each method's best in the sensitivity sweep of docs/policy.md).
+    /// 1e-150 and 1e150 (default: chosen by cross-validation). Too small: local models get
+    /// few or no samples (with the coverage rule, about one model per sample); too large:
+    /// every field covers all samples and the policy is one global linear model. Both are
+    /// warned about; a width that leaves every model without samples is an error.
+    #[arg(long)]
+    pub width: Option<f64>,
+    /// Ridge, relative to the mean diagonal of each normal matrix (default: chosen by
+    /// cross-validation from 1e-6 to 1).
     #[arg(long)]
     pub ridge: Option<f64>,
+    /// Policy model: local-linear (eq. 18-19) or global-rbf (normalised RBF features, as
+    /// the CCL toolbox's ccl_learnp_pi) (default: chosen by cross-validation).
+    #[arg(long, value_enum)]
+    pub model: Option<ModelArg>,
+    /// Folds of the cross-validation (over constraint groups when the file has several,
+    /// else over samples).
+    #[arg(long, default_value_t = nullspace_policy::select::DEFAULT_FOLDS)]
+    pub folds: usize,
     /// Seed of k-means.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -103,30 +118,25 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             Learner::Ccl => Ok(()),
         })
         .with_context(|| args.data.display().to_string())?;
-    // Outside this range h^2 or 1/h^2 of the weights (eq. 19) under- or overflows.
-    ensure!(
-        (1e-150..=1e150).contains(&args.width),
-        "--width {}: must be between 1e-150 and 1e150 standard deviations (default {})",
-        number(args.width),
-        nullspace_policy::fields::DEFAULT_WIDTH
-    );
+    if let Some(width) = args.width {
+        // Outside this range h^2 or 1/h^2 of the weights (eq. 19) under- or overflows.
+        ensure!(
+            (1e-150..=1e150).contains(&width),
+            "--width {}: must be between 1e-150 and 1e150 standard deviations (or omit it \
+             to choose it by cross-validation)",
+            number(width),
+        );
+    }
     let allocation = match args.models {
         Some(models) => Allocation::Fixed { models },
         None => Allocation::Coverage { samples_per_model: args.samples_per_model, threshold: 0.7 },
     };
     let field_params = FieldParams {
         allocation,
-        width: WidthRule::Spread(args.width),
         kmeans: nullspace_policy::KMeansParams { seed: args.seed, ..FieldParams::default().kmeans },
         ..Default::default()
     };
-    let fields = ReceptiveFields::allocate(data.x.view(), &field_params)
-        .context("placing the receptive fields")?;
-    let ridge = args.ridge.unwrap_or(match args.method {
-        Learner::Cpl => nullspace_policy::policy::DEFAULT_RIDGE_CPL,
-        Learner::Ccl => nullspace_policy::policy::DEFAULT_RIDGE_CCL,
-    });
-    let fit_params = PolicyParams { ridge, parallel: true };
+    let selection = selection_params(&args);
     let projectors = match args.method {
         Learner::Cpl => {
             let Some(path) = &args.constraints else {
@@ -142,16 +152,45 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         Learner::Ccl => None,
     };
     let projection = projectors.as_ref().map_or(Projection::Ccl, |p| Projection::Cpl(p.view()));
-    let policy = fit_params
-        .fit(data.x.view(), data.u.view(), projection, &fields)
-        .context("fitting the local models")?
+    let policy = selection
+        .fit(data.x.view(), data.u.view(), projection, data.group.as_deref(), &field_params)
+        .context("fitting the policy")?
         .policy;
-    let warnings = judge_fields(&policy, &args, field_params.cutoff, data.len())?;
+    let mut warnings = judge_fields(&policy, &args, field_params.cutoff, data.len())?;
+    if let Some(chosen) = &policy.report().selection {
+        let best = chosen.best();
+        say!(
+            "chose {} with width {} and ridge {} by {}-fold cross-validation over {} ({} \
+             candidates); held-out residual {:.3} of predicting zero",
+            best.model.name(),
+            number(best.width),
+            number(best.ridge),
+            chosen.folds,
+            match chosen.unit {
+                nullspace_policy::FoldUnit::Groups => "constraint groups",
+                nullspace_policy::FoldUnit::Samples => "samples",
+            },
+            chosen.candidates.len(),
+            best.score.unwrap_or(f64::NAN)
+        );
+        if chosen.poor_fit() {
+            warnings.push(format!(
+                "the best policy predicts held-out data barely better than zero (residual \
+                 {:.3} of predicting zero): the data may not determine the policy, or the \
+                 states may not be what it depends on",
+                best.score.unwrap_or(f64::NAN)
+            ));
+        }
+    }
     policy.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let r = policy.report();
     let fr = policy.fields().report();
+    let unit = match r.model {
+        nullspace_policy::PolicyModel::LocalLinear => "local models",
+        nullspace_policy::PolicyModel::GlobalRbf => "RBF features",
+    };
     say!(
-        "{} local models ({} from k-means, {} added for coverage; min max-weight {:.3}), {} weighted pairs",
+        "{} {unit} ({} from k-means, {} added for coverage; min max-weight {:.3}), {} weighted pairs",
         policy.models(),
         fr.kmeans_models,
         fr.added_models,
@@ -176,6 +215,28 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The candidates of the cross-validation: the explicit options fix theirs.
+fn selection_params(args: &LearnArgs) -> SelectionParams {
+    let defaults = SelectionParams::default();
+    let fixed = |w: Option<f64>, list: Vec<f64>| w.map_or(list, |w| vec![w]);
+    let (mut local_widths, mut global_widths) =
+        (fixed(args.width, defaults.local_widths), fixed(args.width, defaults.global_widths));
+    match args.model {
+        Some(ModelArg::LocalLinear) => global_widths.clear(),
+        Some(ModelArg::GlobalRbf) => local_widths.clear(),
+        None => {}
+    }
+    SelectionParams {
+        folds: args.folds,
+        ridges: args.ridge.map_or(defaults.ridges, |r| vec![r]),
+        local_widths,
+        global_widths,
+        seed: args.seed,
+        parallel: true,
+        ..SelectionParams::default()
+    }
+}
+
 /// `v` as typed on a command line: plain for ordinary magnitudes, `1e-9` style otherwise.
 fn number(v: f64) -> String {
     if v == 0.0 || (1e-4..1e6).contains(&v.abs()) {
@@ -197,9 +258,10 @@ fn judge_fields(
 ) -> anyhow::Result<Vec<String>> {
     let models = &policy.report().models;
     let k = models.len();
+    let width = number(policy.fields().width());
     let options = match args.models {
-        Some(m) => format!("--width {} with --models {m}", number(args.width)),
-        None => format!("--width {}", number(args.width)),
+        Some(m) => format!("--width {width} with --models {m}"),
+        None => format!("--width {width}"),
     };
     let default_width = nullspace_policy::fields::DEFAULT_WIDTH;
     let empty = models.iter().filter(|m| m.samples == 0).count();
@@ -210,6 +272,10 @@ fn judge_fields(
          everywhere; use a larger --width (default {default_width})"
     );
     let mut warnings = Vec::new();
+    if policy.report().model == nullspace_policy::PolicyModel::GlobalRbf {
+        // Its features are meant to overlap and it has no local slopes to starve.
+        return Ok(warnings);
+    }
     // A local linear model has n + 1 coefficients per action dimension.
     let p = policy.state_dim() + 1;
     let starved = models.iter().filter(|m| m.effective_samples < p as f64).count();

@@ -272,8 +272,8 @@ fn bench(c: &mut Criterion) {
         assert_eq!(bi.as_slice(), ti, "brute-force and table samples of model {m}");
         assert!(max_rel_diff(tw, bw) <= 1e-12, "brute-force and table weights of model {m}");
     }
-    let cpl_params = PolicyParams { ridge: DEFAULT_RIDGE_CPL, parallel: false };
-    let ccl_params = PolicyParams { ridge: DEFAULT_RIDGE_CCL, parallel: false };
+    let cpl_params = PolicyParams { ridge: DEFAULT_RIDGE_CPL, ..Default::default() };
+    let ccl_params = PolicyParams { ridge: DEFAULT_RIDGE_CCL, ..Default::default() };
     let cpl_fit = cpl_params.fit_with_weights(pb.x(), pb.u(), pb.cpl(), &fields, &table);
     let cpl_fit = cpl_fit.expect("CPL fit");
     let cpl = &cpl_fit.policy;

@@ -68,6 +68,12 @@ pub enum Error {
         /// The failing Cholesky pivot.
         pivot: usize,
     },
+    /// Cross-validation could fit none of its candidates.
+    #[error("none of the {candidates} cross-validation candidates could be fitted (every ridge 0 with singular local systems?)")]
+    NoValidCandidate {
+        /// Candidates tried.
+        candidates: usize,
+    },
     /// A policy file of another kind or version, truncated, corrupt, or unwritable.
     #[error(transparent)]
     File(#[from] nullspace_data::Error),

@@ -65,18 +65,21 @@
 
 mod error;
 pub mod fields;
+mod global;
 mod kdtree;
 pub mod kmeans;
 mod lanes;
 pub mod policy;
+pub mod select;
 
 pub use error::{Error, Result};
 pub use fields::{Allocation, FieldParams, FieldReport, ReceptiveFields, WeightTable, WidthRule};
 pub use kmeans::{kmeans, KMeans, KMeansParams};
 pub use policy::{
-    ModelReport, Policy, PolicyFit, PolicyMethod, PolicyParams, PolicyReport, PolicyTiming,
-    Projection,
+    ModelReport, Policy, PolicyFit, PolicyMethod, PolicyModel, PolicyParams, PolicyReport,
+    PolicyTiming, Projection,
 };
+pub use select::{Candidate, FoldUnit, SelectionParams, SelectionReport};
 
 #[cfg(test)]
 mod tests {

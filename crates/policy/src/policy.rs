@@ -38,6 +38,8 @@ use nullspace_data::StackRef;
 
 use crate::error::{check_finite, to_row_major, Error, Result};
 use crate::fields::{ReceptiveFields, WeightTable};
+use crate::global::{as_local_coefficients, Features, GlobalSystem};
+use crate::select::SelectionReport;
 
 /// Which projection the local models are fitted through.
 #[derive(Debug, Clone, Copy)]
@@ -59,11 +61,36 @@ pub enum PolicyMethod {
     Ccl,
 }
 
-/// Parameters of the local least-squares fits ([`PolicyParams::fit`]).
+/// The family of policy models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PolicyModel {
+    /// Locally weighted affine models, each fitted on its own (eq. 17-19).
+    LocalLinear,
+    /// A global model on normalised Gaussian features at the receptive fields' centres,
+    /// `pi(x) = sum_m beta_m(x) w_m`, all `w_m` fitted jointly (the CCL toolbox's
+    /// `ccl_learnp_pi`; `crate::global`).
+    GlobalRbf,
+}
+
+impl PolicyModel {
+    /// Its name in reports and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyModel::LocalLinear => "local-linear",
+            PolicyModel::GlobalRbf => "global-rbf",
+        }
+    }
+}
+
+/// Parameters of one policy fit with a fixed ridge ([`PolicyParams::fit`]); choosing them
+/// from the data is [`crate::SelectionParams`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyParams {
-    /// Ridge, relative to the mean diagonal of each model's normal matrix.
+    /// Ridge, relative to the mean diagonal of each model's normal matrix (of the joint
+    /// normal matrix for [`PolicyModel::GlobalRbf`]).
     pub ridge: f64,
+    /// The model family.
+    pub model: PolicyModel,
     /// Fit the local models on the rayon pool (results do not change).
     pub parallel: bool,
 }
@@ -79,7 +106,7 @@ pub const DEFAULT_RIDGE: f64 = DEFAULT_RIDGE_CPL;
 
 impl Default for PolicyParams {
     fn default() -> Self {
-        Self { ridge: DEFAULT_RIDGE, parallel: false }
+        Self { ridge: DEFAULT_RIDGE, model: PolicyModel::LocalLinear, parallel: false }
     }
 }
 
@@ -103,9 +130,15 @@ pub struct ModelReport {
 pub struct PolicyReport {
     /// LWCPL or LWCCL.
     pub method: PolicyMethod,
+    /// The model family.
+    pub model: PolicyModel,
     /// The relative ridge used.
     pub ridge: f64,
-    /// One entry per local model.
+    /// How the ridge, width and model were chosen, when they were (by
+    /// [`crate::SelectionParams::fit`]).
+    pub selection: Option<SelectionReport>,
+    /// One entry per local model (for [`PolicyModel::GlobalRbf`]: per feature, each with
+    /// the joint system's condition estimate).
     pub models: Vec<ModelReport>,
     /// Stored (sample, model) pairs with non-negligible weight.
     pub pairs: usize,
@@ -174,36 +207,36 @@ struct LocalFit {
 
 /// What every local fit of one policy shares: the fields, the standardised training
 /// states, the per-sample targets, and the ridge.
-struct LocalProblems<'a> {
-    fields: &'a ReceptiveFields,
+pub(crate) struct LocalProblems<'a> {
+    pub(crate) fields: &'a ReceptiveFields,
     /// Standardised states, row-major `N x n`.
-    zs: &'a [f64],
-    targets: &'a Targets,
-    q: usize,
-    ridge: f64,
+    pub(crate) zs: &'a [f64],
+    pub(crate) targets: &'a Targets,
+    pub(crate) q: usize,
+    pub(crate) ridge: f64,
 }
 
 /// The checked training data of a fit, row-major.
-struct TrainingSet<'a> {
-    xs: Vec<f64>,
-    us: Vec<f64>,
-    q: usize,
-    method: PolicyMethod,
-    projection: Projection<'a>,
+pub(crate) struct TrainingSet<'a> {
+    pub(crate) xs: Vec<f64>,
+    pub(crate) us: Vec<f64>,
+    pub(crate) q: usize,
+    pub(crate) method: PolicyMethod,
+    pub(crate) projection: Projection<'a>,
 }
 
 /// Samples per GEMM chunk when accumulating the normal equations.
 const CHUNK: usize = 128;
 
 #[inline]
-fn packed(i: usize, j: usize, n: usize) -> usize {
+pub(crate) fn packed(i: usize, j: usize, n: usize) -> usize {
     let (i, j) = if i <= j { (i, j) } else { (j, i) };
     i * n - i * (i + 1) / 2 + j
 }
 
 /// Per-thread scratch of the local fits. The per-chunk buffers are stored transposed
 /// (one column per sample), so that packing a sample writes contiguous memory.
-struct Workspace {
+pub(crate) struct Workspace {
     /// `pg x CHUNK`: column `r` is `w_r` times packed `R_rᵀR_r`.
     yt: Mat<f64>,
     /// `pp x CHUNK`: column `r` is packed `phi_r phi_rᵀ`.
@@ -212,15 +245,17 @@ struct Workspace {
     ht: Mat<f64>,
     /// `p x CHUNK`: column `r` is `phi_r`.
     phit: Mat<f64>,
-    m: Mat<f64>,
-    r: Mat<f64>,
+    /// Packed normal matrix `pg x pp` of the model being assembled.
+    pub(crate) m: Mat<f64>,
+    /// Right-hand side `q x p` of the model being assembled.
+    pub(crate) r: Mat<f64>,
     a: Mat<f64>,
     b: Mat<f64>,
     mem: MemBuffer,
 }
 
 impl Workspace {
-    fn new(q: usize, p: usize) -> Self {
+    pub(crate) fn new(q: usize, p: usize) -> Self {
         let (pg, pp) = (q * (q + 1) / 2, p * (p + 1) / 2);
         Self {
             yt: Mat::zeros(pg, CHUNK),
@@ -241,12 +276,32 @@ impl Workspace {
 }
 
 /// Per-sample pieces of the normal equations: packed `R_nᵀR_n` and `R_nᵀ ns_u_n`.
-struct Targets {
-    gram: Vec<f64>,
-    rhs: Vec<f64>,
+pub(crate) struct Targets {
+    pub(crate) gram: Vec<f64>,
+    pub(crate) rhs: Vec<f64>,
 }
 
-fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
+impl Targets {
+    /// `||ns_u_s - R_s p||^2 = |ns_u_s|^2 - 2 (R_sᵀ ns_u_s)ᵀ p + pᵀ R_sᵀR_s p`, the
+    /// residual of prediction `p` at sample `s` (`uu` = `|ns_u_s|^2`), in the fitted
+    /// projection and without forming `R_s`.
+    pub(crate) fn residual(&self, s: usize, q: usize, uu: f64, p: &[f64]) -> f64 {
+        let pg = q * (q + 1) / 2;
+        let g = &self.gram[s * pg..(s + 1) * pg];
+        let h = &self.rhs[s * q..(s + 1) * q];
+        let mut quad = 0.0;
+        for a in 0..q {
+            quad += g[packed(a, a, q)] * p[a] * p[a];
+            for b in a + 1..q {
+                quad += 2.0 * g[packed(a, b, q)] * p[a] * p[b];
+            }
+        }
+        let lin: f64 = h.iter().zip(p).map(|(h, p)| h * p).sum();
+        uu - 2.0 * lin + quad
+    }
+}
+
+pub(crate) fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
     let n = ns_u.len() / q;
     let pg = q * (q + 1) / 2;
     let mut gram = vec![0.0; n * pg];
@@ -300,7 +355,7 @@ impl PolicyParams {
         let t0 = Instant::now();
         let table = fields.weights_row_major(&data.xs);
         let weights = t0.elapsed().as_secs_f64();
-        let mut fit = self.fit_local_models(&data, fields, &table)?;
+        let mut fit = self.fit_models(&data, fields, &table)?;
         fit.timing.weights = weights;
         Ok(fit)
     }
@@ -335,11 +390,66 @@ impl PolicyParams {
                 found: table.max_weight().len(),
             });
         }
-        self.fit_local_models(&data, fields, table)
+        self.fit_models(&data, fields, table)
+    }
+
+    pub(crate) fn fit_models(
+        &self,
+        data: &TrainingSet<'_>,
+        fields: &ReceptiveFields,
+        table: &WeightTable,
+    ) -> Result<PolicyFit> {
+        match self.model {
+            PolicyModel::LocalLinear => self.fit_local_models(data, fields, table),
+            PolicyModel::GlobalRbf => self.fit_global_model(data, fields, table),
+        }
+    }
+
+    /// The jointly fitted RBF model (`crate::global`).
+    fn fit_global_model(
+        &self,
+        data: &TrainingSet<'_>,
+        fields: &ReceptiveFields,
+        table: &WeightTable,
+    ) -> Result<PolicyFit> {
+        let q = data.q;
+        let n = data.us.len() / q;
+        let t0 = Instant::now();
+        let targets = targets(&data.us, q, &data.projection);
+        let features = Features::of(table, n);
+        let mut system = GlobalSystem::zeros(fields.len() * q);
+        system.add_samples(&features, &targets, q, 0..n);
+        let t1 = Instant::now();
+        let (w, condition) = system.solve(self.ridge, q)?;
+        let t2 = Instant::now();
+        let models = (0..fields.len())
+            .map(|m| {
+                let (idx, w) = table.model(m);
+                let sums =
+                    WeightSums { sum: w.iter().sum(), sum_squares: w.iter().map(|v| v * v).sum() };
+                sums.report(idx.len(), condition)
+            })
+            .collect();
+        let report = PolicyReport {
+            method: data.method,
+            model: PolicyModel::GlobalRbf,
+            ridge: self.ridge,
+            selection: None,
+            models,
+            pairs: table.pairs(),
+        };
+        let coefficients = as_local_coefficients(&w, q, fields.dim());
+        let policy = Policy { fields: fields.clone(), actions: q, coefficients, report };
+        let timing = PolicyTiming {
+            weights: 0.0,
+            normal_equations: (t1 - t0).as_secs_f64(),
+            solves: (t2 - t1).as_secs_f64(),
+        };
+        Ok(PolicyFit { policy, timing })
     }
 
     /// Validates the inputs of a fit and copies them row-major.
-    fn training_set<'a>(
+    pub(crate) fn training_set<'a>(
         &self,
         x: MatRef<'_, f64>,
         ns_u: MatRef<'_, f64>,
@@ -430,32 +540,82 @@ impl PolicyParams {
             timing.normal_equations += local.seconds_assembly;
             timing.solves += local.seconds_solve;
         }
-        let report =
-            PolicyReport { method: data.method, ridge: self.ridge, models, pairs: table.pairs() };
+        let report = PolicyReport {
+            method: data.method,
+            model: PolicyModel::LocalLinear,
+            ridge: self.ridge,
+            selection: None,
+            models,
+            pairs: table.pairs(),
+        };
         let policy = Policy { fields: fields.clone(), actions: q, coefficients, report };
         Ok(PolicyFit { policy, timing })
+    }
+}
+
+/// Weight sums of one model's samples.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct WeightSums {
+    pub(crate) sum: f64,
+    pub(crate) sum_squares: f64,
+}
+
+impl WeightSums {
+    pub(crate) fn report(self, samples: usize, condition_estimate: f64) -> ModelReport {
+        ModelReport {
+            samples,
+            weight_sum: self.sum,
+            effective_samples: if self.sum_squares > 0.0 {
+                self.sum * self.sum / self.sum_squares
+            } else {
+                0.0
+            },
+            condition_estimate,
+        }
     }
 }
 
 impl LocalProblems<'_> {
     /// The fit of local model `m` from its samples `idx` with weights `w`.
     fn fit(&self, ws: &mut Workspace, m: usize, idx: &[u32], w: &[f64]) -> Result<LocalFit> {
-        let LocalProblems { fields, zs, targets: tg, q, ridge } = *self;
         let t0 = Instant::now();
+        ws.m.fill(0.0);
+        ws.r.fill(0.0);
+        let sums = self.assemble(ws, m, idx, w);
+        let t1 = Instant::now();
+        let mut coefficients = vec![0.0; self.q * (self.fields.dim() + 1)];
+        let condition = self.solve_into(ws, m, self.ridge, &mut coefficients)?;
+        let t2 = Instant::now();
+        Ok(LocalFit {
+            coefficients,
+            report: sums.report(idx.len(), condition),
+            seconds_assembly: (t1 - t0).as_secs_f64(),
+            seconds_solve: (t2 - t1).as_secs_f64(),
+        })
+    }
+
+    /// Adds the packed normal equations of model `m` over the samples `idx` (weights `w`)
+    /// to `ws.m` and `ws.r`.
+    pub(crate) fn assemble(
+        &self,
+        ws: &mut Workspace,
+        m: usize,
+        idx: &[u32],
+        w: &[f64],
+    ) -> WeightSums {
+        let LocalProblems { fields, zs, targets: tg, q, .. } = *self;
         let d = fields.dim();
         let p = d + 1;
         let pg = q * (q + 1) / 2;
         let centre = &fields.centres[m * d..(m + 1) * d];
         let inv_h = 1.0 / fields.width;
-        ws.m.fill(0.0);
-        ws.r.fill(0.0);
-        let (mut wsum, mut w2sum) = (0.0, 0.0);
+        let mut sums = WeightSums::default();
         for (ci, wc) in idx.chunks(CHUNK).zip(w.chunks(CHUNK)) {
             let rows = ci.len();
             for (row, (&s, &wt)) in ci.iter().zip(wc).enumerate() {
                 let s = s as usize;
-                wsum += wt;
-                w2sum += wt * wt;
+                sums.sum += wt;
+                sums.sum_squares += wt * wt;
                 let phi = ws.phit.col_as_slice_mut(row);
                 for ((f, z), c) in phi.iter_mut().zip(&zs[s * d..(s + 1) * d]).zip(centre) {
                     *f = (z - c) * inv_h;
@@ -498,6 +658,22 @@ impl LocalProblems<'_> {
                 Par::Seq,
             );
         }
+        sums
+    }
+
+    /// Solves the packed normal equations in `ws.m`, `ws.r` with the relative `ridge`,
+    /// writing `B_m` (row-major `q x (n+1)`) into `out`. Returns the condition estimate
+    /// `(max L_ii / min L_ii)^2`, infinite for a model without information (which
+    /// predicts zero).
+    pub(crate) fn solve_into(
+        &self,
+        ws: &mut Workspace,
+        m: usize,
+        ridge: f64,
+        out: &mut [f64],
+    ) -> Result<f64> {
+        let q = self.q;
+        let p = self.fields.dim() + 1;
         let dim = q * p;
         for a in 0..q {
             for b in 0..q {
@@ -512,23 +688,11 @@ impl LocalProblems<'_> {
                 ws.b[(a * p + i, 0)] = ws.r[(a, i)];
             }
         }
-        let t1 = Instant::now();
         let trace: f64 = (0..dim).map(|i| ws.a[(i, i)]).sum();
-        let report_empty = || ModelReport {
-            samples: idx.len(),
-            weight_sum: wsum,
-            effective_samples: if w2sum > 0.0 { wsum * wsum / w2sum } else { 0.0 },
-            condition_estimate: f64::INFINITY,
-        };
         if !(trace > 0.0) {
             // No information: the model predicts zero (ridge-only solution).
-            let t2 = Instant::now();
-            return Ok(LocalFit {
-                coefficients: vec![0.0; dim],
-                report: report_empty(),
-                seconds_assembly: (t1 - t0).as_secs_f64(),
-                seconds_solve: (t2 - t1).as_secs_f64(),
-            });
+            out.fill(0.0);
+            return Ok(f64::INFINITY);
         }
         let lambda = ridge * trace / dim as f64;
         for i in 0..dim {
@@ -554,16 +718,10 @@ impl LocalProblems<'_> {
             lmax = lmax.max(ws.a[(i, i)]);
             lmin = lmin.min(ws.a[(i, i)]);
         }
-        let coeffs: Vec<f64> = (0..dim).map(|i| ws.b[(i, 0)]).collect();
-        let t2 = Instant::now();
-        let mut report = report_empty();
-        report.condition_estimate = (lmax / lmin).powi(2);
-        Ok(LocalFit {
-            coefficients: coeffs,
-            report,
-            seconds_assembly: (t1 - t0).as_secs_f64(),
-            seconds_solve: (t2 - t1).as_secs_f64(),
-        })
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = ws.b[(i, 0)];
+        }
+        Ok((lmax / lmin).powi(2))
     }
 }
 
@@ -571,8 +729,8 @@ impl LocalProblems<'_> {
 const STACK_DIM: usize = 64;
 
 /// Format version of serialised policies (3: the shared container header with CRC-32, and
-/// no wall-clock times in the report).
-pub const FORMAT_VERSION: u32 = 3;
+/// no wall-clock times in the report; 4: the model family and the selection report).
+pub const FORMAT_VERSION: u32 = 4;
 
 /// The framing of policy files in the shared container layout of `nullspace-data`.
 const KIND: Kind = Kind { name: "nullspace policy", magic: *b"NSPOLICY", version: FORMAT_VERSION };
@@ -597,6 +755,10 @@ impl Policy {
     /// Fit diagnostics: per-model sample counts, effective weights, conditioning, timings.
     pub fn report(&self) -> &PolicyReport {
         &self.report
+    }
+    /// Records how the parameters were chosen (by [`crate::SelectionParams::fit`]).
+    pub(crate) fn set_selection(&mut self, selection: SelectionReport) {
+        self.report.selection = Some(selection);
     }
     /// `B_m` (`q x (n+1)` row-major), acting on `phi_m(x) = [(z - c_m)/h; 1]`.
     pub fn coefficients(&self, m: usize) -> &[f64] {

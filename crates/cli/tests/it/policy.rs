@@ -245,7 +245,18 @@ pub(crate) fn path(p: &Path) -> &str {
 
 /// `learn-policy --method ccl` on `train` with extra options: (success, stdout, stderr).
 fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> (bool, String, String) {
-    let res = learn_policy(train, out, &[&["--method", "ccl"], options].concat());
+    learn_ccl_model(train, out, "local-linear", options)
+}
+
+/// [`learn_ccl`] with the model family `model` (`""`: chosen by cross-validation).
+fn learn_ccl_model(
+    train: &Path,
+    out: &Path,
+    model: &str,
+    options: &[&str],
+) -> (bool, String, String) {
+    let family: &[&str] = if model.is_empty() { &[] } else { &["--model", model] };
+    let res = learn_policy(train, out, &[&["--method", "ccl"], family, options].concat());
     let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
     (res.status.success(), text(res.stdout), text(res.stderr))
 }
@@ -282,10 +293,11 @@ fn degenerate_field_options_are_refused_or_warned_about() {
     let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "1e9", "--models", "10"]);
     assert!(ok, "{err}");
     assert!(err.contains("one global linear model") && err.contains("--width 1e9"), "{err}");
-    // The defaults warn about nothing.
-    let (ok, stdout, err) = learn_ccl(&train, &pol, &[]);
+    // The defaults warn about nothing, and say what cross-validation chose.
+    let (ok, stdout, err) = learn_ccl_model(&train, &pol, "", &[]);
     assert!(ok && err.is_empty(), "{err}");
     assert!(stdout.contains("samples per local model"), "{stdout}");
+    assert!(stdout.contains("-fold cross-validation over constraint groups"), "{stdout}");
     // --samples-per-model only steers the coverage rule: with --models it is refused.
     let (ok, _, err) = learn_ccl(&train, &pol, &["--models", "5", "--samples-per-model", "3"]);
     assert!(!ok && err.contains("--samples-per-model"), "{err}");

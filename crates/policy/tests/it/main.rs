@@ -91,7 +91,7 @@ fn cpl_recovers_a_noise_free_linear_policy_exactly() {
         },
     )
     .unwrap();
-    let policy = PolicyParams { ridge: 1e-13, parallel: false }
+    let policy = PolicyParams { ridge: 1e-13, ..Default::default() }
         .fit(pb.x.as_ref(), pb.ns_u.as_ref(), cpl(&pb.projectors, 7, 7), &fields)
         .map(|f| f.policy)
         .unwrap();
@@ -406,3 +406,5 @@ fn far_queries_fall_back_to_the_nearest_models() {
     p.predict_into(&[1e3, -1e3], &mut out).unwrap();
     assert!(out.iter().all(|v| v.is_finite()));
 }
+
+mod select;

@@ -1,0 +1,566 @@
+//! The ridge, the field width and the model family chosen from the user's data by k-fold
+//! cross-validation ([`SelectionParams::fit`]).
+//!
+//! The score of a candidate is observable without ground truth: the held-out residual in
+//! the projection the policy is fitted through, `sum ||ns_u_n - R_n pî(x_n)||^2` over
+//! samples the fit did not see (`R_n = N̂_n` for CPL, `P_n = û_n û_nᵀ` for CCL, whose
+//! residual is nCCE's numerator), relative to the same sum for `pî = 0`. A score near 1
+//! means the policy predicts held-out data no better than zero
+//! ([`SelectionReport::poor_fit`]).
+//!
+//! Folds are constraint groups when there are several (a held-out group is a constraint the
+//! fit has not seen, as a new task would be), else samples. They are dealt from a seeded
+//! shuffle, so the choice is deterministic for a seed.
+//!
+//! # Cost
+//! Per width: the receptive fields, the weights, and one pass over the data that
+//! accumulates each fold's normal equations (about one fit). The training system of fold
+//! `f` is the sum of the other folds' systems, so every (fold, ridge) pair costs only a
+//! small solve and a prediction of the held-out samples. The chosen candidate is then
+//! refitted on all the data by [`PolicyParams::fit`], so the result is the policy that
+//! explicit parameters would give, to the bit.
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use faer::MatRef;
+
+use crate::error::{Error, Result};
+use crate::fields::{Allocation, FieldParams, ReceptiveFields, WeightTable, WidthRule};
+use crate::global::{predict_sample, Features, GlobalSystem};
+use crate::policy::{
+    LocalProblems, PolicyFit, PolicyModel, PolicyParams, Projection, Targets, TrainingSet,
+    Workspace,
+};
+
+/// Default candidate ridges (relative to each normal matrix's mean diagonal).
+pub const DEFAULT_RIDGES: [f64; 7] = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0];
+/// Default candidate widths `h` of [`WidthRule::Spread`] (standard deviations) of the
+/// local models.
+pub const DEFAULT_LOCAL_WIDTHS: [f64; 3] = [0.3, 0.6, 1.2];
+/// Default candidate widths of the global RBF model: wider, as its features overlap by
+/// design (a constant per feature needs neighbours to interpolate).
+pub const DEFAULT_GLOBAL_WIDTHS: [f64; 3] = [0.8, 1.4, 2.0];
+/// Training samples per centre of the global model's features (when the number of models
+/// is not fixed), before the [`SelectionParams::max_global_dim`] cap.
+pub const DEFAULT_GLOBAL_SAMPLES_PER_MODEL: usize = 10;
+/// Default number of folds.
+pub const DEFAULT_FOLDS: usize = 5;
+/// Largest `K q` of the global model's joint system: it is `K q` square and every sample
+/// adds up to `(K q)^2` terms to it, so the number of its features is capped at
+/// `max_global_dim / q`.
+pub const DEFAULT_MAX_GLOBAL_DIM: usize = 200;
+/// A validation score above this is reported as a poor fit.
+pub const POOR_FIT: f64 = 0.5;
+
+/// Candidates and folds of the cross-validated selection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectionParams {
+    /// Number of folds (at most the number of groups, or of samples).
+    pub folds: usize,
+    /// Candidate relative ridges; a single value fixes the ridge.
+    pub ridges: Vec<f64>,
+    /// Candidate widths `h` (standard deviations) of [`PolicyModel::LocalLinear`]; empty:
+    /// the family is not tried.
+    pub local_widths: Vec<f64>,
+    /// Candidate widths of [`PolicyModel::GlobalRbf`]; empty: the family is not tried.
+    pub global_widths: Vec<f64>,
+    /// Training samples per feature of the global model, when the field parameters do not
+    /// fix the number of models.
+    pub global_samples_per_model: usize,
+    /// Cap on `K q` of the global model.
+    pub max_global_dim: usize,
+    /// Seed of the fold assignment.
+    pub seed: u64,
+    /// Run the per-model work on the rayon pool (results do not change).
+    pub parallel: bool,
+}
+
+impl Default for SelectionParams {
+    fn default() -> Self {
+        Self {
+            folds: DEFAULT_FOLDS,
+            ridges: DEFAULT_RIDGES.to_vec(),
+            local_widths: DEFAULT_LOCAL_WIDTHS.to_vec(),
+            global_widths: DEFAULT_GLOBAL_WIDTHS.to_vec(),
+            global_samples_per_model: DEFAULT_GLOBAL_SAMPLES_PER_MODEL,
+            max_global_dim: DEFAULT_MAX_GLOBAL_DIM,
+            seed: 0,
+            parallel: false,
+        }
+    }
+}
+
+/// What the folds are made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FoldUnit {
+    /// Whole constraint groups.
+    Groups,
+    /// Single samples.
+    Samples,
+}
+
+/// One candidate and its validation score.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Width `h` (standard deviations).
+    pub width: f64,
+    /// Model family.
+    pub model: PolicyModel,
+    /// Relative ridge.
+    pub ridge: f64,
+    /// Number of local models or features.
+    pub models: usize,
+    /// Held-out residual relative to predicting zero; `None` when the candidate could not
+    /// be fitted (a singular system without a ridge).
+    pub score: Option<f64>,
+}
+
+/// How the parameters of a policy were chosen; stored in its report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectionReport {
+    /// Folds used.
+    pub folds: usize,
+    /// What the folds are made of.
+    pub unit: FoldUnit,
+    /// Every candidate, in the order tried.
+    pub candidates: Vec<Candidate>,
+    /// Index of the chosen candidate (the lowest score; the first of equals).
+    pub chosen: usize,
+}
+
+impl SelectionReport {
+    /// The chosen candidate.
+    pub fn best(&self) -> &Candidate {
+        &self.candidates[self.chosen]
+    }
+    /// Whether the chosen policy predicts held-out data little better than zero (score
+    /// above [`POOR_FIT`]).
+    pub fn poor_fit(&self) -> bool {
+        self.best().score.is_none_or(|s| s > POOR_FIT)
+    }
+}
+
+impl SelectionParams {
+    /// Checks the candidate lists.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the list.
+    pub fn check(&self) -> Result<()> {
+        let invalid = |name, reason: String| Err(Error::InvalidParameter { name, reason });
+        if self.folds < 2 {
+            return invalid("folds", format!("must be >= 2, got {}", self.folds));
+        }
+        if self.ridges.is_empty() {
+            return invalid("ridges", "no candidate ridge".into());
+        }
+        if self.local_widths.is_empty() && self.global_widths.is_empty() {
+            return invalid("widths", "no candidate width of either model family".into());
+        }
+        if self.global_samples_per_model == 0 || self.max_global_dim == 0 {
+            return invalid(
+                "global model size",
+                "global_samples_per_model and max_global_dim must be >= 1".into(),
+            );
+        }
+        if let Some(r) = self.ridges.iter().find(|r| !(**r >= 0.0 && r.is_finite())) {
+            return invalid("ridges", format!("must be finite and >= 0, got {r}"));
+        }
+        let mut widths = self.local_widths.iter().chain(&self.global_widths);
+        if let Some(w) = widths.find(|w| !(1e-150..=1e150).contains(*w)) {
+            return invalid("widths", format!("must be between 1e-150 and 1e150, got {w}"));
+        }
+        Ok(())
+    }
+
+    /// Chooses the width, model and ridge by cross-validation, then fits the chosen
+    /// candidate on all the data. The receptive fields follow `fields` with each candidate
+    /// width; `groups` (one per sample) makes the folds whole groups. With a single
+    /// candidate (one ridge, one width, one family) this is the plain
+    /// [`PolicyParams::fit`], without folds and without a selection report.
+    ///
+    /// # Errors
+    /// As [`PolicyParams::fit`] and [`ReceptiveFields::allocate`]; invalid candidates;
+    /// groups of the wrong length; [`Error::NoValidCandidate`] when no candidate could be
+    /// fitted.
+    pub fn fit(
+        &self,
+        x: MatRef<'_, f64>,
+        ns_u: MatRef<'_, f64>,
+        projection: Projection<'_>,
+        groups: Option<&[i64]>,
+        fields: &FieldParams,
+    ) -> Result<PolicyFit> {
+        self.check()?;
+        if let (Some((model, width)), 1, 1) =
+            (self.families().next(), self.families().count(), self.ridges.len())
+        {
+            // Nothing to choose: the plain fit, without folds.
+            let rf =
+                ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
+            let params = PolicyParams { ridge: self.ridges[0], model, parallel: self.parallel };
+            return params.fit(x, ns_u, projection, &rf);
+        }
+        let assignment = Folds::deal(x.nrows(), groups, self.folds, self.seed)?;
+        let mut candidates = Vec::new();
+        let mut placed = Vec::new();
+        for (model, width) in self.families() {
+            let rf =
+                ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
+            let probe = PolicyParams { ridge: 0.0, parallel: self.parallel, ..Default::default() };
+            let data = probe.training_set(x, ns_u, projection, &rf)?;
+            let validation = Validation::new(&data, &rf, &assignment);
+            let residuals = match model {
+                PolicyModel::LocalLinear => validation.local_residuals(&self.ridges, self.parallel),
+                PolicyModel::GlobalRbf => validation.global_residuals(&self.ridges),
+            };
+            for (&ridge, residual) in self.ridges.iter().zip(residuals) {
+                let score = residual.map(|e| e / validation.zero_residual());
+                candidates.push(Candidate { width, model, ridge, models: rf.len(), score });
+            }
+            placed.push(rf);
+        }
+        let chosen = candidates
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| c.score.map(|s| (i, s)))
+            .fold(None, |best: Option<(usize, f64)>, (i, s)| match best {
+                Some((_, b)) if b <= s => best,
+                _ => Some((i, s)),
+            })
+            .map(|(i, _)| i)
+            .ok_or(Error::NoValidCandidate { candidates: candidates.len() })?;
+        let best = candidates[chosen];
+        let rf = &placed[chosen / self.ridges.len()];
+        let params = PolicyParams { ridge: best.ridge, model: best.model, parallel: self.parallel };
+        let mut fit = params.fit(x, ns_u, projection, rf)?;
+        fit.policy.set_selection(SelectionReport {
+            folds: assignment.folds,
+            unit: assignment.unit,
+            candidates,
+            chosen,
+        });
+        Ok(fit)
+    }
+}
+
+impl SelectionParams {
+    /// The (family, width) pairs tried, in order.
+    fn families(&self) -> impl Iterator<Item = (PolicyModel, f64)> + '_ {
+        let local = self.local_widths.iter().map(|w| (PolicyModel::LocalLinear, *w));
+        local.chain(self.global_widths.iter().map(|w| (PolicyModel::GlobalRbf, *w)))
+    }
+
+    /// The field parameters of a candidate: the caller's, with the candidate width; the
+    /// global model gets `N / global_samples_per_model` features (at most
+    /// `max_global_dim / q`) unless the caller fixed the number of models.
+    fn field_params(
+        &self,
+        model: PolicyModel,
+        width: f64,
+        fields: &FieldParams,
+        x: MatRef<'_, f64>,
+        ns_u: MatRef<'_, f64>,
+    ) -> FieldParams {
+        let mut params = FieldParams { width: WidthRule::Spread(width), ..fields.clone() };
+        if model == PolicyModel::GlobalRbf
+            && matches!(fields.allocation, Allocation::Coverage { .. })
+        {
+            let cap = (self.max_global_dim / ns_u.ncols().max(1)).max(1);
+            let models = (x.nrows() / self.global_samples_per_model).clamp(1, cap);
+            params.allocation = Allocation::Fixed { models };
+        }
+        params
+    }
+}
+
+/// The fold of every sample.
+struct Folds {
+    of: Vec<u32>,
+    folds: usize,
+    unit: FoldUnit,
+}
+
+impl Folds {
+    /// Deals groups (when there are at least two) or samples to `folds` folds from a
+    /// seeded shuffle.
+    fn deal(n: usize, groups: Option<&[i64]>, folds: usize, seed: u64) -> Result<Self> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        if let Some(g) = groups {
+            if g.len() != n {
+                return Err(Error::DimensionMismatch {
+                    what: "groups (one per sample)",
+                    expected: n,
+                    found: g.len(),
+                });
+            }
+            let mut distinct: Vec<i64> = g.to_vec();
+            distinct.sort_unstable();
+            distinct.dedup();
+            if distinct.len() >= 2 {
+                let folds = folds.min(distinct.len());
+                distinct.shuffle(&mut rng);
+                let fold_of: std::collections::BTreeMap<i64, u32> =
+                    distinct.iter().enumerate().map(|(at, &v)| (v, (at % folds) as u32)).collect();
+                let of = g.iter().map(|v| fold_of[v]).collect();
+                return Ok(Self { of, folds, unit: FoldUnit::Groups });
+            }
+        }
+        if n < 2 {
+            return Err(Error::EmptyData { what: "cross-validation needs at least 2 samples" });
+        }
+        let folds = folds.min(n);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.shuffle(&mut rng);
+        let mut of = vec![0u32; n];
+        for (at, &s) in order.iter().enumerate() {
+            of[s] = (at % folds) as u32;
+        }
+        Ok(Self { of, folds, unit: FoldUnit::Samples })
+    }
+}
+
+/// The cross-validation of one width: every model family and ridge.
+struct Validation<'a> {
+    data: &'a TrainingSet<'a>,
+    fields: &'a ReceptiveFields,
+    folds: &'a Folds,
+    targets: Targets,
+    table: WeightTable,
+    /// `|ns_u_s|^2` of every sample.
+    norms: Vec<f64>,
+}
+
+impl<'a> Validation<'a> {
+    fn new(data: &'a TrainingSet<'a>, fields: &'a ReceptiveFields, folds: &'a Folds) -> Self {
+        let q = data.q;
+        let targets = crate::policy::targets(&data.us, q, &data.projection);
+        let table = fields.weights_row_major(&data.xs);
+        let norms = data.us.chunks_exact(q).map(|u| u.iter().map(|v| v * v).sum()).collect();
+        Self { data, fields, folds, targets, table, norms }
+    }
+
+    /// The held-out residual of predicting zero: `sum |ns_u_n|^2`.
+    fn zero_residual(&self) -> f64 {
+        self.norms.iter().sum()
+    }
+
+    /// Held-out residual sum of the local models at every ridge (`None` where a fold's
+    /// system is singular).
+    fn local_residuals(&self, ridges: &[f64], parallel: bool) -> Vec<Option<f64>> {
+        let (q, d) = (self.data.q, self.fields.dim());
+        let p = d + 1;
+        let zs = self.fields.standardise_rows(&self.data.xs);
+        let problems =
+            LocalProblems { fields: self.fields, zs: &zs, targets: &self.targets, q, ridge: 0.0 };
+        let k = self.fields.len();
+        let n = self.norms.len();
+        // Each model returns its weighted held-out predictions, pair by pair and ridge by
+        // ridge; they are summed below in model order, whatever the thread count.
+        let one =
+            |ws: &mut Workspace, m: usize| self.local_model_predictions(&problems, ws, m, ridges);
+        let per_model: Vec<Result<Vec<f64>>> = if parallel {
+            (0..k).into_par_iter().map_init(|| Workspace::new(q, p), one).collect()
+        } else {
+            let mut ws = Workspace::new(q, p);
+            (0..k).map(|m| one(&mut ws, m)).collect()
+        };
+        let nr = ridges.len();
+        let mut numerator = vec![0.0; nr * n * q];
+        let mut denominator = vec![0.0; n];
+        let mut singular = vec![false; nr];
+        for (m, contributions) in per_model.into_iter().enumerate() {
+            let (idx, w) = self.table.model(m);
+            let Ok(c) = contributions else {
+                // Only a ridge of 0 can fail; mark every ridge of 0.
+                for (r, &ridge) in ridges.iter().enumerate() {
+                    singular[r] |= ridge == 0.0;
+                }
+                continue;
+            };
+            for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
+                let s = s as usize;
+                denominator[s] += wt;
+                for r in 0..nr {
+                    let src = &c[(i * nr + r) * q..(i * nr + r + 1) * q];
+                    let dst = &mut numerator[(r * n + s) * q..(r * n + s + 1) * q];
+                    for (o, v) in dst.iter_mut().zip(src) {
+                        *o += v;
+                    }
+                }
+            }
+        }
+        let mut prediction = vec![0.0; q];
+        (0..nr)
+            .map(|r| {
+                if singular[r] {
+                    return None;
+                }
+                let mut sum = 0.0;
+                for s in 0..n {
+                    let num = &numerator[(r * n + s) * q..(r * n + s + 1) * q];
+                    let den = denominator[s];
+                    for (o, v) in prediction.iter_mut().zip(num) {
+                        // A held-out sample that no field reaches is predicted as zero.
+                        *o = if den > 0.0 { v / den } else { 0.0 };
+                    }
+                    sum += self.targets.residual(s, q, self.norms[s], &prediction);
+                }
+                Some(sum)
+            })
+            .collect()
+    }
+
+    /// For model `m`: `w_s B_{m,f(s),r} phi_m(z_s)` for each of its samples `s` (in table
+    /// order) and ridge `r`, where `B_{m,f,r}` is fitted without fold `f`.
+    fn local_model_predictions(
+        &self,
+        problems: &LocalProblems<'_>,
+        ws: &mut Workspace,
+        m: usize,
+        ridges: &[f64],
+    ) -> Result<Vec<f64>> {
+        let (q, d) = (self.data.q, self.fields.dim());
+        let p = d + 1;
+        let nf = self.folds.folds;
+        let (idx, w) = self.table.model(m);
+        // Each fold's packed normal equations of this model.
+        let mut packed_m = Vec::with_capacity(nf);
+        let mut packed_r = Vec::with_capacity(nf);
+        for f in 0..nf {
+            let (fi, fw): (Vec<u32>, Vec<f64>) = idx
+                .iter()
+                .zip(w)
+                .filter(|(s, _)| self.folds.of[**s as usize] == f as u32)
+                .map(|(s, w)| (*s, *w))
+                .unzip();
+            ws.m.fill(0.0);
+            ws.r.fill(0.0);
+            problems.assemble(ws, m, &fi, &fw);
+            packed_m.push(ws.m.clone());
+            packed_r.push(ws.r.clone());
+        }
+        let nr = ridges.len();
+        let mut out = vec![0.0; idx.len() * nr * q];
+        let mut coefficients = vec![vec![0.0; q * p]; nr];
+        let centre = &self.fields.centres[m * d..(m + 1) * d];
+        let inv_h = 1.0 / self.fields.width;
+        let mut phi = vec![0.0; p];
+        for f in 0..nf {
+            for (r, &ridge) in ridges.iter().enumerate() {
+                ws.m.fill(0.0);
+                ws.r.fill(0.0);
+                for g in (0..nf).filter(|g| *g != f) {
+                    ws.m += &packed_m[g];
+                    ws.r += &packed_r[g];
+                }
+                problems.solve_into(ws, m, ridge, &mut coefficients[r])?;
+            }
+            for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
+                let s = s as usize;
+                if self.folds.of[s] != f as u32 {
+                    continue;
+                }
+                let z = &problems.zs[s * d..(s + 1) * d];
+                for ((o, zv), c) in phi.iter_mut().zip(z).zip(centre) {
+                    *o = (zv - c) * inv_h;
+                }
+                phi[d] = 1.0;
+                for (r, b) in coefficients.iter().enumerate() {
+                    let dst = &mut out[(i * nr + r) * q..(i * nr + r + 1) * q];
+                    for (a, o) in dst.iter_mut().enumerate() {
+                        let row = &b[a * p..(a + 1) * p];
+                        *o = wt * row.iter().zip(&phi).map(|(b, f)| b * f).sum::<f64>();
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Held-out residual sum of the global RBF model at every ridge.
+    fn global_residuals(&self, ridges: &[f64]) -> Vec<Option<f64>> {
+        let q = self.data.q;
+        let n = self.norms.len();
+        let nf = self.folds.folds;
+        let features = Features::of(&self.table, n);
+        let dim = self.fields.len() * q;
+        let systems: Vec<GlobalSystem> = (0..nf)
+            .map(|f| {
+                let mut s = GlobalSystem::zeros(dim);
+                let members = (0..n).filter(|s| self.folds.of[*s] == f as u32);
+                s.add_samples(&features, &self.targets, q, members);
+                s
+            })
+            .collect();
+        let mut sums: Vec<Option<f64>> = vec![Some(0.0); ridges.len()];
+        let mut prediction = vec![0.0; q];
+        for f in 0..nf {
+            let mut train = GlobalSystem::zeros(dim);
+            for (g, s) in systems.iter().enumerate() {
+                if g != f {
+                    train.add(s);
+                }
+            }
+            for (r, &ridge) in ridges.iter().enumerate() {
+                let Some(total) = sums[r] else { continue };
+                let Ok((w, _)) = train.solve(ridge, q) else {
+                    sums[r] = None;
+                    continue;
+                };
+                let mut e = 0.0;
+                for s in (0..n).filter(|s| self.folds.of[*s] == f as u32) {
+                    predict_sample(&features, &w, q, s, &mut prediction);
+                    e += self.targets.residual(s, q, self.norms[s], &prediction);
+                }
+                sums[r] = Some(total + e);
+            }
+        }
+        sums
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn groups_stay_whole_and_the_deal_is_seeded() {
+        let groups: Vec<i64> = (0..40).map(|i| i / 5).collect();
+        let a = Folds::deal(40, Some(&groups), 3, 7).unwrap();
+        assert_eq!(a.unit, FoldUnit::Groups);
+        assert_eq!(a.folds, 3);
+        for g in 0..8 {
+            let f: Vec<u32> = (0..40).filter(|i| groups[*i] == g).map(|i| a.of[i]).collect();
+            assert!(f.windows(2).all(|w| w[0] == w[1]), "group {g} split: {f:?}");
+        }
+        let b = Folds::deal(40, Some(&groups), 3, 7).unwrap();
+        assert_eq!(a.of, b.of);
+        // One group only: folds of samples.
+        let single = vec![4i64; 40];
+        let c = Folds::deal(40, Some(&single), 5, 7).unwrap();
+        assert_eq!(c.unit, FoldUnit::Samples);
+        for f in 0..5u32 {
+            assert_eq!(c.of.iter().filter(|v| **v == f).count(), 8);
+        }
+    }
+
+    #[test]
+    fn bad_candidates_are_named() {
+        let bad = [
+            SelectionParams { folds: 1, ..Default::default() },
+            SelectionParams { ridges: vec![], ..Default::default() },
+            SelectionParams { ridges: vec![f64::NAN], ..Default::default() },
+            SelectionParams { local_widths: vec![0.0], ..Default::default() },
+            SelectionParams { local_widths: vec![], global_widths: vec![], ..Default::default() },
+        ];
+        for (i, p) in bad.iter().enumerate() {
+            assert!(matches!(p.check(), Err(Error::InvalidParameter { .. })), "case {i}");
+        }
+        assert!(SelectionParams::default().check().is_ok());
+    }
+}

@@ -1,0 +1,194 @@
+//! The global RBF model and the cross-validated selection: an independent least-squares
+//! solve, brute-force cross-validation, thread-count determinism, the field's benchmarks.
+
+use faer::linalg::solvers::SolveLstsq;
+use faer::Mat;
+use nullspace_constraints::GroupedConstraints;
+use nullspace_eval::{policy_scores, PolicyTruth};
+use nullspace_policy::{
+    Allocation, FieldParams, PolicyModel, PolicyParams, Projection, ReceptiveFields,
+    SelectionParams, WidthRule,
+};
+use nullspace_sim::{generate_toy, ToyConfig, ToyPolicy};
+
+fn fields(x: &Mat<f64>, models: usize, width: f64) -> ReceptiveFields {
+    let p = FieldParams {
+        allocation: Allocation::Fixed { models },
+        width: WidthRule::Spread(width),
+        ..Default::default()
+    };
+    ReceptiveFields::allocate(x.as_ref(), &p).unwrap()
+}
+
+fn toy(policy: ToyPolicy, samples: usize, seed: u64) -> nullspace_data::Dataset {
+    generate_toy(&ToyConfig { policy, samples, ..Default::default() }, seed).unwrap()
+}
+
+/// The global model against a least-squares solve of its explicit design matrix by QR:
+/// rows `(n, a)`, columns `(m, c)`, entries `beta_m(x_n) P_n[a, c]`, `P_n = û_n û_nᵀ`.
+#[test]
+fn global_rbf_equals_least_squares_on_the_explicit_design() {
+    let d = toy(ToyPolicy::LimitCycle, 120, 4);
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let rf = fields(&x, 6, 1.0);
+    let params = PolicyParams { ridge: 0.0, model: PolicyModel::GlobalRbf, ..Default::default() };
+    let policy = params.fit(x.as_ref(), u.as_ref(), Projection::Ccl, &rf).unwrap().policy;
+    let (n, k, q) = (d.len(), rf.len(), 2);
+    let mut design = Mat::<f64>::zeros(n * q, k * q);
+    let mut target = Mat::<f64>::zeros(n * q, 1);
+    for s in 0..n {
+        let xs = d.x.row(s);
+        // Weights below the cutoff are negligible by definition (the fit skips them).
+        let cutoff = FieldParams::default().cutoff;
+        let w: Vec<f64> =
+            (0..k).map(|m| rf.weight(m, xs)).map(|w| if w >= cutoff { w } else { 0.0 }).collect();
+        let total: f64 = w.iter().sum();
+        let us = d.u.row(s);
+        let norm2 = us[0] * us[0] + us[1] * us[1];
+        for a in 0..q {
+            target[(s * q + a, 0)] = us[a];
+            for m in 0..k {
+                for c in 0..q {
+                    design[(s * q + a, m * q + c)] = w[m] / total * us[a] * us[c] / norm2;
+                }
+            }
+        }
+    }
+    let solution = design.qr().solve_lstsq(&target);
+    for m in 0..k {
+        let b = policy.coefficients(m);
+        for a in 0..q {
+            // Zero slopes, intercept w_m.
+            assert!(b[a * 3..a * 3 + 2].iter().all(|v| *v == 0.0));
+            let (ours, theirs) = (b[a * 3 + 2], solution[(m * q + a, 0)]);
+            assert!(
+                (ours - theirs).abs() < 1e-7 * (1.0 + theirs.abs()),
+                "w[{m},{a}]: {ours} vs {theirs}"
+            );
+        }
+    }
+}
+
+/// Leave-one-group-out scores computed by refitting on each training subset with the same
+/// receptive fields, and predicting the held-out group, equal the selection's (which sums
+/// per-fold normal equations instead of refitting).
+#[test]
+fn selection_scores_equal_brute_force_refits() {
+    let d = toy(ToyPolicy::Linear, 90, 8);
+    let groups: Vec<i64> = (0..90).map(|i| i / 30).collect();
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let fp = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
+    let ridges = vec![1e-4, 1e-1];
+    for (model, local, global) in
+        [(PolicyModel::LocalLinear, vec![0.8], vec![]), (PolicyModel::GlobalRbf, vec![], vec![0.8])]
+    {
+        let sp = SelectionParams {
+            folds: 3,
+            ridges: ridges.clone(),
+            local_widths: local,
+            global_widths: global,
+            ..Default::default()
+        };
+        let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
+        let report = fit.policy.report().selection.clone().unwrap();
+        let rf = fit.policy.fields().clone();
+        for (c, &ridge) in report.candidates.iter().zip(&ridges) {
+            let (mut residual, mut zero) = (0.0, 0.0);
+            for g in 0..3 {
+                let train: Vec<usize> = (0..90).filter(|i| groups[*i] != g).collect();
+                let test: Vec<usize> = (0..90).filter(|i| groups[*i] == g).collect();
+                let pick =
+                    |m: &Mat<f64>, idx: &[usize]| Mat::from_fn(idx.len(), 2, |i, j| m[(idx[i], j)]);
+                let params = PolicyParams { ridge, model, ..Default::default() };
+                let p = params
+                    .fit(pick(&x, &train).as_ref(), pick(&u, &train).as_ref(), Projection::Ccl, &rf)
+                    .unwrap()
+                    .policy;
+                let pred = p.predict(pick(&x, &test).as_ref()).unwrap();
+                for (i, &s) in test.iter().enumerate() {
+                    let us = d.u.row(s);
+                    let norm2 = us[0] * us[0] + us[1] * us[1];
+                    let proj = (us[0] * pred[(i, 0)] + us[1] * pred[(i, 1)]) / norm2;
+                    residual += (0..2).map(|a| (us[a] - proj * us[a]).powi(2)).sum::<f64>();
+                    zero += norm2;
+                }
+            }
+            let score = c.score.unwrap();
+            assert!(
+                (score - residual / zero).abs() < 1e-9,
+                "{model:?} ridge {ridge}: {score} vs {}",
+                residual / zero
+            );
+        }
+        // The chosen candidate scores lowest.
+        let best = report.best().score.unwrap();
+        assert!(report.candidates.iter().all(|c| c.score.unwrap() >= best));
+    }
+}
+
+#[test]
+fn selection_is_the_same_on_one_thread_and_two() {
+    let d = toy(ToyPolicy::LimitCycle, 200, 2);
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let sp = SelectionParams { parallel: true, ..Default::default() };
+            let fit =
+                sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, None, &FieldParams::default());
+            fit.unwrap().policy.to_bytes().unwrap()
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+/// The CCL toolbox's 2-D toys (500 training and 500 test samples, noise 0.01), with our
+/// defaults, on seeds that were not used to choose the candidate lists. The toolbox's best
+/// learner scores nUPE / nCPE 7.6e-3 / 1.3e-3 (linear) and 6.5e-3 / 1.2e-3 (limit cycle)
+/// on such data (`docs/policy.md`): we must beat it on the linear policy, and the limit
+/// cycle, where we do not reliably match it, must stay within 2x.
+#[test]
+fn defaults_on_the_ccl_toys() {
+    for (policy, nupe_max, ncpe_max) in
+        [(ToyPolicy::Linear, 7.6e-3, 1.3e-3), (ToyPolicy::LimitCycle, 1.3e-2, 2.4e-3)]
+    {
+        let (mut nupe, mut ncpe) = (0.0, 0.0);
+        let seeds = [301u64, 303, 305];
+        for &seed in &seeds {
+            let train = toy(policy, 500, seed);
+            let test = toy(policy, 500, seed + 1);
+            let fit = SelectionParams { parallel: true, ..Default::default() }
+                .fit(
+                    train.x.view(),
+                    train.u.view(),
+                    Projection::Ccl,
+                    train.group.as_deref(),
+                    &FieldParams::default(),
+                )
+                .unwrap();
+            let truth =
+                GroupedConstraints::from_lambdas(test.lambda.as_ref().unwrap().view()).unwrap();
+            let projectors =
+                truth.projectors(test.jacobian().unwrap().view(), test.group.as_deref()).unwrap();
+            let pred = fit.policy.predict(test.x.view()).unwrap();
+            let scores = policy_scores(
+                &PolicyTruth {
+                    pi: test.pi.as_ref().unwrap().view(),
+                    ns_u: test.ns_u.as_ref().unwrap().view(),
+                    projectors: Some(projectors.view()),
+                },
+                pred.as_ref(),
+            )
+            .unwrap();
+            nupe += scores.nupe / seeds.len() as f64;
+            ncpe += scores.ncpe.unwrap() / seeds.len() as f64;
+        }
+        assert!(
+            nupe <= nupe_max && ncpe <= ncpe_max,
+            "{policy:?}: nUPE {nupe:.2e}, nCPE {ncpe:.2e}"
+        );
+    }
+}
