@@ -24,7 +24,8 @@ use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstrain
 use nullspace_data::{Dataset, Split, Stack};
 use nullspace_eval::{PolicyScores, PolicyTruth};
 use nullspace_policy::{
-    Allocation, FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields, WidthRule,
+    Allocation, Candidate, FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields,
+    SelectionParams, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -63,6 +64,10 @@ pub struct Args {
     /// Start configurations per orientation (default: the paper's 25, 5 with --quick).
     #[arg(long)]
     pub configs: Option<usize>,
+    /// Choose ridge, width and model family by cross-validation, as `learn-policy` does by
+    /// default, instead of the tuned settings (writes `table2_selected.{json,md}`).
+    #[arg(long, conflicts_with_all = ["ridge", "ridge_ccl", "width", "sweep"])]
+    pub select: bool,
 }
 
 impl Args {
@@ -74,6 +79,7 @@ impl Args {
             ridge_ccl: self.ridge_ccl.or(self.ridge).unwrap_or(d.ridge_ccl),
             width: self.width.unwrap_or(d.width),
             samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
+            select: self.select,
         }
     }
 }
@@ -89,6 +95,9 @@ pub struct Learner {
     pub width: f64,
     /// Training samples per k-means centre before the coverage pass.
     pub samples_per_model: f64,
+    /// Cross-validated ridge, width and model family (the library's default) in place of
+    /// the settings above.
+    pub select: bool,
 }
 
 impl Default for Learner {
@@ -98,6 +107,7 @@ impl Default for Learner {
             ridge_ccl: nullspace_policy::policy::DEFAULT_RIDGE_CCL,
             width: nullspace_policy::fields::DEFAULT_WIDTH,
             samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
+            select: false,
         }
     }
 }
@@ -160,6 +170,9 @@ pub struct Trial {
     pub cpl: Scores,
     pub ccl: Scores,
     pub timing: Timing,
+    /// What cross-validation chose for LWCPL and LWCCL (`--select` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chosen: Option<[Candidate; 2]>,
 }
 
 impl TryFrom<PolicyScores> for Scores {
@@ -243,9 +256,17 @@ pub fn run_trial(
     let table = fields.weights(train.x.view())?;
     timing.weights = tw.elapsed().as_secs_f64();
     let (x, u) = (train.x.view(), train.u.view());
-    let cpl =
-        cpl_params.fit_with_weights(x, u, Projection::Cpl(projectors.view()), &fields, &table)?;
-    let ccl = ccl_params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)?;
+    let cpl_projection = Projection::Cpl(projectors.view());
+    let (cpl, ccl) = if learner.select {
+        let select = SelectionParams { seed, ..Default::default() };
+        let groups = train.group.as_deref();
+        (select.fit(x, u, cpl_projection, groups, &fp)?, select.fit(x, u, Projection::Ccl, groups, &fp)?)
+    } else {
+        (
+            cpl_params.fit_with_weights(x, u, cpl_projection, &fields, &table)?,
+            ccl_params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)?,
+        )
+    };
     for fit in [&cpl, &ccl] {
         timing.normal_equations += fit.timing.normal_equations;
         timing.solves += fit.timing.solves;
@@ -270,6 +291,10 @@ pub fn run_trial(
         cpl: nullspace_eval::policy_scores(&truth, cpl_pred.as_ref())?.try_into()?,
         ccl: nullspace_eval::policy_scores(&truth, ccl_pred.as_ref())?.try_into()?,
         timing,
+        chosen: match (&cpl.policy.report().selection, &ccl.policy.report().selection) {
+            (Some(a), Some(b)) => Some([*a.best(), *b.best()]),
+            _ => None,
+        },
     };
     Ok(TrialOutput { trial, test, cpl_pred, true_n })
 }
@@ -428,7 +453,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         mean(&|t| t.solves),
         mean(&|t| t.predict),
     ));
-    let name = if o.quick { "table2_quick" } else { "table2" };
+    let name = match (o.quick, a.select) {
+        (true, false) => "table2_quick",
+        (false, false) => "table2",
+        (true, true) => "table2_selected_quick",
+        (false, true) => "table2_selected",
+    };
     write_json(&o.out, name, &rows)?;
     write_json(&o.out, &format!("{name}_trials"), &all)?;
     write_markdown(&o.out, name, &md)?;

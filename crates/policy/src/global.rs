@@ -12,7 +12,8 @@
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch, LltError};
 use faer::linalg::cholesky::llt::solve::solve_in_place;
-use faer::{Mat, Par};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
 
 use crate::error::{Error, Result};
 use crate::fields::WeightTable;
@@ -68,17 +69,26 @@ impl Features {
     }
 }
 
-/// The joint normal equations `A vec(W) = b` of a set of samples.
+/// The joint normal equations `A vec(W) = b` of a set of samples, in packed form: as for
+/// the local models (`crate::policy`), `A`'s blocks only hold
+/// `q(q+1)/2 x K(K+1)/2` distinct sums `sum_n (R_nᵀR_n)_ac beta_i beta_j`, accumulated as
+/// one matrix product per chunk of samples.
 pub(crate) struct GlobalSystem {
-    /// `K q x K q`, both triangles filled.
-    pub(crate) a: Mat<f64>,
-    /// `K q`.
-    pub(crate) b: Vec<f64>,
+    /// `q(q+1)/2 x K(K+1)/2`.
+    m: Mat<f64>,
+    /// `q x K`: `sum_n (R_nᵀ ns_u_n) beta_nᵀ`.
+    r: Mat<f64>,
+    q: usize,
+    k: usize,
 }
 
+/// Samples per matrix product in [`GlobalSystem::add_samples`].
+const CHUNK: usize = 128;
+
 impl GlobalSystem {
-    pub(crate) fn zeros(dim: usize) -> Self {
-        Self { a: Mat::zeros(dim, dim), b: vec![0.0; dim] }
+    pub(crate) fn zeros(k: usize, q: usize) -> Self {
+        let (pg, pk) = (q * (q + 1) / 2, k * (k + 1) / 2);
+        Self { m: Mat::zeros(pg, pk), r: Mat::zeros(q, k), q, k }
     }
 
     /// Adds the samples `samples` to the system.
@@ -86,37 +96,75 @@ impl GlobalSystem {
         &mut self,
         features: &Features,
         targets: &Targets,
-        q: usize,
         samples: impl Iterator<Item = usize>,
     ) {
-        let pg = q * (q + 1) / 2;
+        let (q, k) = (self.q, self.k);
+        let (pg, pk) = (q * (q + 1) / 2, k * (k + 1) / 2);
+        // Columns are samples: packed R_nᵀR_n, packed beta beta^T, R_nᵀ ns_u_n, beta.
+        let mut yt = Mat::<f64>::zeros(pg, CHUNK);
+        let mut kt = Mat::<f64>::zeros(pk, CHUNK);
+        let mut ht = Mat::<f64>::zeros(q, CHUNK);
+        let mut bt = Mat::<f64>::zeros(k, CHUNK);
+        let mut dense = vec![0.0; k];
+        let mut flush = |rows: usize, yt: &Mat<f64>, kt: &Mat<f64>, ht: &Mat<f64>, bt: &Mat<f64>| {
+            let (y, kk) = (yt.as_ref().subcols(0, rows), kt.as_ref().subcols(0, rows));
+            matmul(self.m.as_mut(), Accum::Add, y, kk.transpose(), 1.0, Par::Seq);
+            let (h, b) = (ht.as_ref().subcols(0, rows), bt.as_ref().subcols(0, rows));
+            matmul(self.r.as_mut(), Accum::Add, h, b.transpose(), 1.0, Par::Seq);
+        };
+        let mut rows = 0;
         for s in samples {
             let (models, betas) = features.sample(s);
-            let g = &targets.gram[s * pg..(s + 1) * pg];
-            let h = &targets.rhs[s * q..(s + 1) * q];
-            for (&m1, &b1) in models.iter().zip(betas) {
-                let r1 = m1 as usize * q;
-                for a in 0..q {
-                    self.b[r1 + a] += b1 * h[a];
-                }
-                for (&m2, &b2) in models.iter().zip(betas) {
-                    let (c2, bb) = (m2 as usize * q, b1 * b2);
-                    for a in 0..q {
-                        for c in 0..q {
-                            self.a[(r1 + a, c2 + c)] += bb * g[packed(a, c, q)];
-                        }
-                    }
-                }
+            dense.fill(0.0);
+            for (&m, &b) in models.iter().zip(betas) {
+                dense[m as usize] = b;
             }
+            yt.col_as_slice_mut(rows).copy_from_slice(&targets.gram[s * pg..(s + 1) * pg]);
+            ht.col_as_slice_mut(rows).copy_from_slice(&targets.rhs[s * q..(s + 1) * q]);
+            bt.col_as_slice_mut(rows).copy_from_slice(&dense);
+            let kcol = kt.col_as_slice_mut(rows);
+            let mut at = 0;
+            for i in 0..k {
+                let bi = dense[i];
+                for (kv, bj) in kcol[at..at + k - i].iter_mut().zip(&dense[i..]) {
+                    *kv = bi * bj;
+                }
+                at += k - i;
+            }
+            rows += 1;
+            if rows == CHUNK {
+                flush(rows, &yt, &kt, &ht, &bt);
+                rows = 0;
+            }
+        }
+        if rows > 0 {
+            flush(rows, &yt, &kt, &ht, &bt);
         }
     }
 
     /// Adds another system (of other samples).
     pub(crate) fn add(&mut self, other: &GlobalSystem) {
-        self.a += &other.a;
-        for (b, o) in self.b.iter_mut().zip(&other.b) {
-            *b += o;
+        self.m += &other.m;
+        self.r += &other.r;
+    }
+
+    /// The full `K q` square system, model-major.
+    fn expand(&self) -> (Mat<f64>, Vec<f64>) {
+        let (q, k) = (self.q, self.k);
+        let dim = k * q;
+        let mut a = Mat::zeros(dim, dim);
+        for m1 in 0..k {
+            for m2 in 0..k {
+                let mm = packed(m1, m2, k);
+                for i in 0..q {
+                    for j in 0..q {
+                        a[(m1 * q + i, m2 * q + j)] = self.m[(packed(i, j, q), mm)];
+                    }
+                }
+            }
         }
+        let b = (0..dim).map(|i| self.r[(i % q, i / q)]).collect();
+        (a, b)
     }
 
     /// `vec(W)` for the relative `ridge` (times the mean diagonal), and the condition
@@ -125,13 +173,14 @@ impl GlobalSystem {
     /// # Errors
     /// [`Error::NotPositiveDefinite`] (only without a ridge), with `model` the index of the
     /// failing feature.
-    pub(crate) fn solve(&self, ridge: f64, q: usize) -> Result<(Vec<f64>, f64)> {
-        let dim = self.b.len();
-        let trace: f64 = (0..dim).map(|i| self.a[(i, i)]).sum();
+    pub(crate) fn solve(&self, ridge: f64) -> Result<(Vec<f64>, f64)> {
+        let q = self.q;
+        let (mut a, b) = self.expand();
+        let dim = b.len();
+        let trace: f64 = (0..dim).map(|i| a[(i, i)]).sum();
         if !(trace > 0.0) {
             return Ok((vec![0.0; dim], f64::INFINITY));
         }
-        let mut a = self.a.clone();
         let lambda = ridge * trace / dim as f64;
         for i in 0..dim {
             a[(i, i)] += lambda;
@@ -150,7 +199,7 @@ impl GlobalSystem {
                 return Err(Error::NotPositiveDefinite { model: index / q, pivot: index });
             }
         }
-        let mut rhs = Mat::from_fn(dim, 1, |i, _| self.b[i]);
+        let mut rhs = Mat::from_fn(dim, 1, |i, _| b[i]);
         solve_in_place(a.as_ref(), rhs.as_mut(), Par::Seq, MemStack::new(&mut mem));
         let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
         for i in 0..dim {

@@ -249,6 +249,9 @@ pub(crate) struct Workspace {
     pub(crate) m: Mat<f64>,
     /// Right-hand side `q x p` of the model being assembled.
     pub(crate) r: Mat<f64>,
+    /// The expanded normal matrix `q(n+1)` square and right-hand side, before the ridge.
+    normal: Mat<f64>,
+    rhs: Mat<f64>,
     a: Mat<f64>,
     b: Mat<f64>,
     mem: MemBuffer,
@@ -264,6 +267,8 @@ impl Workspace {
             phit: Mat::zeros(p, CHUNK),
             m: Mat::zeros(pg, pp),
             r: Mat::zeros(q, p),
+            normal: Mat::zeros(q * p, q * p),
+            rhs: Mat::zeros(q * p, 1),
             a: Mat::zeros(q * p, q * p),
             b: Mat::zeros(q * p, 1),
             mem: MemBuffer::new(cholesky_in_place_scratch::<f64>(
@@ -417,10 +422,10 @@ impl PolicyParams {
         let t0 = Instant::now();
         let targets = targets(&data.us, q, &data.projection);
         let features = Features::of(table, n);
-        let mut system = GlobalSystem::zeros(fields.len() * q);
-        system.add_samples(&features, &targets, q, 0..n);
+        let mut system = GlobalSystem::zeros(fields.len(), q);
+        system.add_samples(&features, &targets, 0..n);
         let t1 = Instant::now();
-        let (w, condition) = system.solve(self.ridge, q)?;
+        let (w, condition) = system.solve(self.ridge)?;
         let t2 = Instant::now();
         let models = (0..fields.len())
             .map(|m| {
@@ -672,22 +677,41 @@ impl LocalProblems<'_> {
         ridge: f64,
         out: &mut [f64],
     ) -> Result<f64> {
+        self.expand(ws);
+        self.solve_expanded(ws, m, ridge, out)
+    }
+
+    /// Expands the packed sums `ws.m`, `ws.r` into the full normal equations.
+    pub(crate) fn expand(&self, ws: &mut Workspace) {
         let q = self.q;
         let p = self.fields.dim() + 1;
-        let dim = q * p;
         for a in 0..q {
             for b in 0..q {
                 let ab = packed(a, b, q);
                 for i in 0..p {
                     for j in 0..p {
-                        ws.a[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
+                        ws.normal[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
                     }
                 }
             }
             for i in 0..p {
-                ws.b[(a * p + i, 0)] = ws.r[(a, i)];
+                ws.rhs[(a * p + i, 0)] = ws.r[(a, i)];
             }
         }
+    }
+
+    /// [`LocalProblems::solve_into`] from the normal equations [`LocalProblems::expand`]
+    /// left in the workspace (so that several ridges share one expansion).
+    pub(crate) fn solve_expanded(
+        &self,
+        ws: &mut Workspace,
+        m: usize,
+        ridge: f64,
+        out: &mut [f64],
+    ) -> Result<f64> {
+        let dim = self.q * (self.fields.dim() + 1);
+        ws.a.copy_from(&ws.normal);
+        ws.b.copy_from(&ws.rhs);
         let trace: f64 = (0..dim).map(|i| ws.a[(i, i)]).sum();
         if !(trace > 0.0) {
             // No information: the model predicts zero (ridge-only solution).

@@ -114,8 +114,9 @@ pub struct Candidate {
     pub ridge: f64,
     /// Number of local models or features.
     pub models: usize,
-    /// Held-out residual relative to predicting zero; `None` when the candidate could not
-    /// be fitted (a singular system without a ridge).
+    /// Held-out residual relative to predicting zero; `None` when the candidate was not
+    /// fitted: a singular system without a ridge, or local fields so narrow that most
+    /// models rest on fewer effective samples than their `n + 1` coefficients per action.
     pub score: Option<f64>,
 }
 
@@ -214,6 +215,7 @@ impl SelectionParams {
             let data = probe.training_set(x, ns_u, projection, &rf)?;
             let validation = Validation::new(&data, &rf, &assignment);
             let residuals = match model {
+                PolicyModel::LocalLinear if validation.starved() => vec![None; self.ridges.len()],
                 PolicyModel::LocalLinear => validation.local_residuals(&self.ridges, self.parallel),
                 PolicyModel::GlobalRbf => validation.global_residuals(&self.ridges),
             };
@@ -343,6 +345,23 @@ impl<'a> Validation<'a> {
         Self { data, fields, folds, targets, table, norms }
     }
 
+    /// Whether most local models rest on fewer effective samples (Kish) than the `n + 1`
+    /// coefficients per action of an affine model: their slopes would come from the
+    /// ridge, not the data. Such fields are not tried (their many models also make them
+    /// the most expensive candidates).
+    fn starved(&self) -> bool {
+        let p = (self.fields.dim() + 1) as f64;
+        let k = self.table.models();
+        let starved = (0..k)
+            .filter(|&m| {
+                let w = self.table.model(m).1;
+                let (s, s2) = w.iter().fold((0.0, 0.0), |(s, s2), v| (s + v, s2 + v * v));
+                !(s2 > 0.0 && s * s / s2 >= p)
+            })
+            .count();
+        2 * starved > k
+    }
+
     /// The held-out residual of predicting zero: `sum |ns_u_n|^2`.
     fn zero_residual(&self) -> f64 {
         self.norms.iter().sum()
@@ -449,15 +468,19 @@ impl<'a> Validation<'a> {
         let centre = &self.fields.centres[m * d..(m + 1) * d];
         let inv_h = 1.0 / self.fields.width;
         let mut phi = vec![0.0; p];
+        let (mut train_m, mut train_r) = (ws.m.clone(), ws.r.clone());
         for f in 0..nf {
+            train_m.fill(0.0);
+            train_r.fill(0.0);
+            for g in (0..nf).filter(|g| *g != f) {
+                train_m += &packed_m[g];
+                train_r += &packed_r[g];
+            }
+            ws.m.copy_from(&train_m);
+            ws.r.copy_from(&train_r);
+            problems.expand(ws);
             for (r, &ridge) in ridges.iter().enumerate() {
-                ws.m.fill(0.0);
-                ws.r.fill(0.0);
-                for g in (0..nf).filter(|g| *g != f) {
-                    ws.m += &packed_m[g];
-                    ws.r += &packed_r[g];
-                }
-                problems.solve_into(ws, m, ridge, &mut coefficients[r])?;
+                problems.solve_expanded(ws, m, ridge, &mut coefficients[r])?;
             }
             for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
                 let s = s as usize;
@@ -487,19 +510,19 @@ impl<'a> Validation<'a> {
         let n = self.norms.len();
         let nf = self.folds.folds;
         let features = Features::of(&self.table, n);
-        let dim = self.fields.len() * q;
+        let k = self.fields.len();
         let systems: Vec<GlobalSystem> = (0..nf)
             .map(|f| {
-                let mut s = GlobalSystem::zeros(dim);
+                let mut s = GlobalSystem::zeros(k, q);
                 let members = (0..n).filter(|s| self.folds.of[*s] == f as u32);
-                s.add_samples(&features, &self.targets, q, members);
+                s.add_samples(&features, &self.targets, members);
                 s
             })
             .collect();
         let mut sums: Vec<Option<f64>> = vec![Some(0.0); ridges.len()];
         let mut prediction = vec![0.0; q];
         for f in 0..nf {
-            let mut train = GlobalSystem::zeros(dim);
+            let mut train = GlobalSystem::zeros(k, q);
             for (g, s) in systems.iter().enumerate() {
                 if g != f {
                     train.add(s);
@@ -507,7 +530,7 @@ impl<'a> Validation<'a> {
             }
             for (r, &ridge) in ridges.iter().enumerate() {
                 let Some(total) = sums[r] else { continue };
-                let Ok((w, _)) = train.solve(ridge, q) else {
+                let Ok((w, _)) = train.solve(ridge) else {
                     sums[r] = None;
                     continue;
                 };
