@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod benchmarks;
 mod common;
 mod fig3;
 mod fig5;
@@ -33,6 +34,9 @@ enum Command {
     ReproduceFig6(table2::Args),
     /// Fig. 4: tip paths of the wiping simulator with 2% and 20% noise.
     PlotWiping(common::Options),
+    /// The field's benchmarks (CCL's 2-D toys, a planar arm) with our default policy
+    /// learners, beside the CCL toolbox's figures.
+    ReproduceBenchmarks(common::Options),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -44,5 +48,6 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceFig5(o) => common::in_pool(&o, || fig5::run(&o)),
         Command::ReproduceFig6(a) => common::in_pool(&a.options, || fig6::run(&a)),
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
+        Command::ReproduceBenchmarks(o) => common::in_pool(&o, || benchmarks::run(&o)),
     }
 }

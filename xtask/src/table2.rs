@@ -260,7 +260,10 @@ pub fn run_trial(
     let (cpl, ccl) = if learner.select {
         let select = SelectionParams { seed, ..Default::default() };
         let groups = train.group.as_deref();
-        (select.fit(x, u, cpl_projection, groups, &fp)?, select.fit(x, u, Projection::Ccl, groups, &fp)?)
+        (
+            select.fit(x, u, cpl_projection, groups, &fp)?,
+            select.fit(x, u, Projection::Ccl, groups, &fp)?,
+        )
     } else {
         (
             cpl_params.fit_with_weights(x, u, cpl_projection, &fields, &table)?,

@@ -106,12 +106,13 @@ impl GlobalSystem {
         let mut ht = Mat::<f64>::zeros(q, CHUNK);
         let mut bt = Mat::<f64>::zeros(k, CHUNK);
         let mut dense = vec![0.0; k];
-        let mut flush = |rows: usize, yt: &Mat<f64>, kt: &Mat<f64>, ht: &Mat<f64>, bt: &Mat<f64>| {
-            let (y, kk) = (yt.as_ref().subcols(0, rows), kt.as_ref().subcols(0, rows));
-            matmul(self.m.as_mut(), Accum::Add, y, kk.transpose(), 1.0, Par::Seq);
-            let (h, b) = (ht.as_ref().subcols(0, rows), bt.as_ref().subcols(0, rows));
-            matmul(self.r.as_mut(), Accum::Add, h, b.transpose(), 1.0, Par::Seq);
-        };
+        let mut flush =
+            |rows: usize, yt: &Mat<f64>, kt: &Mat<f64>, ht: &Mat<f64>, bt: &Mat<f64>| {
+                let (y, kk) = (yt.as_ref().subcols(0, rows), kt.as_ref().subcols(0, rows));
+                matmul(self.m.as_mut(), Accum::Add, y, kk.transpose(), 1.0, Par::Seq);
+                let (h, b) = (ht.as_ref().subcols(0, rows), bt.as_ref().subcols(0, rows));
+                matmul(self.r.as_mut(), Accum::Add, h, b.transpose(), 1.0, Par::Seq);
+            };
         let mut rows = 0;
         for s in samples {
             let (models, betas) = features.sample(s);
