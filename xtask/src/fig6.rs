@@ -12,16 +12,57 @@ use crate::table2::{aggregate, run_trials, Args, Protocol};
 /// A metric of a point, its name and colour.
 type Series = (&'static str, fn(&Point) -> MeanStd, RGBColor);
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, serde::Deserialize)]
 struct Point {
     noise: f64,
-    method: &'static str,
+    method: String,
     nupe: MeanStd,
     ncpe: MeanStd,
     ncce: MeanStd,
     /// nUPE of `pî = N pi` on the same test data: the floor left by the directions no
     /// training orientation lets through (the same for both methods).
     nupe_floor: MeanStd,
+}
+
+/// The metrics whose trend against noise is reported.
+const METRICS: [(&str, fn(&Point) -> MeanStd); 3] =
+    [("nUPE", |p| p.nupe), ("nCPE", |p| p.ncpe), ("nCCE", |p| p.ncce)];
+
+/// A least-squares line through `(x, y)` and how far its slope stands out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trend {
+    /// Slope.
+    pub slope: f64,
+    /// Slope over its standard error, estimated from the residuals about the line.
+    pub t: f64,
+    /// Mean of `y`.
+    pub mean: f64,
+}
+
+impl Trend {
+    /// The fitted change over an `x` range of `span`, relative to the mean.
+    pub fn relative_change(&self, span: f64) -> f64 {
+        self.slope * span / self.mean
+    }
+}
+
+/// Ordinary least-squares trend of `y` against `x` (at least three points).
+pub fn trend(x: &[f64], y: &[f64]) -> Trend {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let slope = sxy / sxx;
+    let residual: f64 =
+        x.iter().zip(y).map(|(a, b)| (b - my - slope * (a - mx)).powi(2)).sum::<f64>();
+    let se = (residual / (n - 2.0) / sxx).sqrt();
+    Trend { slope, t: slope / se, mean: my }
+}
+
+fn trend_of(points: &[Point], method: &str, get: fn(&Point) -> MeanStd) -> Trend {
+    let (x, y): (Vec<f64>, Vec<f64>) =
+        points.iter().filter(|p| p.method == method).map(|p| (p.noise, get(p).mean)).unzip();
+    trend(&x, &y)
 }
 
 /// Runs the noise sweep.
@@ -46,7 +87,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         for r in aggregate(&t, &[nc]) {
             points.push(Point {
                 noise,
-                method: r.method,
+                method: r.method.to_string(),
                 nupe: r.nupe,
                 ncpe: r.ncpe,
                 ncce: r.ncce,
@@ -72,6 +113,18 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             f(ccl.ncce),
             f(cpl.nupe_floor)
         ));
+    }
+    md.push_str("\nTrend of the means against noise (least-squares slope, its t-statistic over the residual scatter of the 11 means, and the fitted change from 0% to 20% relative to the mean); |t| > 3.25 is a trend at the 1% level:\n\n| method | metric | slope | t | change 0-20% |\n|---|---|---|---|---|\n");
+    for method in ["lwcpl", "lwccl"] {
+        for (metric, get) in METRICS {
+            let t = trend_of(&points, method, get);
+            md.push_str(&format!(
+                "| {method} | {metric} | {:.4} | {:.2} | {:+.0}% |\n",
+                t.slope,
+                t.t,
+                100.0 * t.relative_change(0.2)
+            ));
+        }
     }
     let name = if o.quick { "fig6_quick" } else { "fig6" };
     write_json(&o.out, name, &points)?;
@@ -141,4 +194,42 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
     draw_legend(&mut chart)?;
     root.present().map_err(plot_err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_clear_trend_is_flagged_and_scatter_is_not() {
+        let x: Vec<f64> = (0..=10).map(|l| 0.02 * l as f64).collect();
+        // Alternating scatter of +-0.01 around 0.5: no trend.
+        let flat: Vec<f64> =
+            (0..=10).map(|l| 0.5 + if l % 2 == 0 { 0.01 } else { -0.01 }).collect();
+        assert!(trend(&x, &flat).t.abs() < 1.0, "{:?}", trend(&x, &flat));
+        // 20% rise over the range with the same scatter: a trend.
+        let rising: Vec<f64> = x.iter().zip(&flat).map(|(x, y)| y + 0.5 * x).collect();
+        let t = trend(&x, &rising);
+        assert!(t.t > 3.25 && (t.relative_change(0.2) - 0.2).abs() < 0.02, "{t:?}");
+    }
+
+    /// The claim of `docs/policy.md` on the committed Fig. 6 run: nUPE has no trend with
+    /// noise (not significant at the 1% level, and under 5% over the range), while LWCPL's
+    /// nCPE does rise (the paper's "no trend" does not hold for it on our data).
+    #[test]
+    fn committed_fig6_has_no_nupe_trend_and_a_rising_ncpe() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/results/fig6.json");
+        let text = std::fs::read_to_string(path).expect("docs/results/fig6.json");
+        let points: Vec<Point> = serde_json::from_str(&text).expect("fig6.json");
+        assert_eq!(points.len(), 22);
+        for method in ["lwcpl", "lwccl"] {
+            let t = trend_of(&points, method, |p| p.nupe);
+            assert!(
+                t.t.abs() < 3.25 && t.relative_change(0.2).abs() < 0.05,
+                "{method} nUPE: {t:?}"
+            );
+        }
+        let t = trend_of(&points, "lwcpl", |p| p.ncpe);
+        assert!(t.t > 3.25, "lwcpl nCPE: {t:?}");
+    }
 }
