@@ -25,8 +25,9 @@ struct Point {
 }
 
 /// The metrics whose trend against noise is reported.
-const METRICS: [(&str, fn(&Point) -> MeanStd); 3] =
-    [("nUPE", |p| p.nupe), ("nCPE", |p| p.ncpe), ("nCCE", |p| p.ncce)];
+type Metric = (&'static str, fn(&Point) -> MeanStd);
+
+const METRICS: [Metric; 3] = [("nUPE", |p| p.nupe), ("nCPE", |p| p.ncpe), ("nCCE", |p| p.ncce)];
 
 /// A least-squares line through `(x, y)` and how far its slope stands out.
 #[derive(Debug, Clone, Copy, PartialEq)]
