@@ -11,7 +11,7 @@ use anyhow::{bail, ensure, Context};
 use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Dataset, Matrix};
 use nullspace_eval::PolicyTruth;
-use nullspace_policy::{Allocation, FieldParams, Policy, Projection, SelectionParams};
+use nullspace_policy::{Allocation, FieldParams, Policy, PolicyModel, Projection, SelectionParams};
 
 /// The two policy learners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -217,23 +217,15 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
 
 /// The candidates of the cross-validation: the explicit options fix theirs.
 fn selection_params(args: &LearnArgs) -> SelectionParams {
-    let defaults = SelectionParams::default();
-    let fixed = |w: Option<f64>, list: Vec<f64>| w.map_or(list, |w| vec![w]);
-    let (mut local_widths, mut global_widths) =
-        (fixed(args.width, defaults.local_widths), fixed(args.width, defaults.global_widths));
-    match args.model {
-        Some(ModelArg::LocalLinear) => global_widths.clear(),
-        Some(ModelArg::GlobalRbf) => local_widths.clear(),
-        None => {}
-    }
+    let model = args.model.map(|m| match m {
+        ModelArg::LocalLinear => PolicyModel::LocalLinear,
+        ModelArg::GlobalRbf => PolicyModel::GlobalRbf,
+    });
     SelectionParams {
         folds: args.folds,
-        ridges: args.ridge.map_or(defaults.ridges, |r| vec![r]),
-        local_widths,
-        global_widths,
         seed: args.seed,
         parallel: true,
-        ..SelectionParams::default()
+        ..SelectionParams::fixing(args.ridge, args.width, model)
     }
 }
 

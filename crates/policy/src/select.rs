@@ -146,6 +146,27 @@ impl SelectionReport {
 }
 
 impl SelectionParams {
+    /// The default candidates with the caller's choices fixed: a given ridge or width
+    /// replaces its candidate list, a given model family drops the other one (as
+    /// `nullspace learn-policy --ridge/--width/--model` do).
+    pub fn fixing(ridge: Option<f64>, width: Option<f64>, model: Option<PolicyModel>) -> Self {
+        let defaults = Self::default();
+        let fixed = |list: Vec<f64>| width.map_or(list, |w| vec![w]);
+        let (mut local_widths, mut global_widths) =
+            (fixed(defaults.local_widths.clone()), fixed(defaults.global_widths.clone()));
+        match model {
+            Some(PolicyModel::LocalLinear) => global_widths.clear(),
+            Some(PolicyModel::GlobalRbf) => local_widths.clear(),
+            None => {}
+        }
+        Self {
+            ridges: ridge.map_or(defaults.ridges.clone(), |r| vec![r]),
+            local_widths,
+            global_widths,
+            ..defaults
+        }
+    }
+
     /// Checks the candidate lists.
     ///
     /// # Errors
