@@ -69,7 +69,7 @@ pub enum Error {
         pivot: usize,
     },
     /// Cross-validation could fit none of its candidates.
-    #[error("none of the {candidates} cross-validation candidates could be fitted (every ridge 0 with singular local systems?)")]
+    #[error("none of the {candidates} cross-validation candidates could be fitted (singular systems without a ridge, or local fields too narrow for their models)")]
     NoValidCandidate {
         /// Candidates tried.
         candidates: usize,

@@ -229,6 +229,8 @@ impl SelectionParams {
         let assignment = Folds::deal(x.nrows(), groups, self.folds, self.seed)?;
         let mut candidates = Vec::new();
         let mut placed = Vec::new();
+        // Narrow fields are skipped only when there is something else to choose.
+        let skip_starved = self.families().count() > 1;
         for (model, width) in self.families() {
             let rf =
                 ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
@@ -236,7 +238,9 @@ impl SelectionParams {
             let data = probe.training_set(x, ns_u, projection, &rf)?;
             let validation = Validation::new(&data, &rf, &assignment);
             let residuals = match model {
-                PolicyModel::LocalLinear if validation.starved() => vec![None; self.ridges.len()],
+                PolicyModel::LocalLinear if skip_starved && validation.starved() => {
+                    vec![None; self.ridges.len()]
+                }
                 PolicyModel::LocalLinear => validation.local_residuals(&self.ridges, self.parallel),
                 PolicyModel::GlobalRbf => validation.global_residuals(&self.ridges),
             };
@@ -369,7 +373,7 @@ impl<'a> Validation<'a> {
     /// Whether most local models rest on fewer effective samples (Kish) than the `n + 1`
     /// coefficients per action of an affine model: their slopes would come from the
     /// ridge, not the data. Such fields are not tried (their many models also make them
-    /// the most expensive candidates).
+    /// the most expensive candidates), unless they are the only family and width asked for.
     fn starved(&self) -> bool {
         let p = (self.fields.dim() + 1) as f64;
         let k = self.table.models();
