@@ -68,7 +68,17 @@ pub struct Args {
     /// default, instead of the tuned settings (writes `table2_selected.{json,md}`).
     #[arg(long, conflicts_with_all = ["ridge", "ridge_ccl", "width", "sweep"])]
     pub select: bool,
+    /// Relative ridge of the extra row "LWCCL as in the paper" (near-plain least squares;
+    /// 0 leaves the row out).
+    #[arg(long, default_value_t = PAPER_CCL_RIDGE)]
+    pub paper_ccl_ridge: f64,
 }
+
+/// The ridge of "LWCCL as in the paper": the paper's LWCCL errors (nUPE ~100, nCPE
+/// 20-90) fit plain least squares, which on our data needs a tiny relative ridge only to
+/// keep the rank-deficient local systems solvable (1e-9 gives errors 1000x larger still,
+/// `docs/policy.md`).
+pub const PAPER_CCL_RIDGE: f64 = 1e-6;
 
 impl Args {
     /// The learner with the command line's overrides.
@@ -80,6 +90,7 @@ impl Args {
             width: self.width.unwrap_or(d.width),
             samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
             select: self.select,
+            paper_ccl_ridge: None,
         }
     }
 }
@@ -98,6 +109,8 @@ pub struct Learner {
     /// Cross-validated ridge, width and model family (the library's default) in place of
     /// the settings above.
     pub select: bool,
+    /// Also fit LWCCL with this relative ridge ("LWCCL as in the paper").
+    pub paper_ccl_ridge: Option<f64>,
 }
 
 impl Default for Learner {
@@ -108,6 +121,7 @@ impl Default for Learner {
             width: nullspace_policy::fields::DEFAULT_WIDTH,
             samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
             select: false,
+            paper_ccl_ridge: None,
         }
     }
 }
@@ -170,6 +184,9 @@ pub struct Trial {
     pub cpl: Scores,
     pub ccl: Scores,
     pub timing: Timing,
+    /// LWCCL with the paper's near-plain least squares (Table II's extra row).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ccl_paper: Option<Scores>,
     /// What cross-validation chose for LWCPL and LWCCL (`--select` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub chosen: Option<[Candidate; 2]>,
@@ -270,13 +287,21 @@ pub fn run_trial(
             ccl_params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)?,
         )
     };
-    for fit in [&cpl, &ccl] {
+    let ccl_paper = learner
+        .paper_ccl_ridge
+        .map(|ridge| {
+            let params = PolicyParams { ridge, ..Default::default() };
+            params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)
+        })
+        .transpose()?;
+    for fit in [&cpl, &ccl].into_iter().chain(ccl_paper.as_ref()) {
         timing.normal_equations += fit.timing.normal_equations;
         timing.solves += fit.timing.solves;
     }
     let t2 = Instant::now();
     let cpl_pred = cpl.policy.predict(test.x.view())?;
     let ccl_pred = ccl.policy.predict(test.x.view())?;
+    let ccl_paper_pred = ccl_paper.map(|f| f.policy.predict(test.x.view())).transpose()?;
     timing.predict = t2.elapsed().as_secs_f64();
     let truth_models = GroupedConstraints::from_lambdas(
         test.lambda.as_ref().context("test data without lambda")?.view(),
@@ -293,6 +318,9 @@ pub fn run_trial(
         nupe_null_space_only: nullspace_eval::nupe(pi, ns_u)?,
         cpl: nullspace_eval::policy_scores(&truth, cpl_pred.as_ref())?.try_into()?,
         ccl: nullspace_eval::policy_scores(&truth, ccl_pred.as_ref())?.try_into()?,
+        ccl_paper: ccl_paper_pred
+            .map(|p| nullspace_eval::policy_scores(&truth, p.as_ref())?.try_into())
+            .transpose()?,
         timing,
         chosen: match (&cpl.policy.report().selection, &ccl.policy.report().selection) {
             (Some(a), Some(b)) => Some([*a.best(), *b.best()]),
@@ -325,12 +353,19 @@ pub const PAPER: [(&str, usize, [f64; 6]); 6] = [
 /// Aggregates trials into one row per method and `nc`.
 pub fn aggregate(trials: &[Trial], ncs: &[usize]) -> Vec<Row> {
     let mut rows = Vec::new();
-    for method in ["lwccl", "lwcpl"] {
+    let paper_rows = trials.iter().all(|t| t.ccl_paper.is_some());
+    let methods: &[&'static str] =
+        if paper_rows { &["lwccl", "lwccl-paper", "lwcpl"] } else { &["lwccl", "lwcpl"] };
+    for &method in methods {
         for &nc in ncs {
             let pick = |f: &dyn Fn(&Trial) -> f64| -> MeanStd {
                 MeanStd::of(&trials.iter().filter(|t| t.nc == nc).map(f).collect::<Vec<_>>())
             };
-            let s = |t: &Trial| if method == "lwcpl" { t.cpl } else { t.ccl };
+            let s = |t: &Trial| match method {
+                "lwcpl" => t.cpl,
+                "lwccl-paper" => t.ccl_paper.unwrap_or(t.ccl),
+                _ => t.ccl,
+            };
             rows.push(Row {
                 method,
                 nc,
@@ -396,8 +431,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         protocol.configs = c;
     }
     let ncs = a.nc.clone().unwrap_or_else(|| vec![8, 12, 20]);
+    let learner = Learner {
+        paper_ccl_ridge: (a.paper_ccl_ridge > 0.0).then_some(a.paper_ccl_ridge),
+        ..a.learner()
+    };
     let start = Instant::now();
-    let all = run_trials(&ncs, trials, table2_noise, protocol, a.learner(), o.seed, "table2")?;
+    let all = run_trials(&ncs, trials, table2_noise, protocol, learner, o.seed, "table2")?;
     let wall = start.elapsed().as_secs_f64();
     let rows = aggregate(&all, &ncs);
     let mut md = String::new();
@@ -407,14 +446,20 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     ));
     md.push_str("| method | Nc | nUPE (ours) | nUPE (paper) | nCPE (ours) | nCPE (paper) | nCCE (ours) | nCCE (paper) |\n|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
+        // The paper's LWCCL numbers stand beside both of our LWCCL rows.
+        let paper_method = if r.method == "lwccl-paper" { "lwccl" } else { r.method };
         let p = PAPER
             .iter()
-            .find(|p| p.0 == r.method && p.1 == r.nc)
+            .find(|p| p.0 == paper_method && p.1 == r.nc)
             .map(|p| p.2)
             .unwrap_or([f64::NAN; 6]);
         md.push_str(&format!(
             "| {} | {} | {} | {} ± {} | {} | {} ± {} | {} | {} ± {} |\n",
-            r.method.to_uppercase(),
+            match r.method {
+                "lwccl-paper" => format!("LWCCL as in the paper (ridge {:e})", a.paper_ccl_ridge),
+                "lwccl" => "LWCCL, tuned".to_string(),
+                m => m.to_uppercase(),
+            },
             r.nc,
             milli(r.nupe),
             p[0],
@@ -435,6 +480,22 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     }
     md.pop();
     md.push_str(".\n");
+    if all.iter().all(|t| t.ccl_paper.is_some()) {
+        md.push_str("\nThe paper's nCCE claim (LWCCL <= LWCPL), trials where it holds:");
+        for &nc in &ncs {
+            let these: Vec<&Trial> = all.iter().filter(|t| t.nc == nc).collect();
+            let count =
+                |f: &dyn Fn(&Trial) -> f64| these.iter().filter(|t| f(t) <= t.cpl.ncce).count();
+            md.push_str(&format!(
+                " Nc = {nc}: {} of {} as in the paper, {} tuned;",
+                count(&|t| t.ccl_paper.map_or(f64::INFINITY, |s| s.ncce)),
+                these.len(),
+                count(&|t| t.ccl.ncce)
+            ));
+        }
+        md.pop();
+        md.push_str(".\n");
+    }
     let mean = |f: &dyn Fn(&Timing) -> f64| {
         all.iter().map(|t| f(&t.timing)).sum::<f64>() / all.len() as f64
     };
