@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 mod common;
+mod demonstrations;
 mod fig3;
 mod fig5;
 mod fig6;
@@ -31,6 +32,8 @@ enum Command {
     ReproduceFig5(common::Options),
     /// Fig. 6: policy errors against noise.
     ReproduceFig6(table2::Args),
+    /// Section V-C (Fig. 8-9): person-like demonstrations, LWCPL vs LWCCL, rollouts.
+    ReproduceDemonstrations(common::Options),
     /// Fig. 4: tip paths of the wiping simulator with 2% and 20% noise.
     PlotWiping(common::Options),
 }
@@ -43,6 +46,7 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceTable2(a) => common::in_pool(&a.options, || table2::run(&a)),
         Command::ReproduceFig5(o) => common::in_pool(&o, || fig5::run(&o)),
         Command::ReproduceFig6(a) => common::in_pool(&a.options, || fig6::run(&a)),
+        Command::ReproduceDemonstrations(o) => common::in_pool(&o, || demonstrations::run(&o)),
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
     }
 }

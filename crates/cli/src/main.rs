@@ -46,6 +46,7 @@ mod import;
 mod jacobians;
 mod learn_constraint;
 mod policy;
+mod rollout;
 mod scale;
 mod simulate;
 
@@ -80,6 +81,8 @@ enum Command {
     Predict(policy::PredictArgs),
     /// Read joint recordings (ROS 2 bags, CSV) into a data file of t, x, u.
     Import(import::Args),
+    /// Run a learned policy in closed loop under the true surface from a file's starts.
+    Rollout(rollout::Args),
 }
 
 fn main() -> ExitCode {
@@ -92,6 +95,7 @@ fn main() -> ExitCode {
         Command::LearnPolicy(args) => policy::learn(args),
         Command::Predict(args) => policy::predict(args),
         Command::Import(args) => import::run(args),
+        Command::Rollout(args) => rollout::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -40,6 +40,14 @@ pub enum Error {
         /// What was wrong.
         problem: Box<Error>,
     },
+    /// An argument of [`differentiate`](crate::differentiate) is unusable.
+    #[error("differentiating: `{what}`: {problem}")]
+    InvalidDerivativeInput {
+        /// The argument at fault (`t`, `values`, `smoothing`).
+        what: &'static str,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// The operating system refused a read or write.
     #[error("I/O error: {error}")]
     Io {

@@ -50,6 +50,7 @@ mod atomic;
 pub mod binary;
 pub mod container;
 mod dataset;
+mod derivative;
 mod error;
 pub mod npz;
 
@@ -58,6 +59,7 @@ use std::path::Path;
 pub use array::{Matrix, Stack, StackRef};
 pub use binary::{from_bin_bytes, to_bin_bytes};
 pub use dataset::{Dataset, Metadata, Split, FORMAT_VERSION};
+pub use derivative::{differentiate, Smoothing};
 pub use error::{Error, Shape};
 
 /// Seed of sub-stream `index` of `seed` (the SplitMix64 finaliser). Every crate of the

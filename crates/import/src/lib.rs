@@ -45,7 +45,6 @@
 mod bag;
 mod cdr;
 mod csv;
-mod derivative;
 mod error;
 mod params;
 mod recording;
@@ -57,7 +56,9 @@ mod writer;
 
 pub use bag::{read_mcap, JOINT_STATE_SCHEMA};
 pub use csv::read_csv;
-pub use derivative::differentiate;
+// One differencing routine for the workspace, in the lowest crate both the importer and the
+// simulator use.
 pub use error::{CdrProblem, Error};
-pub use params::{ImportParams, JointOrder, Smoothing, VelocitySource};
+pub use nullspace_data::{differentiate, Smoothing};
+pub use params::{ImportParams, JointOrder, VelocitySource};
 pub use recording::{Gap, Recording, VelocityOrigin};

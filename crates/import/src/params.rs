@@ -1,6 +1,6 @@
 //! What to read and how: [`ImportParams`].
 
-use crate::Error;
+use crate::{Error, Smoothing};
 
 /// The joints to read and their order in the output columns.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -26,21 +26,6 @@ pub enum VelocitySource {
     Recorded,
     /// Differentiate the positions over the time stamps, with [`ImportParams::smoothing`].
     Differentiate,
-}
-
-/// How positions are differentiated (see [`differentiate`](crate::differentiate)).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum Smoothing {
-    /// The second-order three-point formula for uneven stamps (one-sided at the ends).
-    #[default]
-    None,
-    /// The slope of a least-squares quadratic over the samples `i - k ..= i + k` (shifted
-    /// inwards at the ends): second order too, and it averages out position noise.
-    LocalQuadratic {
-        /// `k >= 1`; `k = 1` is the three-point formula.
-        half_width: usize,
-    },
 }
 
 /// What to read and how. Check it with [`ImportParams::check`] (the readers do).

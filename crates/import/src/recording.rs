@@ -131,7 +131,13 @@ pub(crate) fn finish(s: Samples, params: &ImportParams) -> Result<Recording, Err
         (s.velocities, VelocityOrigin::Recorded)
     } else {
         let dof = s.joint_names.len();
-        let v = differentiate(&s.t, &s.positions, dof, params.smoothing)?;
+        if n < 2 {
+            return Err(Error::TooFewSamples { found: n });
+        }
+        // The readers sort the stamps and refuse repeats, and the parameters are checked:
+        // what is left to fail is named by the data crate's message.
+        let v = differentiate(&s.t, &s.positions, dof, params.smoothing)
+            .map_err(|e| Error::Param { name: "smoothing", problem: e.to_string() })?;
         (v, VelocityOrigin::Differentiated(params.smoothing))
     };
     debug_assert_eq!(velocities.len(), n * s.joint_names.len());

@@ -25,6 +25,26 @@ pub enum Error {
         /// What the admissible range is.
         reason: &'static str,
     },
+    /// A rollout configuration value is out of its admissible range.
+    #[error("invalid rollout configuration: `{field}` = {value} ({reason})")]
+    InvalidRolloutConfig {
+        /// The offending field of [`RolloutConfig`](crate::RolloutConfig).
+        field: &'static str,
+        /// Its value, formatted.
+        value: String,
+        /// What the admissible range is.
+        reason: &'static str,
+    },
+    /// The learned policy or projector of a rollout failed.
+    #[error("rollout step {step}: the {what} failed: {source}")]
+    Controller {
+        /// `policy` or `projector`.
+        what: &'static str,
+        /// The integration step at which it failed.
+        step: usize,
+        /// What it reported.
+        source: crate::ControllerError,
+    },
     /// A request (number of configurations, constraint sets, normals) is unusable.
     #[error("invalid generation request: `{what}` = {value} ({reason})")]
     InvalidRequest {

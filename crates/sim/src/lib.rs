@@ -15,7 +15,10 @@
 //! - [`generate_demonstrations`] imitates the paper's real-robot data (Section V-C): a
 //!   person wiping with a KUKA LWR 4 (or any 7-joint chain), radius, rate and centre
 //!   drifting, a residual task part of chosen size, joints sampled with encoder noise and
-//!   `u` differenced from them ([`velocities_from_positions`]).
+//!   `u` differenced from them ([`nullspace_data::differentiate`], the importer's routine).
+//! - [`rollout`] runs a learned policy and projector in closed loop under the true
+//!   surface (Section V-C, Fig. 9) and judges the path by [`PathMetrics`]: distance to
+//!   the surface, swept angle and radius, the same three as [`Demonstration::metrics`].
 //!
 //! The constants and their reasons are in [`WipingConfig`], [`DemonstrationConfig`] and
 //! `docs/simulator.md`.
@@ -48,7 +51,6 @@
 
 mod config;
 mod demonstrations;
-mod difference;
 mod episode;
 mod error;
 mod frame;
@@ -56,6 +58,7 @@ mod generate;
 mod linalg;
 mod policy;
 mod rng;
+mod rollout;
 mod surface;
 
 pub use config::{JointTerms, WipingConfig};
@@ -63,11 +66,14 @@ pub use demonstrations::{
     generate_demonstrations, Demonstration, DemonstrationConfig, DemonstrationReport,
     DemonstrationStats, Demonstrations,
 };
-pub use difference::velocities_from_positions;
 pub use episode::{Episode, EpisodeStats, Rejection};
 pub use error::Error;
 pub use frame::EeFrame;
 pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
+pub use rollout::{
+    path_metrics, rollout, Controller, ControllerError, FnController, PathMetrics, Rollout,
+    RolloutConfig, RolloutStart,
+};
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};

@@ -27,12 +27,13 @@ pub struct DemonstrationConfig {
     /// Standard deviation of the encoder noise on each sampled joint position (rad).
     /// Default 1e-4.
     pub encoder_noise: f64,
-    /// Span `2 k h` (s) of the differences that give `u` from the sampled positions
-    /// ([`velocities_from_positions`](crate::velocities_from_positions) with
-    /// `k = max(1, round(span rate / 2))`). Default 0.1: `k = 5` at 100 Hz, 50 at 1 kHz.
-    /// Encoder noise `sigma` becomes `sigma / (sqrt(2) k h)` on `u`, the truncation error
-    /// `(k h w)^2 / 6` of it: at the defaults about 2% and 0.4% of `|u|` (with span 0.02,
-    /// `k = 1` at 100 Hz, the noise alone was 7.6%).
+    /// Span `2 k h` (s) of the local quadratic fits that give `u` from the sampled
+    /// positions ([`nullspace_data::differentiate`] with
+    /// `Smoothing::LocalQuadratic { half_width: k }`, `k = max(1, round(span rate / 2))`).
+    /// Default 0.1: `k = 5` at 100 Hz, 50 at 1 kHz. Encoder noise `sigma` becomes
+    /// `sigma / (h sqrt(k (k + 1) (2k + 1) / 3))` on `u` in the interior (the slope of a
+    /// least-squares quadratic over `2k + 1` samples), about `sigma / (10.5 h)` at the
+    /// defaults; the truncation error grows as `(k h)^2`.
     pub difference_span: f64,
     /// Largest integration step (s) of the underlying motion (classical Runge-Kutta,
     /// a whole number of steps per sample period). Default 5e-3: two steps per period at

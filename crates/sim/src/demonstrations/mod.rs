@@ -13,7 +13,7 @@
 //! smooth random direction scaled so that `|A^+ b_res| = F |A^+ b_res + N pi|`. The motion
 //! is integrated finely (Runge-Kutta 4), the joints are sampled at `rate` with encoder
 //! noise, and `u` is differenced from the samples and their time stamps
-//! ([`velocities_from_positions`](crate::velocities_from_positions)): a recording has no
+//! ([`nullspace_data::differentiate`], as `nullspace import` does): a recording has no
 //! velocity of its own.
 //!
 //! # Reference

@@ -8,11 +8,13 @@ use rand_distr::StandardNormal;
 use super::signal::SmoothSignal;
 use super::{DemonstrationConfig, DemonstrationStats};
 use crate::episode::{draw_start, kinematics, settle, Context, Workspace};
+use nullspace_data::{differentiate, Smoothing};
+
 use crate::frame::EeFrame;
 use crate::linalg::{dot, norm3, null_project, pinv_apply, sub3, surface_basis, DOF};
 use crate::policy::STATE_DIM;
 use crate::surface::{Surface, TASK_ROWS};
-use crate::{velocities_from_positions, Error, Rejection};
+use crate::{Error, Rejection};
 
 /// What one person does in one demonstration: base radius and rate, the drift signals,
 /// the residual's direction signals, and the length.
@@ -395,7 +397,9 @@ fn record(
         rec.residual.extend_from_slice(&cmd.residual);
         readings.extend_from_slice(&qm);
     }
-    rec.u = velocities_from_positions(&rec.t, &readings, DOF, cfg.difference_half_width())?;
+    // The importer's routine, so simulated and imported recordings are differenced alike.
+    let smoothing = Smoothing::LocalQuadratic { half_width: cfg.difference_half_width() };
+    rec.u = differentiate(&rec.t, &readings, DOF, smoothing)?;
     debug_assert_eq!(rec.x.len(), samples * STATE_DIM);
     debug_assert_eq!(rec.jacobian.len(), samples * TASK_ROWS * DOF);
     let mut stats = path.stats;

@@ -5,10 +5,7 @@
 use std::sync::OnceLock;
 
 use nullspace_kinematics::{Chain, Jacobians};
-use nullspace_sim::{
-    generate_demonstrations, velocities_from_positions, DemonstrationConfig, Demonstrations, Error,
-    DOF,
-};
+use nullspace_sim::{generate_demonstrations, DemonstrationConfig, Demonstrations, Error, DOF};
 
 fn config(residual: f64) -> DemonstrationConfig {
     DemonstrationConfig {
@@ -167,11 +164,13 @@ fn u_is_the_differences_of_the_readings_and_carries_their_noise() {
         let rows = demo.first_sample..demo.first_sample + demo.samples;
         let t = &d.t.as_ref().unwrap()[rows.clone()];
         let q: Vec<f64> = rows.clone().flat_map(|i| d.x.row(i)[..DOF].to_vec()).collect();
-        let u = velocities_from_positions(t, &q, DOF, k).unwrap();
+        let smoothing = nullspace_data::Smoothing::LocalQuadratic { half_width: k };
+        let u = nullspace_data::differentiate(t, &q, DOF, smoothing).unwrap();
         assert_eq!(u.as_slice(), &d.u.as_slice()[rows.start * DOF..rows.end * DOF]);
     }
     // Same trajectories with and without encoder noise: the difference of the two u is
-    // the differenced noise, sigma / (sqrt(2) k h) per component in the interior.
+    // the differenced noise: the slope of a least-squares quadratic over 2k + 1 samples,
+    // sigma / (h sqrt(sum_j j^2)), sum_j j^2 = k (k + 1) (2k + 1) / 3, in the interior.
     let run = |noise: f64| {
         let cfg = DemonstrationConfig { encoder_noise: noise, ..config(0.03) };
         generate_demonstrations(&cfg, &Chain::lwr4(), 3, &|| {}).unwrap()
@@ -190,7 +189,8 @@ fn u_is_the_differences_of_the_readings_and_carries_their_noise() {
             }
         }
     }
-    let (measured, expected) = ((sum / count).sqrt(), 1e-4 / (2f64.sqrt() * k as f64 * 0.01));
+    let sum_j2 = (k * (k + 1) * (2 * k + 1)) as f64 / 3.0;
+    let (measured, expected) = ((sum / count).sqrt(), 1e-4 / (0.01 * sum_j2.sqrt()));
     assert!((0.9 * expected..1.1 * expected).contains(&measured), "{measured} vs {expected}");
 }
 

@@ -1,6 +1,26 @@
-//! Velocities from positions at uneven time stamps.
+//! Velocities from positions at uneven time stamps: the one differencing routine of the
+//! workspace (the importer's recordings and the simulator's person-like demonstrations).
 
-use crate::{Error, Smoothing};
+use crate::Error;
+
+/// How positions are differentiated (see [`differentiate`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Smoothing {
+    /// The second-order three-point formula for uneven stamps (one-sided at the ends).
+    #[default]
+    None,
+    /// The slope of a least-squares quadratic over the samples `i - k ..= i + k` (shifted
+    /// inwards at the ends): second order too, and it averages out position noise.
+    LocalQuadratic {
+        /// `k >= 1`; `k = 1` is the three-point formula.
+        half_width: usize,
+    },
+}
+
+fn bad(what: &'static str, problem: String) -> Error {
+    Error::InvalidDerivativeInput { what, problem }
+}
 
 /// The time derivative of each column of `values` (N x `columns`, row-major) sampled at the
 /// stamps `t` (N, strictly increasing), as an N x `columns` row-major array.
@@ -16,12 +36,25 @@ use crate::{Error, Smoothing};
 ///
 /// Two samples get the difference quotient at both.
 ///
-/// # Requirements
-/// `t` strictly increasing (the readers guarantee it), `values.len() == t.len() * columns`.
-///
 /// # Errors
-/// [`Error::TooFewSamples`] for fewer than 2 samples; [`Error::Param`] for a zero
-/// half-width or mismatched lengths.
+/// [`Error::InvalidDerivativeInput`] naming the argument: `values` whose length is not
+/// `t.len() * columns` (or `columns == 0`), `t` with fewer than 2 stamps or stamps that are
+/// not finite and strictly increasing (naming the first bad index), `smoothing` with a
+/// zero half-width.
+///
+/// # Example
+/// ```
+/// use nullspace_data::{differentiate, Smoothing};
+///
+/// // q(t) = t^2 at uneven stamps: the quadratic fits are exact, u = 2 t.
+/// let t = [0.0, 0.1, 0.25, 0.3, 0.45, 0.6];
+/// let q: Vec<f64> = t.iter().map(|t| t * t).collect();
+/// for s in [Smoothing::None, Smoothing::LocalQuadratic { half_width: 2 }] {
+///     let u = differentiate(&t, &q, 1, s)?;
+///     assert!(u.iter().zip(&t).all(|(u, t)| (u - 2.0 * t).abs() < 1e-9));
+/// }
+/// # Ok::<(), nullspace_data::Error>(())
+/// ```
 ///
 /// # Reference
 /// B. Fornberg, *Generation of finite difference formulas on arbitrarily spaced grids*,
@@ -34,14 +67,20 @@ pub fn differentiate(
     smoothing: Smoothing,
 ) -> Result<Vec<f64>, Error> {
     let n = t.len();
-    if values.len() != n.saturating_mul(columns) {
-        return Err(Error::Param {
-            name: "values",
-            problem: format!("{} values for {n} stamps x {columns} columns", values.len()),
-        });
+    if columns == 0 || values.len() != n.saturating_mul(columns) {
+        return Err(bad(
+            "values",
+            format!("{} values for {n} stamps x {columns} columns", values.len()),
+        ));
     }
     if n < 2 {
-        return Err(Error::TooFewSamples { found: n });
+        return Err(bad("t", format!("{n} stamp(s): differentiating needs at least 2")));
+    }
+    if let Some(i) = (0..n).find(|&i| !t[i].is_finite() || (i > 0 && t[i] <= t[i - 1])) {
+        return Err(bad(
+            "t",
+            format!("t[{i}] = {}: stamps must be finite and strictly increasing", t[i]),
+        ));
     }
     let mut out = vec![0.0; values.len()];
     let row = |i: usize| &values[i * columns..(i + 1) * columns];
@@ -56,10 +95,7 @@ pub fn differentiate(
     let k = match smoothing {
         Smoothing::None => 1,
         Smoothing::LocalQuadratic { half_width: 0 } => {
-            return Err(Error::Param {
-                name: "smoothing",
-                problem: "half_width must be at least 1".into(),
-            })
+            return Err(bad("smoothing", "half_width must be at least 1".into()))
         }
         Smoothing::LocalQuadratic { half_width } => half_width,
     };
@@ -198,11 +234,28 @@ mod tests {
         assert_eq!(d, vec![2.0, 2.0]);
         assert!(matches!(
             differentiate(&[1.0], &[2.0], 1, Smoothing::None),
-            Err(Error::TooFewSamples { found: 1 })
+            Err(Error::InvalidDerivativeInput { what: "t", .. })
         ));
         assert!(matches!(
             differentiate(&[1.0, 2.0], &[2.0], 1, Smoothing::None),
-            Err(Error::Param { name: "values", .. })
+            Err(Error::InvalidDerivativeInput { what: "values", .. })
         ));
+        assert!(matches!(
+            differentiate(&[], &[], 0, Smoothing::None),
+            Err(Error::InvalidDerivativeInput { what: "values", .. })
+        ));
+        assert!(matches!(
+            differentiate(
+                &[0.0, 1.0, 2.0],
+                &[0.0; 3],
+                1,
+                Smoothing::LocalQuadratic { half_width: 0 }
+            ),
+            Err(Error::InvalidDerivativeInput { what: "smoothing", .. })
+        ));
+        for bad in [[0.0, 0.1, 0.1], [0.0, f64::NAN, 0.2], [0.2, 0.1, 0.3]] {
+            let e = differentiate(&bad, &[0.0; 3], 1, Smoothing::None).unwrap_err();
+            assert!(matches!(e, Error::InvalidDerivativeInput { what: "t", .. }), "{e}");
+        }
     }
 }

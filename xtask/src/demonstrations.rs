@@ -1,0 +1,594 @@
+//! `cargo xtask reproduce-demonstrations`: the paper's real-robot experiment (Section V-C,
+//! Fig. 7-9) on person-like demonstrations (SPEC section 8).
+//!
+//! # Protocol
+//! 1. `nullspace_sim::generate_demonstrations` on the LWR 4: 12 orientations x 15
+//!    demonstrations (4 x 3 with `--quick`), with residual task parts of 1%, 3% and 10%
+//!    of `|u|`, the same seed for all three (the same people, places and surfaces).
+//! 2. Fig. 8: AL-Newton learns `Lambda` (3 rows) of every orientation from its samples'
+//!    `jacobian` and differenced `u`; log10 nPPE per orientation (eq. 7, normalised by
+//!    the variance of the observed `u`), for each residual.
+//! 3. At the paper's residual (3%, the simulator's default): the last orientation is held
+//!    out (as Fig. 7's test surface); LWCPL (through the learned `N̂_n`) and LWCCL learn
+//!    the policy on the others with one set of receptive fields. nCPE and nCCE on the
+//!    held-out orientation, normalised by the variance of the observed `u` there (the
+//!    paper's normalisation in V-C), and by that of `pi` (eq. 5-6) for reference.
+//! 4. Fig. 9: from the start of every held-out demonstration, `nullspace_sim::rollout`
+//!    runs `qdot = A^+ b + N̂(q) pî(x)` under the true surface for 8 s, `pî` the LWCPL
+//!    policy and `N̂` the held-out orientation's learned `Lambda` (constraint learning needs
+//!    no labels, so the test surface's own demonstrations give it). Each rollout is judged
+//!    by its largest distance to the surface, swept angle and mean radius, beside the same
+//!    three of the demonstration that started there.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use faer::{Mat, MatRef};
+use nullspace_constraints::{
+    ConstraintMethod, ConstraintParams, ConstraintTruth, GroupedConstraints, ProjectorWorkspace,
+};
+use nullspace_data::{Dataset, Split};
+use nullspace_kinematics::Chain;
+use nullspace_policy::{
+    Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection, ReceptiveFields,
+    WidthRule,
+};
+use nullspace_sim::{
+    generate_demonstrations, rollout, surface_basis, ControllerError, DemonstrationConfig,
+    Demonstrations, FnController, PathMetrics, RolloutConfig, RolloutStart, DOF,
+};
+use plotters::prelude::*;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::common::{derive_seed, progress, write_atomic, write_json, write_markdown, Options};
+use crate::plot::{draw_legend, plot_err, swatch};
+use crate::table2::Learner;
+
+/// Residual sizes of Fig. 8, as fractions of `|u|`.
+const RESIDUALS: [f64; 3] = [0.01, 0.03, 0.10];
+/// The residual the policies and rollouts are learned at (the simulator's default).
+const POLICY_RESIDUAL: f64 = 0.03;
+/// The paper's nCPE and nCCE (V-C): (method, nCPE, nCCE).
+const PAPER: [(&str, f64, f64); 2] = [("lwcpl", 0.2425, 0.1106), ("lwccl", 2.02, 0.115)];
+/// A rollout keeps contact when it stays this close to the surface (m), the target.
+const CONTACT: f64 = 5e-3;
+
+/// One method's errors on the held-out orientation.
+#[derive(Debug, Clone, Serialize)]
+struct MethodRow {
+    method: &'static str,
+    /// nCPE normalised by the variance of the observed `u` (the paper's V-C numbers).
+    ncpe: f64,
+    /// nCCE normalised by the variance of the observed `u`.
+    ncce: f64,
+    /// nUPE, nCPE and nCCE of eq. 4-6 (normalised by the variance of `pi`).
+    nupe_pi: f64,
+    ncpe_pi: f64,
+    ncce_pi: f64,
+}
+
+/// log10 nPPE and nPOE of one orientation's learned constraint.
+#[derive(Debug, Clone, Serialize)]
+struct ConstraintRow {
+    residual: f64,
+    orientation: usize,
+    log10_nppe: f64,
+    log10_npoe: f64,
+    /// Measured residual fraction of the orientation's samples.
+    measured_residual: f64,
+}
+
+/// One rollout and the demonstration that started at the same place.
+#[derive(Debug, Clone, Serialize)]
+struct RolloutRow {
+    surface_distance: f64,
+    swept_angle: f64,
+    radius: f64,
+    /// Seconds integrated (shorter than asked when a joint limit stopped it).
+    duration: f64,
+    /// Why it stopped early, if it did.
+    stopped: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct DemoRow {
+    surface_distance: f64,
+    swept_angle: f64,
+    radius: f64,
+    duration: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Output {
+    protocol: Protocol,
+    rows: Vec<MethodRow>,
+    constraints: Vec<ConstraintRow>,
+    rollouts: Vec<RolloutRow>,
+    /// The held-out demonstrations the rollouts start from, in the same order.
+    demonstrations: Vec<DemoRow>,
+    models: usize,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Protocol {
+    orientations: usize,
+    repeats: usize,
+    duration: [f64; 2],
+    held_out: usize,
+    rollout_duration: f64,
+}
+
+impl Protocol {
+    fn new(quick: bool) -> Self {
+        let d = DemonstrationConfig::default();
+        let (orientations, repeats, duration) =
+            if quick { (4, 3, [2.0, 3.0]) } else { (d.orientations, d.repeats, d.duration) };
+        let held_out = ((orientations as f64 / 10.0).round() as usize).max(1);
+        let rollout_duration = if quick { 3.0 } else { RolloutConfig::default().duration };
+        Self { orientations, repeats, duration, held_out, rollout_duration }
+    }
+
+    fn config(&self, residual: f64) -> DemonstrationConfig {
+        DemonstrationConfig {
+            orientations: self.orientations,
+            repeats: self.repeats,
+            duration: self.duration,
+            residual,
+            ..DemonstrationConfig::default()
+        }
+    }
+}
+
+/// Learns `Lambda` of every orientation and scores it (Fig. 8).
+fn constraints(
+    demos: &Demonstrations,
+    residual: f64,
+    seed: u64,
+) -> anyhow::Result<(GroupedConstraints, Vec<ConstraintRow>)> {
+    let d = &demos.dataset;
+    let params = ConstraintParams {
+        method: ConstraintMethod::AlNewton,
+        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+        seed,
+        ..Default::default()
+    };
+    let jac = d.jacobian()?.view();
+    let learned = GroupedConstraints::learn(jac, d.u.view(), d.group.as_deref(), &params)
+        .context("learning the constraints")?;
+    let truth = ConstraintTruth {
+        pi: d.pi.as_ref().context("no pi")?.view(),
+        ns_u: d.ns_u.as_ref().context("no ns_u")?.view(),
+        u: d.u.view(),
+    };
+    let scores = learned.scores(jac, d.group.as_deref(), &truth)?;
+    let mut rows = Vec::with_capacity(scores.len());
+    for (g, s) in scores {
+        let idx = d.indices_of_group(g);
+        let (mut r2, mut w2) = (0.0, 0.0);
+        let ns_u = d.ns_u.as_ref().context("no ns_u")?;
+        for &i in &idx {
+            for (r, w) in demos.residual.row(i).iter().zip(ns_u.row(i)) {
+                r2 += r * r;
+                w2 += (r + w) * (r + w);
+            }
+        }
+        rows.push(ConstraintRow {
+            residual,
+            orientation: g as usize,
+            log10_nppe: s.nppe.log10(),
+            log10_npoe: s.npoe.log10(),
+            measured_residual: (r2 / w2).sqrt(),
+        });
+    }
+    Ok((learned, rows))
+}
+
+/// `sum_n |a_n - b_n|^2 / N / var(u)` through the eval crate (it names bad arguments).
+fn by_u(a: MatRef<'_, f64>, b: MatRef<'_, f64>, u: MatRef<'_, f64>) -> anyhow::Result<f64> {
+    Ok(nullspace_eval::ncpe(a, b, u)?)
+}
+
+/// `P_n v_n`, `P_n = û_n û_nᵀ` from `ns_u` (the nCCE projection).
+fn ccl_rows(ns_u: MatRef<'_, f64>, v: MatRef<'_, f64>) -> Mat<f64> {
+    let q = v.ncols();
+    let mut out = Mat::zeros(v.nrows(), q);
+    let (mut a, mut b, mut o) = (vec![0.0; q], vec![0.0; q], vec![0.0; q]);
+    for i in 0..v.nrows() {
+        for j in 0..q {
+            a[j] = ns_u[(i, j)];
+            b[j] = v[(i, j)];
+        }
+        nullspace_eval::ccl_project(&a, &b, &mut o);
+        for j in 0..q {
+            out[(i, j)] = o[j];
+        }
+    }
+    out
+}
+
+fn method_row(
+    method: &'static str,
+    test: &Dataset,
+    true_n: nullspace_data::StackRef<'_>,
+    pred: MatRef<'_, f64>,
+) -> anyhow::Result<MethodRow> {
+    let pi = test.pi.as_ref().context("no pi")?.view();
+    let ns_u = test.ns_u.as_ref().context("no ns_u")?.view();
+    let u = test.u.view();
+    let n_pred = nullspace_eval::project(true_n, pred)?;
+    let p_pred = ccl_rows(ns_u, pred);
+    Ok(MethodRow {
+        method,
+        ncpe: by_u(ns_u, n_pred.as_ref(), u)?,
+        ncce: by_u(ns_u, p_pred.as_ref(), u)?,
+        nupe_pi: nullspace_eval::nupe(pi, pred)?,
+        ncpe_pi: nullspace_eval::ncpe(ns_u, n_pred.as_ref(), pi)?,
+        ncce_pi: nullspace_eval::ncce(ns_u, p_pred.as_ref(), pi)?,
+    })
+}
+
+/// The policies of step 3 and their scores.
+struct Policies {
+    cpl: Policy,
+    rows: Vec<MethodRow>,
+    models: usize,
+}
+
+fn policies(
+    demos: &Demonstrations,
+    learned: &GroupedConstraints,
+    held_out: usize,
+    seed: u64,
+) -> anyhow::Result<Policies> {
+    let Split { train, test } = demos.dataset.hold_out_groups(held_out)?;
+    let projectors = learned.projectors(train.jacobian()?.view(), train.group.as_deref())?;
+    let learner = Learner::default();
+    let fp = FieldParams {
+        allocation: Allocation::Coverage {
+            samples_per_model: learner.samples_per_model,
+            threshold: 0.7,
+        },
+        width: WidthRule::Spread(learner.width),
+        kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
+        ..Default::default()
+    };
+    let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
+    let table = fields.weights(train.x.view())?;
+    let (x, u) = (train.x.view(), train.u.view());
+    let cpl = PolicyParams { ridge: learner.ridge, ..Default::default() }.fit_with_weights(
+        x,
+        u,
+        Projection::Cpl(projectors.view()),
+        &fields,
+        &table,
+    )?;
+    let ccl = PolicyParams { ridge: learner.ridge_ccl, ..Default::default() }.fit_with_weights(
+        x,
+        u,
+        Projection::Ccl,
+        &fields,
+        &table,
+    )?;
+    let truth =
+        GroupedConstraints::from_lambdas(test.lambda.as_ref().context("no lambda")?.view())?;
+    let true_n = truth.projectors(test.jacobian()?.view(), test.group.as_deref())?;
+    let rows = vec![
+        method_row("lwcpl", &test, true_n.view(), cpl.policy.predict(test.x.view())?.as_ref())?,
+        method_row("lwccl", &test, true_n.view(), ccl.policy.predict(test.x.view())?.as_ref())?,
+    ];
+    Ok(Policies { cpl: cpl.policy, rows, models: fields.len() })
+}
+
+/// A rollout's tip path and its demonstration's, in surface coordinates about the start's
+/// centre (mm), for Fig. 9.
+type Paths = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+/// Step 4: one rollout per held-out demonstration, in parallel (results in order).
+fn rollouts(
+    demos: &Demonstrations,
+    learned: &GroupedConstraints,
+    policy: &Policy,
+    protocol: &Protocol,
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<Vec<(RolloutRow, DemoRow, Paths)>> {
+    let chain = Chain::lwr4();
+    let first_test = protocol.orientations - protocol.held_out;
+    let held: Vec<_> =
+        demos.demonstrations.iter().filter(|d| d.orientation >= first_test).collect();
+    let config = RolloutConfig { duration: protocol.rollout_duration, ..RolloutConfig::default() };
+    held.par_iter()
+        .map(|d| {
+            let g = d.orientation;
+            let model = learned.model_of(g as i64)?;
+            let x = demos.dataset.x.row(d.first_sample);
+            let start =
+                RolloutStart::from_state(&chain, x, d.surface.normal, Some(d.surface.point))?;
+            let controller = FnController {
+                policy: |x: &[f64]| -> Result<[f64; DOF], ControllerError> {
+                    let mut out = [0.0; DOF];
+                    policy.predict_into(x, &mut out)?;
+                    Ok(out)
+                },
+                projector: |_x: &[f64],
+                            j: &[f64],
+                            v: &[f64; DOF]|
+                 -> Result<[f64; DOF], ControllerError> {
+                    let mut out = [0.0; DOF];
+                    let jm = MatRef::from_row_major_slice(j, nullspace_sim::TASK_ROWS, DOF);
+                    model.project_into(jm, v, &mut out, &mut ProjectorWorkspace::new())?;
+                    Ok(out)
+                },
+            };
+            let r = rollout(&chain, &start, &controller, &config).with_context(|| {
+                format!("rollout from demonstration {} of orientation {g}", d.repeat)
+            })?;
+            let m = d.metrics()?;
+            let (e1, e2) = surface_basis(d.surface.normal);
+            let plane = |p: &[f64; 3]| {
+                let rel = [0, 1, 2].map(|k| p[k] - start.centre[k]);
+                let along = |e: [f64; 3]| 1e3 * (0..3).map(|k| e[k] * rel[k]).sum::<f64>();
+                (along(e1), along(e2))
+            };
+            let row = |m: PathMetrics| (m.surface_distance, m.swept_angle, m.radius);
+            let (sd, sa, ra) = row(r.metrics);
+            let out = RolloutRow {
+                surface_distance: sd,
+                swept_angle: sa,
+                radius: ra,
+                duration: r.t.last().copied().unwrap_or(0.0),
+                stopped: r.stopped.map(|s| s.to_string()),
+            };
+            let (sd, sa, ra) = row(m);
+            let demo =
+                DemoRow { surface_distance: sd, swept_angle: sa, radius: ra, duration: d.duration };
+            let paths =
+                (r.tip_path.iter().map(plane).collect(), d.tip_path.iter().map(plane).collect());
+            bar.inc(1);
+            Ok((out, demo, paths))
+        })
+        .collect()
+}
+
+/// Runs `cargo xtask reproduce-demonstrations`.
+pub fn run(o: &Options) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let protocol = Protocol::new(o.quick);
+    let per_set = protocol.orientations * protocol.repeats;
+    let bar = progress(
+        (RESIDUALS.len() * per_set + protocol.held_out * protocol.repeats) as u64,
+        "demonstrations",
+    );
+    let chain = Chain::lwr4();
+    let mut constraint_rows = Vec::new();
+    let mut at_policy = None;
+    for &residual in &RESIDUALS {
+        let demos =
+            generate_demonstrations(&protocol.config(residual), &chain, o.seed, &|| bar.inc(1))
+                .with_context(|| format!("generating demonstrations with residual {residual}"))?;
+        let (learned, rows) = constraints(&demos, residual, derive_seed(o.seed, 1))?;
+        constraint_rows.extend(rows);
+        if residual == POLICY_RESIDUAL {
+            at_policy = Some((demos, learned));
+        }
+    }
+    let (demos, learned) = at_policy.context("the policy residual is one of RESIDUALS")?;
+    let pol = policies(&demos, &learned, protocol.held_out, derive_seed(o.seed, 2))?;
+    let results = rollouts(&demos, &learned, &pol.cpl, &protocol, &bar)?;
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+
+    let (rollout_rows, demo_rows, paths): (Vec<_>, Vec<_>, Vec<_>) =
+        results.into_iter().fold((vec![], vec![], vec![]), |mut acc, (r, d, p)| {
+            acc.0.push(r);
+            acc.1.push(d);
+            acc.2.push(p);
+            acc
+        });
+    let md = markdown(&protocol, &pol, &constraint_rows, &rollout_rows, &demo_rows, &demos, wall);
+    // The SPEC's names with --quick too (as fig3): CI checks them in a scratch folder.
+    let name = "demonstrations";
+    let output = Output {
+        protocol,
+        rows: pol.rows.clone(),
+        constraints: constraint_rows.clone(),
+        rollouts: rollout_rows,
+        demonstrations: demo_rows,
+        models: pol.models,
+    };
+    write_json(&o.out, name, &output)?;
+    let mut svg = String::new();
+    fig8(&mut svg, &constraint_rows, protocol.orientations)?;
+    write_atomic(&o.out.join("fig8.svg"), svg.as_bytes())?;
+    let mut svg = String::new();
+    fig9(&mut svg, &paths)?;
+    write_atomic(&o.out.join("fig9.svg"), svg.as_bytes())?;
+    write_markdown(&o.out, name, &md)?;
+    Ok(())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+fn markdown(
+    p: &Protocol,
+    pol: &Policies,
+    constraints: &[ConstraintRow],
+    rollouts: &[RolloutRow],
+    demos_rows: &[DemoRow],
+    demos: &Demonstrations,
+    wall: f64,
+) -> String {
+    let mut md = format!(
+        "## Section V-C: person-like demonstrations on the LWR 4\n\n{} orientations x {} demonstrations of {}-{} s, residual task part 1%, 3%, 10% of |u|; the last {} orientation(s) held out. Acceptance {:.0}% of drawn starts at 3%.\n\n",
+        p.orientations, p.repeats, p.duration[0], p.duration[1], p.held_out,
+        100.0 * demos.report.acceptance_rate
+    );
+    md.push_str("### Policy errors on the held-out orientation (residual 3%), normalised by the variance of the observed u\n\n| method | nCPE (ours) | nCPE (paper) | nCCE (ours) | nCCE (paper) | nUPE / nCPE / nCCE by var(pi) |\n|---|---|---|---|---|---|\n");
+    for r in &pol.rows {
+        let paper =
+            PAPER.iter().find(|x| x.0 == r.method).map_or((f64::NAN, f64::NAN), |x| (x.1, x.2));
+        md.push_str(&format!(
+            "| {} | {:.4} | {} | {:.4} | {} | {:.4} / {:.4} / {:.4} |\n",
+            r.method.to_uppercase(),
+            r.ncpe,
+            paper.0,
+            r.ncce,
+            paper.1,
+            r.nupe_pi,
+            r.ncpe_pi,
+            r.ncce_pi
+        ));
+    }
+    md.push_str(&format!("\n{} local models.\n\n### Fig. 8: learned constraint, log10 nPPE per orientation\n\n| orientation |", pol.models));
+    for r in RESIDUALS {
+        md.push_str(&format!(" residual {:.0}% |", 100.0 * r));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(RESIDUALS.len()));
+    md.push('\n');
+    for g in 0..p.orientations {
+        md.push_str(&format!("| {g} |"));
+        for r in RESIDUALS {
+            let v = constraints
+                .iter()
+                .find(|c| c.orientation == g && c.residual == r)
+                .map_or(f64::NAN, |c| c.log10_nppe);
+            md.push_str(&format!(" {v:.2} |"));
+        }
+        md.push('\n');
+    }
+    md.push_str("| median |");
+    for r in RESIDUALS {
+        let v: Vec<f64> =
+            constraints.iter().filter(|c| c.residual == r).map(|c| c.log10_nppe).collect();
+        md.push_str(&format!(" **{:.2}** |", median(v)));
+    }
+    md.push_str("\n\n### Fig. 9: LWCPL rollouts under the true surface from the held-out starts\n\n| start | surface distance (mm) | swept angle (rev) | radius (mm) | demonstration: distance (mm) / swept (rev) / radius (mm) / duration (s) |\n|---|---|---|---|---|\n");
+    let tau = std::f64::consts::TAU;
+    for (k, (r, d)) in rollouts.iter().zip(demos_rows).enumerate() {
+        md.push_str(&format!(
+            "| {k} | {:.2} | {:.2} | {:.1} | {:.2} / {:.2} / {:.1} / {:.1} |{}\n",
+            1e3 * r.surface_distance,
+            r.swept_angle / tau,
+            1e3 * r.radius,
+            1e3 * d.surface_distance,
+            d.swept_angle / tau,
+            1e3 * d.radius,
+            d.duration,
+            r.stopped
+                .as_ref()
+                .map_or(String::new(), |s| format!(" stopped after {:.1} s: {s}", r.duration))
+        ));
+    }
+    let n = rollouts.len().max(1) as f64;
+    let contact = rollouts.iter().filter(|r| r.surface_distance <= CONTACT).count();
+    let sweeping = rollouts.iter().filter(|r| r.swept_angle.abs() >= tau).count();
+    let both = rollouts
+        .iter()
+        .filter(|r| r.surface_distance <= CONTACT && r.swept_angle.abs() >= tau)
+        .count();
+    md.push_str(&format!(
+        "\nWithin {:.0} mm of the surface: {contact}/{} ({:.0}%); at least one revolution: {sweeping}/{} ({:.0}%); both: {both}/{} ({:.0}%). Rollouts last {} s.\n\nWall time {wall:.1} s on {} threads.\n",
+        1e3 * CONTACT, rollouts.len(), 100.0 * contact as f64 / n, rollouts.len(), 100.0 * sweeping as f64 / n,
+        rollouts.len(), 100.0 * both as f64 / n, p.rollout_duration, rayon::current_num_threads()
+    ));
+    md
+}
+
+fn fig8(svg: &mut String, rows: &[ConstraintRow], orientations: usize) -> anyhow::Result<()> {
+    let root = SVGBackend::with_string(svg, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (lo, hi) = rows.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+        (a.min(r.log10_nppe), b.max(r.log10_nppe))
+    });
+    let (lo, hi) = ((lo - 0.5).floor(), (hi + 0.5).ceil());
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Fig. 8: learned constraint errors per orientation (LWR 4)", ("sans-serif", 18))
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(-0.5f64..(orientations as f64 - 0.5), lo..hi)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("surface orientation")
+        .y_desc("log10 nPPE")
+        .draw()
+        .map_err(plot_err)?;
+    let colours = [BLUE, GREEN, RED];
+    for (k, (&res, colour)) in RESIDUALS.iter().zip(colours).enumerate() {
+        // Bars side by side: a third of the slot each.
+        let offset = (k as f64 - 1.0) * 0.25;
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.residual == res)
+            .map(|r| (r.orientation as f64 + offset, r.log10_nppe))
+            .collect();
+        chart
+            .draw_series(pts.iter().map(|&(x, y)| {
+                Rectangle::new([(x - 0.11, lo), (x + 0.11, y)], colour.mix(0.7).filled())
+            }))
+            .map_err(plot_err)?
+            .label(format!("residual {:.0}%", 100.0 * res))
+            .legend(swatch(colour.stroke_width(6), 18));
+    }
+    draw_legend(&mut chart)?;
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+fn fig9(svg: &mut String, paths: &[Paths]) -> anyhow::Result<()> {
+    let root = SVGBackend::with_string(svg, (640, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let extent = paths
+        .iter()
+        .flat_map(|(r, d)| r.iter().chain(d))
+        .map(|p| p.0.abs().max(p.1.abs()))
+        .fold(10.0f64, f64::max);
+    let lim = (1.1 * extent).min(300.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Fig. 9: LWCPL rollouts on the held-out surface", ("sans-serif", 18))
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(-lim..lim, -lim..lim)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_desc("tip - start's centre along e1 (mm)")
+        .y_desc("tip - start's centre along e2 (mm)")
+        .draw()
+        .map_err(plot_err)?;
+    let grey = RGBColor(150, 150, 150);
+    for (i, (roll, demo)) in paths.iter().enumerate() {
+        let s = chart
+            .draw_series(LineSeries::new(demo.iter().copied(), grey.stroke_width(1)))
+            .map_err(plot_err)?;
+        if i == 0 {
+            s.label("demonstration").legend(swatch(grey.stroke_width(1), 18));
+        }
+        let colour = Palette99::pick(i).to_rgba();
+        let s = chart
+            .draw_series(LineSeries::new(roll.iter().copied(), colour.stroke_width(2)))
+            .map_err(plot_err)?;
+        if i == 0 {
+            s.label("rollout (LWCPL, closed loop)").legend(swatch(colour.stroke_width(2), 18));
+        }
+        if let Some(&p) = roll.first() {
+            chart
+                .draw_series(std::iter::once(Circle::new(p, 4, colour.filled())))
+                .map_err(plot_err)?;
+        }
+    }
+    draw_legend(&mut chart)?;
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
