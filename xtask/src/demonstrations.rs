@@ -27,7 +27,7 @@ use faer::{Mat, MatRef};
 use nullspace_constraints::{
     ConstraintMethod, ConstraintParams, ConstraintTruth, GroupedConstraints, ProjectorWorkspace,
 };
-use nullspace_data::{Dataset, Split};
+use nullspace_data::Dataset;
 use nullspace_kinematics::Chain;
 use nullspace_policy::{
     Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection, ReceptiveFields,
@@ -41,7 +41,9 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::common::{derive_seed, progress, write_atomic, write_json, write_markdown, Options};
+use crate::common::{
+    derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options,
+};
 use crate::plot::{draw_legend, plot_err, swatch};
 use crate::table2::Learner;
 
@@ -54,13 +56,31 @@ const PAPER: [(&str, f64, f64); 2] = [("lwcpl", 0.2425, 0.1106), ("lwccl", 2.02,
 /// A rollout keeps contact when it stays this close to the surface (m), the target.
 const CONTACT: f64 = 5e-3;
 
-/// One method's errors on the held-out orientation.
+/// One method's errors on held-out orientations: mean over the leave-one-orientation-out
+/// folds, and the fold of the last orientation (the rollouts' surface) apart.
 #[derive(Debug, Clone, Serialize)]
 struct MethodRow {
     method: &'static str,
-    /// nCPE normalised by the variance of the observed `u` (the paper's V-C numbers).
+    /// Relative ridge of the fit.
+    ridge: f64,
+    /// nCPE normalised by the variance of the observed `u` (the paper's V-C numbers),
+    /// mean over folds.
     ncpe: f64,
-    /// nCCE normalised by the variance of the observed `u`.
+    /// nCCE normalised by the variance of the observed `u`, mean over folds.
+    ncce: f64,
+    ncpe_std: f64,
+    ncce_std: f64,
+    /// Folds in which this method's nCPE is below the other method's at the same ridge.
+    ncpe_wins: Option<usize>,
+    folds: usize,
+    /// The fold of the last orientation alone.
+    last_fold: Scores,
+}
+
+/// Errors of one fit on one held-out orientation.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Scores {
+    ncpe: f64,
     ncce: f64,
     /// nUPE, nCPE and nCCE of eq. 4-6 (normalised by the variance of `pi`).
     nupe_pi: f64,
@@ -207,19 +227,17 @@ fn ccl_rows(ns_u: MatRef<'_, f64>, v: MatRef<'_, f64>) -> Mat<f64> {
     out
 }
 
-fn method_row(
-    method: &'static str,
+fn scores(
     test: &Dataset,
     true_n: nullspace_data::StackRef<'_>,
     pred: MatRef<'_, f64>,
-) -> anyhow::Result<MethodRow> {
+) -> anyhow::Result<Scores> {
     let pi = test.pi.as_ref().context("no pi")?.view();
     let ns_u = test.ns_u.as_ref().context("no ns_u")?.view();
     let u = test.u.view();
     let n_pred = nullspace_eval::project(true_n, pred)?;
     let p_pred = ccl_rows(ns_u, pred);
-    Ok(MethodRow {
-        method,
+    Ok(Scores {
         ncpe: by_u(ns_u, n_pred.as_ref(), u)?,
         ncce: by_u(ns_u, p_pred.as_ref(), u)?,
         nupe_pi: nullspace_eval::nupe(pi, pred)?,
@@ -228,20 +246,35 @@ fn method_row(
     })
 }
 
-/// The policies of step 3 and their scores.
-struct Policies {
+/// The fits compared: both methods at LWCPL's default ridge and at LWCCL's (each method's
+/// best in the Table II sweep, docs/policy.md), on the same fields: the paper compares
+/// them with the same regression.
+fn fits() -> [(&'static str, bool, f64); 4] {
+    let l = Learner::default();
+    [
+        ("lwcpl", true, l.ridge),
+        ("lwccl", false, l.ridge),
+        ("lwcpl", true, l.ridge_ccl),
+        ("lwccl", false, l.ridge_ccl),
+    ]
+}
+
+/// One fold: the policies fitted without orientation `held`, scored on it.
+struct Fold {
+    scores: Vec<Scores>,
     cpl: Policy,
-    rows: Vec<MethodRow>,
     models: usize,
 }
 
-fn policies(
+fn fold(
     demos: &Demonstrations,
     learned: &GroupedConstraints,
-    held_out: usize,
+    held: i64,
     seed: u64,
-) -> anyhow::Result<Policies> {
-    let Split { train, test } = demos.dataset.hold_out_groups(held_out)?;
+) -> anyhow::Result<Fold> {
+    let d = &demos.dataset;
+    let train_groups: Vec<i64> = d.groups().into_iter().filter(|g| *g != held).collect();
+    let (train, test) = (d.subset_groups(&train_groups), d.subset_groups(&[held]));
     let projectors = learned.projectors(train.jacobian()?.view(), train.group.as_deref())?;
     let learner = Learner::default();
     let fp = FieldParams {
@@ -256,28 +289,73 @@ fn policies(
     let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
     let table = fields.weights(train.x.view())?;
     let (x, u) = (train.x.view(), train.u.view());
-    let cpl = PolicyParams { ridge: learner.ridge, ..Default::default() }.fit_with_weights(
-        x,
-        u,
-        Projection::Cpl(projectors.view()),
-        &fields,
-        &table,
-    )?;
-    let ccl = PolicyParams { ridge: learner.ridge_ccl, ..Default::default() }.fit_with_weights(
-        x,
-        u,
-        Projection::Ccl,
-        &fields,
-        &table,
-    )?;
     let truth =
         GroupedConstraints::from_lambdas(test.lambda.as_ref().context("no lambda")?.view())?;
     let true_n = truth.projectors(test.jacobian()?.view(), test.group.as_deref())?;
-    let rows = vec![
-        method_row("lwcpl", &test, true_n.view(), cpl.policy.predict(test.x.view())?.as_ref())?,
-        method_row("lwccl", &test, true_n.view(), ccl.policy.predict(test.x.view())?.as_ref())?,
-    ];
-    Ok(Policies { cpl: cpl.policy, rows, models: fields.len() })
+    let mut out = Vec::new();
+    let mut cpl = None;
+    for (_, is_cpl, ridge) in fits() {
+        let projection = if is_cpl { Projection::Cpl(projectors.view()) } else { Projection::Ccl };
+        let fit = PolicyParams { ridge, ..Default::default() }
+            .fit_with_weights(x, u, projection, &fields, &table)?;
+        out.push(scores(&test, true_n.view(), fit.policy.predict(test.x.view())?.as_ref())?);
+        if is_cpl && cpl.is_none() {
+            cpl = Some(fit.policy);
+        }
+    }
+    let cpl = cpl.context("no LWCPL fit")?;
+    Ok(Fold { scores: out, cpl, models: fields.len() })
+}
+
+/// The policies of step 3: every orientation held out in turn (in parallel, results in
+/// order); the last fold's LWCPL policy drives the rollouts.
+struct Policies {
+    cpl: Policy,
+    rows: Vec<MethodRow>,
+    models: usize,
+}
+
+fn policies(
+    demos: &Demonstrations,
+    learned: &GroupedConstraints,
+    seed: u64,
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<Policies> {
+    let groups = demos.dataset.groups();
+    let folds: Vec<Fold> = groups
+        .par_iter()
+        .map(|&g| {
+            let f = fold(demos, learned, g, seed)
+                .with_context(|| format!("fold holding out orientation {g}"));
+            bar.inc(1);
+            f
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mut rows = Vec::new();
+    for (k, (method, _, ridge)) in fits().into_iter().enumerate() {
+        let pick = |f: &dyn Fn(&Scores) -> f64| -> Vec<f64> {
+            folds.iter().map(|fo| f(&fo.scores[k])).collect()
+        };
+        let (ncpe, ncce) = (MeanStd::of(&pick(&|s| s.ncpe)), MeanStd::of(&pick(&|s| s.ncce)));
+        // The other method at the same ridge: LWCCL's for LWCPL, LWCPL's for LWCCL.
+        let peer = fits().iter().position(|f| f.0 != method && f.2 == ridge);
+        let ncpe_wins =
+            peer.map(|p| folds.iter().filter(|fo| fo.scores[k].ncpe < fo.scores[p].ncpe).count());
+        let last = folds.last().context("no folds")?;
+        rows.push(MethodRow {
+            method,
+            ridge,
+            ncpe: ncpe.mean,
+            ncce: ncce.mean,
+            ncpe_std: ncpe.std,
+            ncce_std: ncce.std,
+            ncpe_wins,
+            folds: folds.len(),
+            last_fold: last.scores[k],
+        });
+    }
+    let last = folds.into_iter().last().context("no folds")?;
+    Ok(Policies { cpl: last.cpl, rows, models: last.models })
 }
 
 /// A rollout's tip path and its demonstration's, in surface coordinates about the start's
@@ -356,7 +434,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let protocol = Protocol::new(o.quick);
     let per_set = protocol.orientations * protocol.repeats;
     let bar = progress(
-        (RESIDUALS.len() * per_set + protocol.held_out * protocol.repeats) as u64,
+        (RESIDUALS.len() * per_set + protocol.orientations + protocol.held_out * protocol.repeats)
+            as u64,
         "demonstrations",
     );
     let chain = Chain::lwr4();
@@ -373,7 +452,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         }
     }
     let (demos, learned) = at_policy.context("the policy residual is one of RESIDUALS")?;
-    let pol = policies(&demos, &learned, protocol.held_out, derive_seed(o.seed, 2))?;
+    let pol = policies(&demos, &learned, derive_seed(o.seed, 2), &bar)?;
     let results = rollouts(&demos, &learned, &pol.cpl, &protocol, &bar)?;
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
@@ -385,7 +464,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             acc.2.push(p);
             acc
         });
-    let md = markdown(&protocol, &pol, &constraint_rows, &rollout_rows, &demo_rows, &demos, wall);
+    let md = markdown(&protocol, &pol, &constraint_rows, &rollout_rows, &demo_rows, &demos);
     // The SPEC's names with --quick too (as fig3): CI checks them in a scratch folder.
     let name = "demonstrations";
     let output = Output {
@@ -404,6 +483,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     fig9(&mut svg, &paths)?;
     write_atomic(&o.out.join("fig9.svg"), svg.as_bytes())?;
     write_markdown(&o.out, name, &md)?;
+    // Not in the files: they are byte-identical for a seed whatever the thread count.
+    println!("Wall time {wall:.1} s on {} threads.", rayon::current_num_threads());
     Ok(())
 }
 
@@ -423,27 +504,21 @@ fn markdown(
     rollouts: &[RolloutRow],
     demos_rows: &[DemoRow],
     demos: &Demonstrations,
-    wall: f64,
 ) -> String {
     let mut md = format!(
-        "## Section V-C: person-like demonstrations on the LWR 4\n\n{} orientations x {} demonstrations of {}-{} s, residual task part 1%, 3%, 10% of |u|; the last {} orientation(s) held out. Acceptance {:.0}% of drawn starts at 3%.\n\n",
+        "## Section V-C: person-like demonstrations on the LWR 4\n\n{} orientations x {} demonstrations of {}-{} s, residual task part 1%, 3%, 10% of |u|; the last {} orientation(s) is the rollouts' test surface (Fig. 7). Acceptance {:.0}% of drawn starts at 3%.\n\n",
         p.orientations, p.repeats, p.duration[0], p.duration[1], p.held_out,
         100.0 * demos.report.acceptance_rate
     );
-    md.push_str("### Policy errors on the held-out orientation (residual 3%), normalised by the variance of the observed u\n\n| method | nCPE (ours) | nCPE (paper) | nCCE (ours) | nCCE (paper) | nUPE / nCPE / nCCE by var(pi) |\n|---|---|---|---|---|---|\n");
+    md.push_str(&format!("### Policy errors on held-out orientations (residual 3%), normalised by the variance of the observed u\n\nEach of the {} orientations held out in turn (mean ± std over the folds); the last orientation's fold (the rollouts' surface) apart.\n\n| method | ridge | nCPE (ours) | nCPE (paper) | nCCE (ours) | nCCE (paper) | nCPE lower than the other method's at this ridge | last fold nCPE / nCCE | last fold nUPE / nCPE / nCCE by var(pi) |\n|---|---|---|---|---|---|---|---|---|\n", p.orientations));
     for r in &pol.rows {
         let paper =
             PAPER.iter().find(|x| x.0 == r.method).map_or((f64::NAN, f64::NAN), |x| (x.1, x.2));
+        let l = &r.last_fold;
         md.push_str(&format!(
-            "| {} | {:.4} | {} | {:.4} | {} | {:.4} / {:.4} / {:.4} |\n",
-            r.method.to_uppercase(),
-            r.ncpe,
-            paper.0,
-            r.ncce,
-            paper.1,
-            r.nupe_pi,
-            r.ncpe_pi,
-            r.ncce_pi
+            "| {} | {} | {:.3} ± {:.3} | {} | {:.3} ± {:.3} | {} | {}/{} folds | {:.3} / {:.3} | {:.3} / {:.3} / {:.3} |\n",
+            r.method.to_uppercase(), r.ridge, r.ncpe, r.ncpe_std, paper.0, r.ncce, r.ncce_std, paper.1,
+            r.ncpe_wins.map_or("–".to_owned(), |w| w.to_string()), r.folds, l.ncpe, l.ncce, l.nupe_pi, l.ncpe_pi, l.ncce_pi
         ));
     }
     md.push_str(&format!("\n{} local models.\n\n### Fig. 8: learned constraint, log10 nPPE per orientation\n\n| orientation |", pol.models));
@@ -495,9 +570,9 @@ fn markdown(
         .filter(|r| r.surface_distance <= CONTACT && r.swept_angle.abs() >= tau)
         .count();
     md.push_str(&format!(
-        "\nWithin {:.0} mm of the surface: {contact}/{} ({:.0}%); at least one revolution: {sweeping}/{} ({:.0}%); both: {both}/{} ({:.0}%). Rollouts last {} s.\n\nWall time {wall:.1} s on {} threads.\n",
+        "\nWithin {:.0} mm of the surface: {contact}/{} ({:.0}%); at least one revolution: {sweeping}/{} ({:.0}%); both: {both}/{} ({:.0}%). Rollouts last {} s.\n",
         1e3 * CONTACT, rollouts.len(), 100.0 * contact as f64 / n, rollouts.len(), 100.0 * sweeping as f64 / n,
-        rollouts.len(), 100.0 * both as f64 / n, p.rollout_duration, rayon::current_num_threads()
+        rollouts.len(), 100.0 * both as f64 / n, p.rollout_duration
     ));
     md
 }
