@@ -545,11 +545,11 @@ fn markdown(
             constraints.iter().filter(|c| c.residual == r).map(|c| c.log10_nppe).collect();
         md.push_str(&format!(" **{:.2}** |", median(v)));
     }
-    md.push_str("\n\n### Fig. 9: LWCPL rollouts under the true surface from the held-out starts\n\n| start | surface distance (mm) | swept angle (rev) | radius (mm) | demonstration: distance (mm) / swept (rev) / radius (mm) / duration (s) |\n|---|---|---|---|---|\n");
+    md.push_str("\n\n### Fig. 9: LWCPL rollouts under the true surface from the held-out starts\n\n| start | surface distance (mm) | swept angle (rev) | radius (mm) | demonstration: distance (mm) / swept (rev) / radius (mm) / duration (s) | note |\n|---|---|---|---|---|---|\n");
     let tau = std::f64::consts::TAU;
     for (k, (r, d)) in rollouts.iter().zip(demos_rows).enumerate() {
         md.push_str(&format!(
-            "| {k} | {:.2} | {:.2} | {:.1} | {:.2} / {:.2} / {:.1} / {:.1} |{}\n",
+            "| {k} | {:.2} | {:.2} | {:.1} | {:.2} / {:.2} / {:.1} / {:.1} | {} |\n",
             1e3 * r.surface_distance,
             r.swept_angle / tau,
             1e3 * r.radius,
@@ -559,9 +559,24 @@ fn markdown(
             d.duration,
             r.stopped
                 .as_ref()
-                .map_or(String::new(), |s| format!(" stopped after {:.1} s: {s}", r.duration))
+                .map_or(String::new(), |s| format!("stopped after {:.1} s: {s}", r.duration))
         ));
     }
+    let med = |f: &dyn Fn(f64, f64, f64) -> f64,
+               rows: &mut dyn Iterator<Item = (f64, f64, f64)>| {
+        median(rows.map(|(a, b, c)| f(a, b, c)).collect())
+    };
+    let roll = || rollouts.iter().map(|r| (r.swept_angle, r.radius, r.duration));
+    let demo = || demos_rows.iter().map(|d| (d.swept_angle, d.radius, d.duration));
+    md.push_str(&format!(
+        "| median | | {:.2} | {:.1} | – / {:.2} / {:.1} / – | sweep rate (rev/s): rollouts {:.3}, demonstrations {:.3} |\n",
+        med(&|s, _, _| s.abs() / tau, &mut roll()),
+        1e3 * med(&|_, r, _| r, &mut roll()),
+        med(&|s, _, _| s.abs() / tau, &mut demo()),
+        1e3 * med(&|_, r, _| r, &mut demo()),
+        med(&|s, _, d| s.abs() / tau / d, &mut roll()),
+        med(&|s, _, d| s.abs() / tau / d, &mut demo()),
+    ));
     let n = rollouts.len().max(1) as f64;
     let contact = rollouts.iter().filter(|r| r.surface_distance <= CONTACT).count();
     let sweeping = rollouts.iter().filter(|r| r.swept_angle.abs() >= tau).count();
@@ -622,12 +637,11 @@ fn fig8(svg: &mut String, rows: &[ConstraintRow], orientations: usize) -> anyhow
 fn fig9(svg: &mut String, paths: &[Paths]) -> anyhow::Result<()> {
     let root = SVGBackend::with_string(svg, (640, 640)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
-    let extent = paths
-        .iter()
-        .flat_map(|(r, d)| r.iter().chain(d))
-        .map(|p| p.0.abs().max(p.1.abs()))
-        .fold(10.0f64, f64::max);
-    let lim = (1.1 * extent).min(300.0);
+    // Scaled to the demonstrations: a rollout that diverges leaves the frame (its row in
+    // the table says how far) instead of shrinking the others to dots.
+    let extent =
+        paths.iter().flat_map(|(_, d)| d).map(|p| p.0.abs().max(p.1.abs())).fold(10.0f64, f64::max);
+    let lim = 1.5 * extent;
     let mut chart = ChartBuilder::on(&root)
         .caption("Fig. 9: LWCPL rollouts on the held-out surface", ("sans-serif", 18))
         .margin(14)
