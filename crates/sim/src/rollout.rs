@@ -316,18 +316,19 @@ pub struct Rollout {
 ///
 /// let chain = Chain::lwr4();
 /// let q = [0.0, -0.6, 0.0, 1.45, 0.0, -1.1, 0.0];
-/// // A policy that does nothing keeps the tool where it is, in contact.
+/// // A policy that does nothing, and no contact term: the tool stays where it is.
 /// let still = FnController {
 ///     policy: |_x: &[f64]| Ok([0.0; 7]),
 ///     projector: |_x: &[f64], _j: &[f64], v: &[f64; 7]| Ok(*v),
 /// };
 /// let x = [q.as_slice(), &[0.04, 0.0]].concat();
 /// let start = RolloutStart::from_state(&chain, &x, [0.0, 0.0, 1.0], None)?;
-/// let config = RolloutConfig { duration: 0.5, ..RolloutConfig::default() };
+/// let config = RolloutConfig { duration: 0.5, task_gain: 0.0, ..RolloutConfig::default() };
 /// let r = rollout(&chain, &start, &still, &config)?;
 /// assert_eq!(r.t.len(), 51);
-/// assert!(r.metrics.swept_angle.abs() < 1e-9);
+/// assert!(r.metrics.swept_angle.abs() < 1e-9 && r.metrics.surface_distance < 1e-12);
 /// assert!((r.metrics.radius - 0.04).abs() < 1e-9);
+/// assert_eq!(r.stopped, None);
 /// # Ok::<(), nullspace_sim::Error>(())
 /// ```
 pub fn rollout(
