@@ -416,6 +416,9 @@ pub fn rollout(
     Ok(out)
 }
 
+/// `qdot` at a configuration and the tip position there.
+type Evaluation = ([f64; DOF], [f64; 3]);
+
 /// The closed-loop vector field and its buffers.
 struct System<'a> {
     chain: &'a Chain,
@@ -428,11 +431,7 @@ struct System<'a> {
 impl System<'_> {
     /// `qdot = A^+ (-K te) + N̂ pî` at `q` and the tip there; `None` where the true `A` is
     /// singular.
-    fn velocity(
-        &mut self,
-        q: &[f64; DOF],
-        step: usize,
-    ) -> Result<Option<([f64; DOF], [f64; 3])>, Error> {
+    fn velocity(&mut self, q: &[f64; DOF], step: usize) -> Result<Option<Evaluation>, Error> {
         self.chain.jacobians_into(q, &mut self.jac)?;
         let frame = EeFrame::from_jacobians(&self.jac)?;
         let p_ts = frame.centre_in_plane(&self.start.centre);
