@@ -681,3 +681,36 @@ fn fig9(svg: &mut String, paths: &[Paths]) -> anyhow::Result<()> {
     root.present().map_err(plot_err)?;
     Ok(())
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// Fig. 8's behaviour on a small set: a larger residual gives a less accurate
+    /// constraint in every orientation, and the measured residual is the asked one.
+    #[test]
+    fn constraint_error_grows_with_the_residual() {
+        let protocol = Protocol { orientations: 2, repeats: 3, ..Protocol::new(true) };
+        let rows = |residual: f64| {
+            let config = protocol.config(residual);
+            let demos = generate_demonstrations(&config, &Chain::lwr4(), 3, &|| {}).unwrap();
+            constraints(&demos, residual, 5).unwrap().1
+        };
+        let (low, high) = (rows(0.01), rows(0.1));
+        assert_eq!((low.len(), high.len()), (2, 2));
+        for (l, h) in low.iter().zip(&high) {
+            assert_eq!(l.orientation, h.orientation);
+            assert!(l.log10_nppe.is_finite() && h.log10_nppe.is_finite());
+            assert!(h.log10_nppe > l.log10_nppe + 0.3, "{l:?} {h:?}");
+            assert!((h.measured_residual - 0.1).abs() < 1e-6, "{h:?}");
+        }
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(vec![]).is_nan());
+    }
+}
