@@ -9,6 +9,7 @@ mod fig5;
 mod fig6;
 mod plot;
 mod plot_wiping;
+mod residual;
 mod table1;
 mod table2;
 
@@ -33,6 +34,8 @@ enum Command {
     ReproduceFig6(table2::Args),
     /// Fig. 4: tip paths of the wiping simulator with 2% and 20% noise.
     PlotWiping(common::Options),
+    /// Constraint and policy errors against a residual task part in u, raw and separated (SPEC 9, 12).
+    ReproduceResidual(common::Options),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -44,5 +47,6 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceFig5(o) => common::in_pool(&o, || fig5::run(&o)),
         Command::ReproduceFig6(a) => common::in_pool(&a.options, || fig6::run(&a)),
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
+        Command::ReproduceResidual(o) => common::in_pool(&o, || residual::run(&o)),
     }
 }

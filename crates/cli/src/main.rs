@@ -47,6 +47,7 @@ mod jacobians;
 mod learn_constraint;
 mod policy;
 mod scale;
+mod separate;
 mod simulate;
 
 /// Learn robot constraints and null-space policies from demonstrations.
@@ -80,6 +81,8 @@ enum Command {
     Predict(policy::PredictArgs),
     /// Read joint recordings (ROS 2 bags, CSV) into a data file of t, x, u.
     Import(import::Args),
+    /// Estimate the null-space component of u (task part removed); u_obs keeps the input's u.
+    Separate(separate::Args),
 }
 
 fn main() -> ExitCode {
@@ -92,6 +95,7 @@ fn main() -> ExitCode {
         Command::LearnPolicy(args) => policy::learn(args),
         Command::Predict(args) => policy::predict(args),
         Command::Import(args) => import::run(args),
+        Command::Separate(args) => separate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -55,6 +55,7 @@ mod frame;
 mod generate;
 mod linalg;
 mod policy;
+mod residual;
 mod rng;
 mod surface;
 
@@ -70,4 +71,5 @@ pub use frame::EeFrame;
 pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
+pub use residual::{add_residual, ResidualConfig};
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};

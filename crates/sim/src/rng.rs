@@ -18,6 +18,8 @@ pub(crate) enum Domain {
     Episode = 2,
     /// Person-like demonstration `(orientation, repeat)`: redraws, drifts, encoder noise.
     Demonstration = 3,
+    /// Residual task part of trajectory `e` added to wiping data.
+    Residual = 4,
 }
 
 pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {

@@ -22,6 +22,7 @@
 mod config;
 mod record;
 mod signal;
+pub(crate) use signal::SmoothSignal;
 
 use nullspace_data::{Dataset, Matrix, Metadata, Stack};
 use nullspace_kinematics::Chain;

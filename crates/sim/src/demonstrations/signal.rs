@@ -28,6 +28,11 @@ impl SmoothSignal {
         s
     }
 
+    /// The zero signal (a placeholder before a draw).
+    pub(crate) fn flat() -> Self {
+        Self { omega: [0.0; COMPONENTS], phase: [0.0; COMPONENTS] }
+    }
+
     pub(crate) fn value(&self, t: f64) -> f64 {
         let sum: f64 = self.omega.iter().zip(&self.phase).map(|(w, p)| (w * t + p).sin()).sum();
         sum * (2.0 / COMPONENTS as f64).sqrt()

@@ -1,0 +1,5 @@
+//! Integration tests of the separation estimators.
+#![allow(clippy::unwrap_used)]
+
+mod ncl;
+mod task_velocity;

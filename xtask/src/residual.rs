@@ -1,0 +1,253 @@
+//! `reproduce-residual`: constraint and policy errors against the size of a residual task
+//! part in `u` (SPEC sections 9 and 12), learned from the raw `u` and from the separated
+//! one.
+//!
+//! # Protocol (one trial at residual size F)
+//! 1. `nullspace_sim::generate`: the wiping task, `configs` starts x 12 orientations x 150
+//!    points, noise-free; `add_residual` adds `A^+ b_res` with `|A^+ b_res| = F |u|`,
+//!    `b_res` a smooth random signal (0.05-0.2 Hz) per trajectory.
+//! 2. One orientation held out for testing (as Table II at Nc = 12).
+//! 3. Each input (`raw`: the observed `u`; `separated`: `ŵ` of the task-velocity
+//!    estimator; `ncl`: `ŵ` of Towell et al.'s) trains AL-Newton (s = 3) per training
+//!    orientation, scored by nPPE on the training samples, then LWCPL with those `N̂`,
+//!    scored by nCPE on the test orientation with the true `N`.
+//! 4. The error of `ŵ` against the true `ns_u`: `|ŵ - ns_u| / |ns_u|` over the training set.
+
+use anyhow::Context;
+use nullspace_constraints::{ConstraintMethod, ConstraintParams, ConstraintTruth, GroupedConstraints};
+use nullspace_data::{Dataset, Matrix, Split};
+use nullspace_eval::PolicyTruth;
+use nullspace_policy::{FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields};
+use nullspace_separation::{SeparationMethod, SeparationParams};
+use nullspace_sim::{add_residual, generate, ResidualConfig, WipingConfig};
+use plotters::prelude::*;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::common::{derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options};
+use crate::plot::{draw_legend, plot_err, swatch};
+
+/// Residual sizes, fractions of `|u|`.
+const RESIDUALS: [f64; 7] = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3];
+/// Surface orientations per trial.
+const ORIENTATIONS: usize = 12;
+
+/// The inputs compared: name in the JSON, and the separator (`None`: raw `u`).
+const INPUTS: [(&str, Option<SeparationMethod>); 3] = [
+    ("raw", None),
+    ("separated", Some(SeparationMethod::TaskVelocity)),
+    ("ncl", Some(SeparationMethod::Ncl)),
+];
+
+/// One row of `residual.json` (SPEC section 12), with the separation's error and time.
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    residual: f64,
+    input: &'static str,
+    /// The separator (`null` for the raw input).
+    separator: Option<&'static str>,
+    log10_nppe: MeanStd,
+    ncpe: MeanStd,
+    /// `|ŵ - ns_u| / |ns_u|` on the training samples (for `raw`: `|u - ns_u| / |ns_u|`).
+    ns_error: MeanStd,
+    /// Seconds of the separation (0 for `raw`), on one thread.
+    seconds: MeanStd,
+}
+
+/// One input's scores in one trial.
+#[derive(Debug, Clone, Copy)]
+struct Score {
+    log10_nppe: f64,
+    ncpe: f64,
+    ns_error: f64,
+    seconds: f64,
+}
+
+fn relative_error(a: &Matrix, b: &Matrix) -> f64 {
+    let num: f64 = a.as_slice().iter().zip(b.as_slice()).map(|(x, y)| (x - y).powi(2)).sum();
+    let den: f64 = b.as_slice().iter().map(|y| y * y).sum();
+    (num / den.max(f64::MIN_POSITIVE)).sqrt()
+}
+
+/// Learns the constraint and LWCPL from `train` with `u` as given, scores them.
+fn learn_and_score(train: &Dataset, test: &Dataset, seed: u64) -> anyhow::Result<(f64, f64)> {
+    let jac = train.jacobian()?.view();
+    let params = ConstraintParams {
+        method: ConstraintMethod::AlNewton,
+        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+        seed,
+        ..Default::default()
+    };
+    let learned = GroupedConstraints::learn(jac, train.u.view(), train.group.as_deref(), &params)?;
+    let pi = train.pi.as_ref().context("no pi")?;
+    let ns_u = train.ns_u.as_ref().context("no ns_u")?;
+    let truth = ConstraintTruth { pi: pi.view(), ns_u: ns_u.view(), u: train.u.view() };
+    let scores = learned.scores(jac, train.group.as_deref(), &truth)?;
+    // Pooled over the training orientations: the mean of the groups' nPPE weighted by size.
+    let mut nppe = 0.0;
+    for (g, s) in &scores {
+        nppe += s.nppe * train.indices_of_group(*g).len() as f64;
+    }
+    nppe /= train.len() as f64;
+
+    let projectors = learned.projectors(jac, train.group.as_deref())?;
+    let fp = FieldParams {
+        kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
+        ..Default::default()
+    };
+    let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
+    let cpl = PolicyParams::default().fit(
+        train.x.view(),
+        train.u.view(),
+        Projection::Cpl(projectors.view()),
+        &fields,
+    )?;
+    let pred = cpl.policy.predict(test.x.view())?;
+    let true_models =
+        GroupedConstraints::from_lambdas(test.lambda.as_ref().context("no lambda")?.view())?;
+    let true_n = true_models.projectors(test.jacobian()?.view(), test.group.as_deref())?;
+    let t = PolicyTruth {
+        pi: test.pi.as_ref().context("no pi")?.view(),
+        ns_u: test.ns_u.as_ref().context("no ns_u")?.view(),
+        projectors: Some(true_n.view()),
+    };
+    let ncpe = nullspace_eval::policy_scores(&t, pred.as_ref())?.ncpe.context("no ncpe")?;
+    Ok((nppe.max(1e-300).log10(), ncpe))
+}
+
+fn trial(fraction: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Score>> {
+    let cfg = WipingConfig::default();
+    let mut redraw = 0u64;
+    let mut data = loop {
+        match generate(&cfg, configs, ORIENTATIONS, derive_seed(seed, 10_000 + redraw)) {
+            Ok(sim) => break sim.dataset,
+            Err(nullspace_sim::Error::EpisodeFailed { .. }) if redraw < 20 => redraw += 1,
+            Err(e) => return Err(e).context("simulating"),
+        }
+    };
+    let rc = ResidualConfig { fraction, points: cfg.points, dt: cfg.dt, ..Default::default() };
+    add_residual(&mut data, &rc, derive_seed(seed, 20_000))?;
+    let Split { train, test } = data.hold_out_groups(1)?;
+    let ns_u = train.ns_u.clone().context("no ns_u")?;
+    INPUTS
+        .iter()
+        .map(|&(_, separator)| {
+            let mut input = train.clone();
+            let mut seconds = 0.0;
+            if let Some(method) = separator {
+                let p = SeparationParams {
+                    method,
+                    rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+                    seed: derive_seed(seed, 30_000),
+                    ..Default::default()
+                };
+                let s = p.fit(&input)?;
+                seconds = s.report.seconds;
+                input.u = s.null_space;
+            }
+            let ns_error = relative_error(&input.u, &ns_u);
+            let (log10_nppe, ncpe) = learn_and_score(&input, &test, derive_seed(seed, 40_000))?;
+            Ok(Score { log10_nppe, ncpe, ns_error, seconds })
+        })
+        .collect()
+}
+
+/// Runs the experiment.
+pub fn run(o: &Options) -> anyhow::Result<()> {
+    let (configs, trials) = if o.quick { (4, 1) } else { (25, 10) };
+    let residuals: &[f64] = if o.quick { &[0.0, 0.1] } else { &RESIDUALS };
+    let tasks: Vec<(usize, usize)> =
+        (0..residuals.len()).flat_map(|r| (0..trials).map(move |k| (r, k))).collect();
+    let bar = progress(tasks.len() as u64, "residual trials");
+    let results: Vec<Vec<Score>> = tasks
+        .par_iter()
+        .map(|&(r, k)| {
+            let out = trial(residuals[r], configs, derive_seed(o.seed, (r * 1000 + k) as u64));
+            bar.inc(1);
+            out.with_context(|| format!("residual {} trial {k}", residuals[r]))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    bar.finish_and_clear();
+
+    let mut rows = Vec::new();
+    for (r, &fraction) in residuals.iter().enumerate() {
+        for (i, &(input, separator)) in INPUTS.iter().enumerate() {
+            let mine: Vec<Score> =
+                tasks.iter().zip(&results).filter(|(t, _)| t.0 == r).map(|(_, s)| s[i]).collect();
+            let col = |f: fn(&Score) -> f64| MeanStd::of(&mine.iter().map(f).collect::<Vec<_>>());
+            rows.push(Row {
+                residual: fraction,
+                input,
+                separator: separator.map(SeparationMethod::name),
+                log10_nppe: col(|s| s.log10_nppe),
+                ncpe: col(|s| s.ncpe),
+                ns_error: col(|s| s.ns_error),
+                seconds: col(|s| s.seconds),
+            });
+        }
+    }
+    write_json(&o.out, "residual", &rows)?;
+    let mut md = format!(
+        "# Learning with a residual task part in u (SPEC 9)\n\nWiping task, {configs} starts x {ORIENTATIONS} orientations x 150 points, noise-free, one orientation held out; residual `|A^+ b_res| = F |u|` with `b_res` smooth (0.05-0.2 Hz) per trajectory. {trials} trial(s) per size, seed {}. `raw`: learned from the observed u; `separated`: from ŵ of the task-velocity estimator; `ncl`: from ŵ of Towell et al. (2010). AL-Newton (s = 3) per orientation, nPPE on the training samples; LWCPL, nCPE on the held-out orientation; `|ŵ - ns_u| / |ns_u|` on the training samples.\n\n| residual | input | log10 nPPE | nCPE | ŵ error | separation (s) |\n|---|---|---|---|---|---|\n",
+        o.seed
+    );
+    for row in &rows {
+        md.push_str(&format!(
+            "| {:.2} | {} | {:.2} ± {:.2} | {:.4} ± {:.4} | {:.2e} | {:.3} |\n",
+            row.residual,
+            row.input,
+            row.log10_nppe.mean,
+            row.log10_nppe.std,
+            row.ncpe.mean,
+            row.ncpe.std,
+            row.ns_error.mean,
+            row.seconds.mean
+        ));
+    }
+    write_markdown(&o.out, "residual", &md)?;
+    print!("{md}");
+    write_atomic(&o.out.join("residual.svg"), plot(&rows)?.as_bytes())?;
+    Ok(())
+}
+
+fn plot(rows: &[Row]) -> anyhow::Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let lo = rows.iter().map(|r| r.log10_nppe.mean).fold(0.0, f64::min).floor() - 1.0;
+        let hi = rows.iter().map(|r| r.log10_nppe.mean).fold(f64::NEG_INFINITY, f64::max).ceil() + 1.0;
+        let xmax = rows.iter().map(|r| r.residual).fold(0.0, f64::max).max(0.01);
+        let mut chart = ChartBuilder::on(&root)
+            .caption("log10 nPPE against the residual task part", ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..xmax * 1.05, lo..hi)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("residual |A^+ b_res| / |u|")
+            .y_desc("log10 nPPE")
+            .draw()
+            .map_err(plot_err)?;
+        for (input, color) in [("raw", RED), ("separated", BLUE), ("ncl", GREEN)] {
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.input == input)
+                .map(|r| (r.residual, r.log10_nppe.mean))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(input)
+                .legend(swatch(color.stroke_width(2), 20));
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(plot_err)?;
+        }
+        draw_legend(&mut chart)?;
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}
