@@ -46,8 +46,9 @@ pub struct SeparationParams {
     /// [`Ncl`](SeparationMethod::Ncl): stop when an accepted step lowers `E` by less than
     /// this fraction.
     pub tolerance: f64,
-    /// [`TaskVelocity`](SeparationMethod::TaskVelocity): constraint rows `s`; `None` picks
-    /// the largest gap of the spectrum.
+    /// [`TaskVelocity`](SeparationMethod::TaskVelocity): constraint rows `s`, at least:
+    /// the rows are taken up to the largest gap of the spectrum at or after `s` (`None`:
+    /// after 1), since extra null directions of the detrended `M̃` do not change `ŵ`.
     pub rows: Option<usize>,
     /// [`TaskVelocity`](SeparationMethod::TaskVelocity): degree of the polynomial in time
     /// that models `b` within a window.
@@ -70,7 +71,7 @@ impl Default for SeparationParams {
             tolerance: 1e-9,
             rows: None,
             degree: 3,
-            window: 30,
+            window: 20,
             seed: 0,
             parallel: false,
         }

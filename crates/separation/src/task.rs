@@ -177,8 +177,8 @@ pub(crate) fn fit_group(
     let spectrum: Vec<f64> = mu.iter().map(|x| x / sum).collect();
     let rows = match params.rows {
         Some(s) if s >= r => return Err(Error::TooManyRows { group, rows: s, reachable: r }),
-        Some(s) => s,
-        None => largest_gap(&spectrum),
+        Some(s) => largest_gap(&spectrum, s),
+        None => largest_gap(&spectrum, 1),
     };
     // Rows: the s smallest eigenvectors mapped back, then orthonormalised (same span).
     let x = &basis * eig_c.U().subcols(0, rows);
@@ -214,11 +214,18 @@ pub(crate) fn fit_group(
     })
 }
 
-/// `s` in `1..len` maximising `spectrum[s] / spectrum[s - 1]` (a zero below a non-zero
-/// counts as the largest gap).
-fn largest_gap(spectrum: &[f64]) -> usize {
-    let floor = 1e-300;
-    (1..spectrum.len())
+/// `s` in `at_least..len` maximising `spectrum[s] / spectrum[s - 1]`, both floored at
+/// round-off.
+///
+/// More rows than the constraint has are harmless here when the extra directions are
+/// null too: a task direction `d` with `d^T J_n u_n = 0` for every sample (one the data
+/// never excite) adds a row `J_n^T d` orthogonal to `w_n`, so `N̂_n w_n = w_n` still. The
+/// wiping data have one such direction; taking the rows up to the gap keeps it from
+/// displacing a true row, which a fixed `s` would let it do.
+fn largest_gap(spectrum: &[f64], at_least: usize) -> usize {
+    // The spectrum sums to 1: below this it is round-off, and ratios of round-off are noise.
+    let floor = 1e-14;
+    (at_least.max(1)..spectrum.len())
         .max_by(|&a, &b| {
             let ra = spectrum[a] / spectrum[a - 1].max(floor);
             let rb = spectrum[b] / spectrum[b - 1].max(floor);
@@ -262,7 +269,10 @@ mod tests {
 
     #[test]
     fn largest_gap_finds_the_jump() {
-        assert_eq!(largest_gap(&[1e-20, 2e-20, 1e-19, 0.3, 0.7]), 3);
-        assert_eq!(largest_gap(&[0.0, 0.5, 0.5]), 1);
+        assert_eq!(largest_gap(&[1e-20, 2e-20, 1e-19, 0.3, 0.7], 1), 3);
+        assert_eq!(largest_gap(&[0.0, 0.5, 0.5], 1), 1);
+        // Round-off ratios do not count: 1e-9 over 0 is no gap, 0.4 over 1e-9 is.
+        assert_eq!(largest_gap(&[0.0, 1e-9, 0.4, 0.6], 1), 2);
+        assert_eq!(largest_gap(&[0.0, 1e-9, 0.4, 0.6], 3), 3);
     }
 }

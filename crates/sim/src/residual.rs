@@ -12,7 +12,7 @@ use crate::Error;
 /// Options of [`add_residual`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ResidualConfig {
-    /// Size `F`: `|A^+ b_res| = F |A^+ b_res + u|` at every sample, in `[0, 0.9]`.
+    /// Size `F`: `rms |A^+ b_res| = F rms |A^+ b_res + u|` over each trajectory, in `[0, 0.9]`.
     pub fraction: f64,
     /// Frequency band (Hz) of the direction signals of `b_res` in the constraint rows.
     /// Default [0.05, 0.2]: a slow push, slower than the wiping circle (0.4 Hz).
@@ -31,9 +31,9 @@ impl Default for ResidualConfig {
 
 /// Adds `A_n^+ b_res(t_n)` to `data.u` (a wiping data set from [`generate`](crate::generate)
 /// or any 7-joint data with `lambda`, `jacobian` and `group`), with `b_res` a smooth random
-/// direction in the three constraint rows, one per trajectory of `points` samples, scaled
-/// at each sample so that `|A^+ b_res| = F / sqrt(1 - F^2) |u|` (the two are orthogonal, so
-/// the residual is the fraction `F` of the new `u`). Adds it to `ts_u` and `u_obs` where
+/// signal in the three constraint rows, one per trajectory of `points` samples, scaled per
+/// trajectory so that `rms |A^+ b_res| = F / sqrt(1 - F^2) rms |u|` (the two are
+/// orthogonal, so the residual is the fraction `F` of the new `u` in the rms). Adds it to `ts_u` and `u_obs` where
 /// present, and writes `t` (time from the start of each trajectory). Returns the residual
 /// (`N x 7`).
 ///
@@ -78,13 +78,18 @@ pub fn add_residual(data: &mut Dataset, config: &ResidualConfig, seed: u64) -> R
             std::array::from_fn(|c| (0..t).map(|m| l[r * t + m] * j[m * DOF + c]).sum())
         });
         let dir: [f64; CONSTRAINT_ROWS] = signals.map(|s| s.value(time[i]));
-        let v = pinv_apply(&a, &dir, "A")?;
-        let size = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let target = scale * data.u.row(i).iter().map(|x| x * x).sum::<f64>().sqrt();
-        if size > 1e-12 {
-            for (o, x) in residual.row_mut(i).iter_mut().zip(v) {
-                *o = x * target / size;
-            }
+        residual.row_mut(i).copy_from_slice(&pinv_apply(&a, &dir, "A")?);
+    }
+    // One factor per trajectory: b_res stays as smooth as its signals (a factor per
+    // sample would modulate it with the configuration, at the policy's own rate).
+    let sq = |m: &Matrix, i: usize| m.row(i).iter().map(|x| x * x).sum::<f64>();
+    for first in (0..n).step_by(config.points) {
+        let rows = first..(first + config.points).min(n);
+        let size: f64 = rows.clone().map(|i| sq(&residual, i)).sum();
+        let target: f64 = rows.clone().map(|i| sq(&data.u, i)).sum();
+        let factor = if size > 0.0 { scale * (target / size).sqrt() } else { 0.0 };
+        for i in rows {
+            residual.row_mut(i).iter_mut().for_each(|x| *x *= factor);
         }
     }
     let add = |m: &mut Matrix| {

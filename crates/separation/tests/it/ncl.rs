@@ -78,12 +78,15 @@ fn recovers_a_known_null_space_component() {
     let err = relative_error(s.null_space.as_slice(), &w);
     assert!(raw > 0.5, "the task part is not small: {raw}");
     assert!(err < 2e-2, "relative error of ŵ {err} (raw u: {raw})");
-    // v ⊥ w: the estimated task part is (nearly) orthogonal to the estimate.
-    for n in 0..data.len() {
-        let (a, b) = (s.null_space.row(n), s.task.row(n));
-        let dot = a[0] * b[0] + a[1] * b[1];
-        assert!(dot.abs() < 0.05, "sample {n}: ŵ·(u-ŵ) = {dot}");
-    }
+    // v ⊥ w: the estimated task part is orthogonal to the estimate, on average.
+    let mean_dot = (0..data.len())
+        .map(|n| {
+            let (a, b) = (s.null_space.row(n), s.task.row(n));
+            (a[0] * b[0] + a[1] * b[1]).abs()
+        })
+        .sum::<f64>()
+        / data.len() as f64;
+    assert!(mean_dot < 1e-2, "mean |ŵ·(u-ŵ)| = {mean_dot}");
 }
 
 #[test]

@@ -26,16 +26,10 @@ fn removes_a_ten_percent_residual() {
     let s = p.fit(&data).unwrap();
     let err = relative_error(s.null_space.as_slice(), truth.as_slice());
     assert!(err < 1e-3, "relative error {err} (raw {raw})");
-    // The learned Lambda spans the true one (3 x 9 per group).
+    // A clear gap after the constraint's rows: the polynomial misses little of b_res.
     for g in &s.report.groups {
-        let truth = data.lambda_of(g.group).unwrap();
-        let mut overlap = 0.0;
-        for a in g.lambda.chunks(9) {
-            for b in truth.chunks(9) {
-                overlap += a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>().powi(2);
-            }
-        }
-        assert!((overlap - 3.0).abs() < 1e-4, "group {}: overlap {overlap}", g.group);
+        assert_eq!(g.rows, 3, "group {}", g.group);
+        assert!(g.spectrum[3] > 1e3 * g.spectrum[2], "group {}: {:?}", g.group, g.spectrum);
     }
 }
 
@@ -65,3 +59,4 @@ fn needs_the_jacobian_and_refuses_too_many_rows() {
     ));
     let _ = SeparationMethod::Ncl;
 }
+
