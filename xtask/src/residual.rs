@@ -154,7 +154,7 @@ fn trial(fraction: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Score>>
 
 /// Runs the experiment.
 pub fn run(o: &Options) -> anyhow::Result<()> {
-    let (configs, trials) = if o.quick { (4, 1) } else { (25, 10) };
+    let (configs, trials) = if o.quick { (4, 1) } else { (25, 3) };
     let residuals: &[f64] = if o.quick { &[0.0, 0.1] } else { &RESIDUALS };
     let tasks: Vec<(usize, usize)> =
         (0..residuals.len()).flat_map(|r| (0..trials).map(move |k| (r, k))).collect();

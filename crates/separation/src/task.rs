@@ -27,7 +27,12 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// Eigenvalues of `G` below this fraction of the largest are directions no `J_n` reaches.
-const REACH_TOLERANCE: f64 = 1e-10;
+/// Not round-off: a barely reached direction, whitened, becomes a row whose `J_n^T x` is
+/// tiny and of arbitrary direction, and projecting it out takes a random part of `w`.
+const REACH_TOLERANCE: f64 = 1e-6;
+/// A task direction whose share of the raw `sum_n v_n v_n^T` (whitened) is below this is
+/// one the data never excite.
+const UNEXCITED: f64 = 1e-10;
 
 /// The fit of one constraint set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,6 +129,7 @@ pub(crate) fn fit_group(
         return Err(Error::TooFewSamples { group, samples: idx.len(), what: "polynomial task model", needed });
     }
     let mut m = Mat::<f64>::zeros(t, t);
+    let mut m_raw = Mat::<f64>::zeros(t, t);
     let mut g = Mat::<f64>::zeros(t, t);
     let mut total = 0.0;
     for demo in demonstrations(idx, time) {
@@ -139,6 +145,13 @@ pub(crate) fn fit_group(
                 Some(time) => w.iter().map(|&n| time[n]).collect(),
                 None => w.iter().map(|&n| n as f64).collect(),
             };
+            for row in &v {
+                for a in 0..t {
+                    for b in 0..t {
+                        m_raw[(a, b)] += row[a] * row[b];
+                    }
+                }
+            }
             detrend(&mut v, &times, params.degree);
             for row in &v {
                 for a in 0..t {
@@ -175,13 +188,29 @@ pub(crate) fn fit_group(
     let mu: Vec<f64> = (0..r).map(|i| eig_c.S()[i].max(0.0)).collect();
     let sum: f64 = mu.iter().sum::<f64>().max(f64::MIN_POSITIVE);
     let spectrum: Vec<f64> = mu.iter().map(|x| x / sum).collect();
-    let rows = match params.rows {
+    // The near-null block of the detrended problem: every direction up to the gap. With
+    // `s` asked, the block can hold more than the constraint: directions the data never
+    // excite (harmless, see `largest_gap`) and slow null-space motion the detrending
+    // emptied (harmful). The raw `sum_n v_n v_n^T` tells them apart: within the block the
+    // rows are taken in ascending raw energy, the `s` asked and then any further one the
+    // raw data do not move along either.
+    let block = match params.rows {
         Some(s) if s >= r => return Err(Error::TooManyRows { group, rows: s, reachable: r }),
         Some(s) => largest_gap(&spectrum, s),
         None => largest_gap(&spectrum, 1),
     };
-    // Rows: the s smallest eigenvectors mapped back, then orthonormalised (same span).
-    let x = &basis * eig_c.U().subcols(0, rows);
+    let z = eig_c.U().subcols(0, block).to_owned();
+    let c_raw = basis.transpose() * &m_raw * &basis;
+    let trace: f64 = (0..r).map(|i| c_raw[(i, i)]).sum::<f64>().max(f64::MIN_POSITIVE);
+    let in_block = z.transpose() * &c_raw * &z;
+    let eig_z = in_block
+        .as_ref()
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|_| Error::Factorisation { group, what: "eigendecomposition of the raw M" })?;
+    let asked = params.rows.unwrap_or(block);
+    let rows = (asked..block).find(|&k| eig_z.S()[k] / trace > UNEXCITED).unwrap_or(block);
+    // Rows: mapped back to the task space, then orthonormalised (same span).
+    let x = &basis * &z * eig_z.U().subcols(0, rows);
     let mut lambda: Vec<Vec<f64>> = Vec::with_capacity(rows);
     for k in 0..rows {
         let mut row: Vec<f64> = (0..t).map(|a| x[(a, k)]).collect();

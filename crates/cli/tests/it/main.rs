@@ -7,4 +7,5 @@ mod jacobians;
 mod learn_constraint;
 mod overflow;
 mod policy;
+mod separate;
 mod simulate;

@@ -60,3 +60,4 @@ fn needs_the_jacobian_and_refuses_too_many_rows() {
     let _ = SeparationMethod::Ncl;
 }
 
+
