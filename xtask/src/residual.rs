@@ -14,7 +14,9 @@
 //! 4. The error of `ŵ` against the true `ns_u`: `|ŵ - ns_u| / |ns_u|` over the training set.
 
 use anyhow::Context;
-use nullspace_constraints::{ConstraintMethod, ConstraintParams, ConstraintTruth, GroupedConstraints};
+use nullspace_constraints::{
+    ConstraintMethod, ConstraintParams, ConstraintTruth, GroupedConstraints,
+};
 use nullspace_data::{Dataset, Matrix, Split};
 use nullspace_eval::PolicyTruth;
 use nullspace_policy::{FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields};
@@ -24,7 +26,9 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::common::{derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options};
+use crate::common::{
+    derive_seed, progress, write_atomic, write_json, write_markdown, MeanStd, Options,
+};
 use crate::plot::{draw_legend, plot_err, swatch};
 
 /// Residual sizes, fractions of `|u|`.
@@ -162,7 +166,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let results: Vec<Vec<Score>> = tasks
         .par_iter()
         .map(|&(r, k)| {
-            let out = trial(residuals[r], configs, derive_seed(o.seed, (r * 1000 + k) as u64));
+            // The same data and residual signals at every size: only F changes between rows.
+            let out = trial(residuals[r], configs, derive_seed(o.seed, k as u64));
             bar.inc(1);
             out.with_context(|| format!("residual {} trial {k}", residuals[r]))
         })
@@ -216,7 +221,8 @@ fn plot(rows: &[Row]) -> anyhow::Result<String> {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
         let lo = rows.iter().map(|r| r.log10_nppe.mean).fold(0.0, f64::min).floor() - 1.0;
-        let hi = rows.iter().map(|r| r.log10_nppe.mean).fold(f64::NEG_INFINITY, f64::max).ceil() + 1.0;
+        let hi =
+            rows.iter().map(|r| r.log10_nppe.mean).fold(f64::NEG_INFINITY, f64::max).ceil() + 1.0;
         let xmax = rows.iter().map(|r| r.residual).fold(0.0, f64::max).max(0.01);
         let mut chart = ChartBuilder::on(&root)
             .caption("log10 nPPE against the residual task part", ("sans-serif", 18))

@@ -35,15 +35,18 @@ fn bench(c: &mut Criterion) {
     }
     let one = data.subset(&data.indices_of_group(0));
     let ncl = SeparationParams { method: SeparationMethod::Ncl, ..Default::default() };
-    group.bench_with_input(BenchmarkId::new("ncl", format!("{}x1group", one.len())), &one, |b, d| {
-        b.iter(|| ncl.fit(d).map(|s| s.null_space))
-    });
+    group.bench_with_input(
+        BenchmarkId::new("ncl", format!("{}x1group", one.len())),
+        &one,
+        |b, d| b.iter(|| ncl.fit(d).map(|s| s.null_space)),
+    );
     group.finish();
 
     // The peer, on the same data, in this run.
     let dir = std::env::temp_dir().join(format!("nullspace-separate-bench-{}", std::process::id()));
     let file = dir.join("data.npz");
-    let written = std::fs::create_dir_all(&dir).is_ok() && nullspace_data::write(&file, &data).is_ok();
+    let written =
+        std::fs::create_dir_all(&dir).is_ok() && nullspace_data::write(&file, &data).is_ok();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/separate_peer.py");
     let p = params.check().map(|v| *v.params());
     let out = match (written, p) {
@@ -64,7 +67,8 @@ fn bench(c: &mut Criterion) {
             let mut it = text.split_whitespace().map(|s| s.parse::<f64>().unwrap_or(f64::NAN));
             let (secs, err) = (it.next().unwrap_or(f64::NAN), it.next().unwrap_or(f64::NAN));
             let truth = data.ns_u.as_ref().map(|m| m.as_slice().to_vec()).unwrap_or_default();
-            let num: f64 = ours.null_space.as_slice().iter().zip(&truth).map(|(a, b)| (a - b).powi(2)).sum();
+            let num: f64 =
+                ours.null_space.as_slice().iter().zip(&truth).map(|(a, b)| (a - b).powi(2)).sum();
             let ours_err = (num / truth.iter().map(|b| b * b).sum::<f64>()).sqrt();
             println!(
                 "peer (numpy/scipy, best of 10): {secs:.4} s, error {err:.3e}; ours (one call, current pool): {rust:.4} s, error {ours_err:.3e}; ratio {:.1}x",

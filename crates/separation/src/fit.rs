@@ -124,8 +124,8 @@ impl ValidSeparationParams {
         let task: Vec<f64> = u.iter().zip(&w).map(|(a, b)| a - b).collect();
         let norm2 = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
         let kept = if norm2(u) > 0.0 { (norm2(&w) / norm2(u)).sqrt() } else { 0.0 };
-        let objective = reports.iter().map(|r| r.objective * r.samples as f64).sum::<f64>()
-            / n.max(1) as f64;
+        let objective =
+            reports.iter().map(|r| r.objective * r.samples as f64).sum::<f64>() / n.max(1) as f64;
         let iterations = reports.iter().map(|r| r.iterations).max().unwrap_or(0);
         // Shapes are those of `u`, so these constructions cannot fail; map anyway.
         let to_matrix = |v: Vec<f64>| {
@@ -157,7 +157,12 @@ fn check_finite(what: &'static str, v: &[f64], cols: usize) -> Result<()> {
     }
 }
 
-fn separate_group(data: &Dataset, p: &SeparationParams, group: i64, idx: &[usize]) -> Result<GroupOut> {
+fn separate_group(
+    data: &Dataset,
+    p: &SeparationParams,
+    group: i64,
+    idx: &[usize],
+) -> Result<GroupOut> {
     let (q, nx) = (data.action_dim(), data.state_dim());
     let u_all = data.u.view();
     let sub = |m: MatRef<'_, f64>, cols: usize| {
@@ -189,10 +194,10 @@ fn separate_group(data: &Dataset, p: &SeparationParams, group: i64, idx: &[usize
             })
         }
         SeparationMethod::TaskVelocity => {
-            let jac = data.jacobian.as_ref().ok_or(Error::MissingArray {
-                method: p.method.name(),
-                array: "jacobian",
-            })?;
+            let jac = data
+                .jacobian
+                .as_ref()
+                .ok_or(Error::MissingArray { method: p.method.name(), array: "jacobian" })?;
             let fit = fit_group(jac, u_all, data.t.as_deref(), idx, p, group)?;
             let lambda = faer::Mat::from_fn(fit.rows, fit.t, |i, j| fit.lambda[i * fit.t + j]);
             let model = ConstraintModel::new(lambda)?;

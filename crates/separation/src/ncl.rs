@@ -313,7 +313,10 @@ pub fn fit_ncl(
             }
         }
     }
-    Ok((NclModel { features, weights: w }, LmReport { objective_history: history, iterations, converged }))
+    Ok((
+        NclModel { features, weights: w },
+        LmReport { objective_history: history, iterations, converged },
+    ))
 }
 
 #[cfg(test)]

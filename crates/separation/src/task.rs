@@ -55,9 +55,7 @@ pub struct TaskVelocityFit {
 pub(crate) fn demonstrations(idx: &[usize], t: Option<&[f64]>) -> Vec<Vec<usize>> {
     let mut out: Vec<Vec<usize>> = Vec::new();
     for (k, &i) in idx.iter().enumerate() {
-        let new = k == 0
-            || idx[k - 1] + 1 != i
-            || t.is_some_and(|t| t[i] <= t[idx[k - 1]]);
+        let new = k == 0 || idx[k - 1] + 1 != i || t.is_some_and(|t| t[i] <= t[idx[k - 1]]);
         if new {
             out.push(Vec::new());
         }
@@ -84,9 +82,8 @@ pub(crate) fn windows(demo: &[usize], window: usize) -> Vec<&[usize]> {
 /// degree `degree` in `times` (orthonormal basis by modified Gram-Schmidt, twice).
 pub(crate) fn detrend(v: &mut [Vec<f64>], times: &[f64], degree: usize) {
     let len = times.len();
-    let (lo, hi) = times.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-        (l.min(x), h.max(x))
-    });
+    let (lo, hi) =
+        times.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
     let mid = 0.5 * (lo + hi);
     let half = if hi > lo { 0.5 * (hi - lo) } else { 1.0 };
     let tau: Vec<f64> = times.iter().map(|x| (x - mid) / half).collect();
@@ -108,8 +105,8 @@ pub(crate) fn detrend(v: &mut [Vec<f64>], times: &[f64], degree: usize) {
     let t = v.first().map_or(0, Vec::len);
     for col in 0..t {
         for e in &basis {
-            let c: f64 = (0..len).map(|k| v[k][col] * e[k]).sum();
-            (0..len).for_each(|k| v[k][col] -= c * e[k]);
+            let c: f64 = v.iter().zip(e).map(|(row, x)| row[col] * x).sum();
+            v.iter_mut().zip(e).for_each(|(row, x)| row[col] -= c * x);
         }
     }
 }
@@ -126,7 +123,12 @@ pub(crate) fn fit_group(
     let (t, q) = (jacobian.rows(), jacobian.cols());
     let needed = params.degree + 2;
     if idx.len() < needed {
-        return Err(Error::TooFewSamples { group, samples: idx.len(), what: "polynomial task model", needed });
+        return Err(Error::TooFewSamples {
+            group,
+            samples: idx.len(),
+            what: "polynomial task model",
+            needed,
+        });
     }
     let mut m = Mat::<f64>::zeros(t, t);
     let mut m_raw = Mat::<f64>::zeros(t, t);
@@ -181,10 +183,10 @@ pub(crate) fn fit_group(
     // Whitened basis of the reachable task space: columns R_i / sqrt(d_i).
     let basis = Mat::from_fn(t, r, |a, k| eig_g.U()[(a, reach[k])] / eig_g.S()[reach[k]].sqrt());
     let c = basis.transpose() * &m * &basis;
-    let eig_c = c
-        .as_ref()
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|_| Error::Factorisation { group, what: "eigendecomposition of the detrended M" })?;
+    let eig_c = c.as_ref().self_adjoint_eigen(Side::Lower).map_err(|_| Error::Factorisation {
+        group,
+        what: "eigendecomposition of the detrended M",
+    })?;
     let mu: Vec<f64> = (0..r).map(|i| eig_c.S()[i].max(0.0)).collect();
     let sum: f64 = mu.iter().sum::<f64>().max(f64::MIN_POSITIVE);
     let spectrum: Vec<f64> = mu.iter().map(|x| x / sum).collect();

@@ -40,7 +40,11 @@ impl Default for ResidualConfig {
 /// # Errors
 /// [`Error::InvalidRequest`] for a fraction outside `[0, 0.9]`, zero `points`, a data set
 /// without `jacobian` or `lambda` or not 7-joint with 3 constraint rows, or a singular `A`.
-pub fn add_residual(data: &mut Dataset, config: &ResidualConfig, seed: u64) -> Result<Matrix, Error> {
+pub fn add_residual(
+    data: &mut Dataset,
+    config: &ResidualConfig,
+    seed: u64,
+) -> Result<Matrix, Error> {
     let bad = |what: &'static str, value: String, reason: &'static str| Error::InvalidRequest {
         what,
         value,
@@ -49,7 +53,7 @@ pub fn add_residual(data: &mut Dataset, config: &ResidualConfig, seed: u64) -> R
     if !(0.0..=0.9).contains(&config.fraction) {
         return Err(bad("fraction", config.fraction.to_string(), "must be in [0, 0.9]"));
     }
-    if config.points == 0 || !(config.dt > 0.0) {
+    if config.points == 0 || config.dt.is_nan() || config.dt <= 0.0 {
         return Err(bad("points", config.points.to_string(), "points and dt must be positive"));
     }
     let n = data.len();
@@ -57,27 +61,35 @@ pub fn add_residual(data: &mut Dataset, config: &ResidualConfig, seed: u64) -> R
         return Err(bad("data", String::new(), "needs jacobian and lambda"));
     };
     let t = jac.rows();
-    if data.u.cols() != DOF || jac.cols() != DOF || lambda.rows() != CONSTRAINT_ROWS || lambda.cols() != t {
-        return Err(bad("data", format!("{}x{}x{}", jac.len(), t, jac.cols()), "needs 7 joints and 3 x t lambda"));
+    if data.u.cols() != DOF
+        || jac.cols() != DOF
+        || lambda.rows() != CONSTRAINT_ROWS
+        || lambda.cols() != t
+    {
+        return Err(bad(
+            "data",
+            format!("{}x{}x{}", jac.len(), t, jac.cols()),
+            "needs 7 joints and 3 x t lambda",
+        ));
     }
     let mut residual = Matrix::zeros(n, DOF);
     let mut signals = [SmoothSignal::flat(); CONSTRAINT_ROWS];
     let scale = config.fraction / (1.0 - config.fraction * config.fraction).sqrt();
     let mut time = vec![0.0; n];
-    for i in 0..n {
+    for (i, time_i) in time.iter_mut().enumerate() {
         let (episode, k) = (i / config.points, i % config.points);
         if k == 0 {
             let mut rng = stream(seed, Domain::Residual, episode as u64, 0);
             signals = std::array::from_fn(|_| SmoothSignal::draw(&mut rng, config.band));
         }
-        time[i] = k as f64 * config.dt;
+        *time_i = k as f64 * config.dt;
         let g = data.group_of(i);
         let l = lambda.matrix(usize::try_from(g).unwrap_or(usize::MAX).min(lambda.len() - 1));
         let j = jac.matrix(i);
         let a: [[f64; DOF]; CONSTRAINT_ROWS] = std::array::from_fn(|r| {
             std::array::from_fn(|c| (0..t).map(|m| l[r * t + m] * j[m * DOF + c]).sum())
         });
-        let dir: [f64; CONSTRAINT_ROWS] = signals.map(|s| s.value(time[i]));
+        let dir: [f64; CONSTRAINT_ROWS] = signals.map(|s| s.value(*time_i));
         residual.row_mut(i).copy_from_slice(&pinv_apply(&a, &dir, "A")?);
     }
     // One factor per trajectory: b_res stays as smooth as its signals (a factor per

@@ -25,16 +25,17 @@ fn replaces_u_keeps_u_obs_and_the_rest() {
     let dir = tempfile::tempdir().unwrap();
     let (input, data) = residual_data(dir.path());
     let out = dir.path().join("out.npz");
-    let res = bin()
-        .args(["separate", "--data", path(&input), "--out", path(&out)])
-        .output()
-        .unwrap();
+    let res =
+        bin().args(["separate", "--data", path(&input), "--out", path(&out)]).output().unwrap();
     assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
     let stdout = String::from_utf8_lossy(&res.stdout);
     assert!(stdout.contains("task-velocity") && stdout.contains("error against ns_u"), "{stdout}");
     let sep = nullspace_data::read(&out).unwrap();
     assert_eq!(sep.u_obs.as_ref(), Some(&data.u));
-    assert_eq!((&sep.x, &sep.jacobian, &sep.group, &sep.ns_u), (&data.x, &data.jacobian, &data.group, &data.ns_u));
+    assert_eq!(
+        (&sep.x, &sep.jacobian, &sep.group, &sep.ns_u),
+        (&data.x, &data.jacobian, &data.group, &data.ns_u)
+    );
     let truth = data.ns_u.as_ref().unwrap().as_slice();
     assert!(relative_error(data.u.as_slice(), truth) > 0.09);
     assert!(relative_error(sep.u.as_slice(), truth) < 1e-3);
@@ -46,7 +47,17 @@ fn ncl_runs_with_models_and_bad_input_is_refused() {
     let (input, data) = residual_data(dir.path());
     let out = dir.path().join("ncl.npz");
     let res = bin()
-        .args(["separate", "--data", path(&input), "--method", "ncl", "--models", "5", "--out", path(&out)])
+        .args([
+            "separate",
+            "--data",
+            path(&input),
+            "--method",
+            "ncl",
+            "--models",
+            "5",
+            "--out",
+            path(&out),
+        ])
         .output()
         .unwrap();
     assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
@@ -56,7 +67,17 @@ fn ncl_runs_with_models_and_bad_input_is_refused() {
     for (models, needle) in [("0", "models"), ("1000", "group 0")] {
         let bad = dir.path().join(format!("bad{models}.npz"));
         let res = bin()
-            .args(["separate", "--data", path(&input), "--method", "ncl", "--models", models, "--out", path(&bad)])
+            .args([
+                "separate",
+                "--data",
+                path(&input),
+                "--method",
+                "ncl",
+                "--models",
+                models,
+                "--out",
+                path(&bad),
+            ])
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&res.stderr);

@@ -44,7 +44,11 @@ fn without_a_residual_it_changes_nothing() {
 #[test]
 fn picks_the_constraint_rows_from_the_spectrum() {
     let s = SeparationParams::default().fit(&wiping(0.05)).unwrap();
-    assert!(s.report.groups.iter().all(|g| g.rows == 3), "{:?}", s.report.groups.iter().map(|g| g.rows).collect::<Vec<_>>());
+    assert!(
+        s.report.groups.iter().all(|g| g.rows == 3),
+        "{:?}",
+        s.report.groups.iter().map(|g| g.rows).collect::<Vec<_>>()
+    );
 }
 
 #[test]
@@ -59,5 +63,3 @@ fn needs_the_jacobian_and_refuses_too_many_rows() {
     ));
     let _ = SeparationMethod::Ncl;
 }
-
-
