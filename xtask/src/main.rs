@@ -11,6 +11,7 @@ mod fig5;
 mod fig6;
 mod plot;
 mod plot_wiping;
+mod residual;
 mod table1;
 mod table2;
 
@@ -40,6 +41,8 @@ enum Command {
     /// The field's benchmarks (CCL's 2-D toys, a planar arm) with our default policy
     /// learners, beside the CCL toolbox's figures.
     ReproduceBenchmarks(common::Options),
+    /// Constraint and policy errors against a residual task part in u, raw and separated (SPEC 9, 12).
+    ReproduceResidual(common::Options),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -53,5 +56,6 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceDemonstrations(o) => common::in_pool(&o, || demonstrations::run(&o)),
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
         Command::ReproduceBenchmarks(o) => common::in_pool(&o, || benchmarks::run(&o)),
+        Command::ReproduceResidual(o) => common::in_pool(&o, || residual::run(&o)),
     }
 }

@@ -48,6 +48,7 @@ mod learn_constraint;
 mod policy;
 mod rollout;
 mod scale;
+mod separate;
 mod simulate;
 
 /// Learn robot constraints and null-space policies from demonstrations.
@@ -83,6 +84,8 @@ enum Command {
     Import(import::Args),
     /// Run a learned policy in closed loop under the true surface from a file's starts.
     Rollout(rollout::Args),
+    /// Estimate the null-space component of u (task part removed); u_obs keeps the input's u.
+    Separate(separate::Args),
 }
 
 fn main() -> ExitCode {
@@ -96,6 +99,7 @@ fn main() -> ExitCode {
         Command::Predict(args) => policy::predict(args),
         Command::Import(args) => import::run(args),
         Command::Rollout(args) => rollout::run(args),
+        Command::Separate(args) => separate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

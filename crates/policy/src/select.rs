@@ -53,6 +53,10 @@ pub const DEFAULT_FOLDS: usize = 5;
 /// adds up to `(K q)^2` terms to it, so the number of its features is capped at
 /// `max_global_dim / q`.
 pub const DEFAULT_MAX_GLOBAL_DIM: usize = 200;
+/// Local models whose held-out predictions are computed (in parallel) before they are
+/// summed into the scores.
+const MODELS_PER_BLOCK: usize = 64;
+
 /// A validation score above this is reported as a poor fit.
 pub const POOR_FIT: f64 = 0.5;
 
@@ -406,33 +410,37 @@ impl<'a> Validation<'a> {
         // ridge; they are summed below in model order, whatever the thread count.
         let one =
             |ws: &mut Workspace, m: usize| self.local_model_predictions(&problems, ws, m, ridges);
-        let per_model: Vec<Result<Vec<f64>>> = if parallel {
-            (0..k).into_par_iter().map_init(|| Workspace::new(q, p), one).collect()
-        } else {
-            let mut ws = Workspace::new(q, p);
-            (0..k).map(|m| one(&mut ws, m)).collect()
-        };
         let nr = ridges.len();
         let mut numerator = vec![0.0; nr * n * q];
         let mut denominator = vec![0.0; n];
         let mut singular = vec![false; nr];
-        for (m, contributions) in per_model.into_iter().enumerate() {
-            let (idx, w) = self.table.model(m);
-            let Ok(c) = contributions else {
-                // Only a ridge of 0 can fail; mark every ridge of 0.
-                for (r, &ridge) in ridges.iter().enumerate() {
-                    singular[r] |= ridge == 0.0;
-                }
-                continue;
+        // Models in blocks, so that only one block's predictions are held at a time (all of
+        // them would be pairs x ridges x q values: gigabytes on wiping-sized data).
+        let mut ws = Workspace::new(q, p);
+        for block in (0..k).collect::<Vec<_>>().chunks(MODELS_PER_BLOCK) {
+            let per_model: Vec<Result<Vec<f64>>> = if parallel {
+                block.par_iter().map_init(|| Workspace::new(q, p), |ws, &m| one(ws, m)).collect()
+            } else {
+                block.iter().map(|&m| one(&mut ws, m)).collect()
             };
-            for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
-                let s = s as usize;
-                denominator[s] += wt;
-                for r in 0..nr {
-                    let src = &c[(i * nr + r) * q..(i * nr + r + 1) * q];
-                    let dst = &mut numerator[(r * n + s) * q..(r * n + s + 1) * q];
-                    for (o, v) in dst.iter_mut().zip(src) {
-                        *o += v;
+            for (&m, contributions) in block.iter().zip(per_model) {
+                let (idx, w) = self.table.model(m);
+                let Ok(c) = contributions else {
+                    // Only a ridge of 0 can fail; mark every ridge of 0.
+                    for (r, &ridge) in ridges.iter().enumerate() {
+                        singular[r] |= ridge == 0.0;
+                    }
+                    continue;
+                };
+                for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
+                    let s = s as usize;
+                    denominator[s] += wt;
+                    for r in 0..nr {
+                        let src = &c[(i * nr + r) * q..(i * nr + r + 1) * q];
+                        let dst = &mut numerator[(r * n + s) * q..(r * n + s + 1) * q];
+                        for (o, v) in dst.iter_mut().zip(src) {
+                            *o += v;
+                        }
                     }
                 }
             }

@@ -57,6 +57,7 @@ mod frame;
 mod generate;
 mod linalg;
 mod policy;
+mod residual;
 mod rng;
 mod rollout;
 mod surface;
@@ -77,6 +78,7 @@ pub use rollout::{
     path_metrics, rollout, Controller, ControllerError, FnController, PathMetrics, Rollout,
     RolloutConfig, RolloutStart,
 };
+pub use residual::{add_residual, ResidualConfig};
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};
 pub use toys::{
     generate_planar_arm, generate_toy, planar_jacobian, planar_policy, PlanarArmConfig, ToyConfig,

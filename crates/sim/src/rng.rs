@@ -18,10 +18,12 @@ pub(crate) enum Domain {
     Episode = 2,
     /// Person-like demonstration `(orientation, repeat)`: redraws, drifts, encoder noise.
     Demonstration = 3,
+    /// Residual task part of trajectory `e` added to wiping data.
+    Residual = 4,
     /// The 2-D toy benchmark (one stream for the whole set).
-    Toy = 4,
+    Toy = 5,
     /// Planar-arm benchmark trajectory `g`.
-    Planar = 5,
+    Planar = 6,
 }
 
 pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {
@@ -42,6 +44,7 @@ mod tests {
             Domain::Configuration,
             Domain::Episode,
             Domain::Demonstration,
+            Domain::Residual,
             Domain::Toy,
             Domain::Planar,
         ] {

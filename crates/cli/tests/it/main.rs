@@ -8,4 +8,5 @@ mod learn_constraint;
 mod overflow;
 mod policy;
 mod rollout;
+mod separate;
 mod simulate;
