@@ -74,11 +74,11 @@ pub use frame::EeFrame;
 pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
+pub use residual::{add_residual, ResidualConfig};
 pub use rollout::{
     path_metrics, rollout, Controller, ControllerError, FnController, PathMetrics, Rollout,
     RolloutConfig, RolloutStart,
 };
-pub use residual::{add_residual, ResidualConfig};
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};
 pub use toys::{
     generate_planar_arm, generate_toy, planar_jacobian, planar_policy, PlanarArmConfig, ToyConfig,
