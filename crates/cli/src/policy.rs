@@ -161,7 +161,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         let best = chosen.best();
         say!(
             "chose {} with width {} and ridge {} by {}-fold cross-validation over {} ({} \
-             candidates); held-out residual {:.3} of predicting zero",
+             candidates); held-out residual {:.2e} of predicting zero",
             best.model.name(),
             number(best.width),
             number(best.ridge),
