@@ -49,15 +49,25 @@ struct Problem {
     test: Dataset,
     /// CPL: the learned projectors of the training samples.
     projectors: Option<nullspace_data::Stack>,
+    /// The true projectors of the test samples (for nCPE).
+    test_projectors: nullspace_data::Stack,
+}
+
+/// The true projectors `N_n` of every sample of `test`.
+fn true_projectors(test: &Dataset) -> anyhow::Result<nullspace_data::Stack> {
+    let truth = GroupedConstraints::from_lambdas(test.lambda.as_ref().context("lambda")?.view())?;
+    Ok(truth.projectors(test.jacobian()?.view(), test.group.as_deref())?)
 }
 
 fn toy(policy: ToyPolicy, name: &'static str, seed: u64) -> anyhow::Result<Problem> {
     let cfg = ToyConfig { policy, ..Default::default() };
+    let test = generate_toy(&cfg, derive_seed(seed, 2))?;
     Ok(Problem {
         name,
         method: "ccl",
         train: generate_toy(&cfg, derive_seed(seed, 1))?,
-        test: generate_toy(&cfg, derive_seed(seed, 2))?,
+        test_projectors: true_projectors(&test)?,
+        test,
         projectors: None,
     })
 }
@@ -79,7 +89,8 @@ fn planar(seed: u64, method: &'static str) -> anyhow::Result<Problem> {
     } else {
         None
     };
-    Ok(Problem { name: "planar-arm", method, train, test, projectors })
+    let test_projectors = true_projectors(&test)?;
+    Ok(Problem { name: "planar-arm", method, train, test, projectors, test_projectors })
 }
 
 impl Problem {
@@ -89,15 +100,11 @@ impl Problem {
 
     /// nUPE and nCPE of `policy` on the test set (true projectors).
     fn score(&self, policy: &Policy) -> anyhow::Result<(f64, f64)> {
-        let truth =
-            GroupedConstraints::from_lambdas(self.test.lambda.as_ref().context("lambda")?.view())?;
-        let projectors =
-            truth.projectors(self.test.jacobian()?.view(), self.test.group.as_deref())?;
         let pred = policy.predict(self.test.x.view())?;
         let t = PolicyTruth {
             pi: self.test.pi.as_ref().context("pi")?.view(),
             ns_u: self.test.ns_u.as_ref().context("ns_u")?.view(),
-            projectors: Some(projectors.view()),
+            projectors: Some(self.test_projectors.view()),
         };
         let s = policy_scores(&t, pred.as_ref())?;
         Ok((s.nupe, s.ncpe.context("ncpe")?))

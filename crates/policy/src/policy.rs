@@ -356,7 +356,7 @@ impl PolicyParams {
         projection: Projection<'_>,
         fields: &ReceptiveFields,
     ) -> Result<PolicyFit> {
-        let data = self.training_set(x, ns_u, projection, fields)?;
+        let data = self.training_set(x, ns_u, projection, fields.dim())?;
         let t0 = Instant::now();
         let table = fields.weights_row_major(&data.xs);
         let weights = t0.elapsed().as_secs_f64();
@@ -380,7 +380,7 @@ impl PolicyParams {
         fields: &ReceptiveFields,
         table: &WeightTable,
     ) -> Result<PolicyFit> {
-        let data = self.training_set(x, ns_u, projection, fields)?;
+        let data = self.training_set(x, ns_u, projection, fields.dim())?;
         if table.models() != fields.len() {
             return Err(Error::DimensionMismatch {
                 what: "weight table models",
@@ -459,7 +459,7 @@ impl PolicyParams {
         x: MatRef<'_, f64>,
         ns_u: MatRef<'_, f64>,
         projection: Projection<'a>,
-        fields: &ReceptiveFields,
+        state_dim: usize,
     ) -> Result<TrainingSet<'a>> {
         let (n, d, q) = (x.nrows(), x.ncols(), ns_u.ncols());
         if n == 0 {
@@ -475,10 +475,10 @@ impl PolicyParams {
                 found: ns_u.nrows(),
             });
         }
-        if d != fields.dim() {
+        if d != state_dim {
             return Err(Error::DimensionMismatch {
                 what: "states x columns",
-                expected: fields.dim(),
+                expected: state_dim,
                 found: d,
             });
         }

@@ -235,12 +235,14 @@ impl SelectionParams {
         let mut placed = Vec::new();
         // Narrow fields are skipped only when there is something else to choose.
         let skip_starved = self.families().count() > 1;
+        // What does not depend on the candidate: the checked data, each sample's targets.
+        let probe = PolicyParams { ridge: 0.0, parallel: self.parallel, ..Default::default() };
+        let data = probe.training_set(x, ns_u, projection, x.ncols())?;
+        let observed = Observed::of(&data);
         for (model, width) in self.families() {
             let rf =
                 ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
-            let probe = PolicyParams { ridge: 0.0, parallel: self.parallel, ..Default::default() };
-            let data = probe.training_set(x, ns_u, projection, &rf)?;
-            let validation = Validation::new(&data, &rf, &assignment);
+            let validation = Validation::new(&observed, &rf, &assignment);
             let residuals = match model {
                 PolicyModel::LocalLinear if skip_starved && validation.starved() => {
                     vec![None; self.ridges.len()]
@@ -354,24 +356,38 @@ impl Folds {
     }
 }
 
-/// The cross-validation of one width: every model family and ridge.
-struct Validation<'a> {
+/// The training data and what every candidate's score needs of them.
+struct Observed<'a> {
     data: &'a TrainingSet<'a>,
-    fields: &'a ReceptiveFields,
-    folds: &'a Folds,
     targets: Targets,
-    table: WeightTable,
     /// `|ns_u_s|^2` of every sample.
     norms: Vec<f64>,
 }
 
-impl<'a> Validation<'a> {
-    fn new(data: &'a TrainingSet<'a>, fields: &'a ReceptiveFields, folds: &'a Folds) -> Self {
+impl<'a> Observed<'a> {
+    fn of(data: &'a TrainingSet<'a>) -> Self {
         let q = data.q;
         let targets = crate::policy::targets(&data.us, q, &data.projection);
-        let table = fields.weights_row_major(&data.xs);
         let norms = data.us.chunks_exact(q).map(|u| u.iter().map(|v| v * v).sum()).collect();
-        Self { data, fields, folds, targets, table, norms }
+        Self { data, targets, norms }
+    }
+}
+
+/// The cross-validation of one set of receptive fields: every ridge.
+struct Validation<'a> {
+    data: &'a TrainingSet<'a>,
+    fields: &'a ReceptiveFields,
+    folds: &'a Folds,
+    targets: &'a Targets,
+    norms: &'a [f64],
+    table: WeightTable,
+}
+
+impl<'a> Validation<'a> {
+    fn new(observed: &'a Observed<'a>, fields: &'a ReceptiveFields, folds: &'a Folds) -> Self {
+        let table = fields.weights_row_major(&observed.data.xs);
+        let Observed { data, targets, norms } = observed;
+        Self { data, fields, folds, targets, norms, table }
     }
 
     /// Whether most local models rest on fewer effective samples (Kish) than the `n + 1`
@@ -403,7 +419,7 @@ impl<'a> Validation<'a> {
         let p = d + 1;
         let zs = self.fields.standardise_rows(&self.data.xs);
         let problems =
-            LocalProblems { fields: self.fields, zs: &zs, targets: &self.targets, q, ridge: 0.0 };
+            LocalProblems { fields: self.fields, zs: &zs, targets: self.targets, q, ridge: 0.0 };
         let k = self.fields.len();
         let n = self.norms.len();
         // Each model returns its weighted held-out predictions, pair by pair and ridge by
@@ -479,16 +495,17 @@ impl<'a> Validation<'a> {
         let p = d + 1;
         let nf = self.folds.folds;
         let (idx, w) = self.table.model(m);
+        // Positions (in table order) of this model's samples, fold by fold.
+        let mut by_fold = vec![Vec::new(); nf];
+        for (i, &s) in idx.iter().enumerate() {
+            by_fold[self.folds.of[s as usize] as usize].push(i);
+        }
         // Each fold's packed normal equations of this model.
         let mut packed_m = Vec::with_capacity(nf);
         let mut packed_r = Vec::with_capacity(nf);
-        for f in 0..nf {
-            let (fi, fw): (Vec<u32>, Vec<f64>) = idx
-                .iter()
-                .zip(w)
-                .filter(|(s, _)| self.folds.of[**s as usize] == f as u32)
-                .map(|(s, w)| (*s, *w))
-                .unzip();
+        for members in &by_fold {
+            let fi: Vec<u32> = members.iter().map(|&i| idx[i]).collect();
+            let fw: Vec<f64> = members.iter().map(|&i| w[i]).collect();
             ws.m.fill(0.0);
             ws.r.fill(0.0);
             problems.assemble(ws, m, &fi, &fw);
@@ -515,11 +532,8 @@ impl<'a> Validation<'a> {
             for (r, &ridge) in ridges.iter().enumerate() {
                 problems.solve_expanded(ws, m, ridge, &mut coefficients[r])?;
             }
-            for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
-                let s = s as usize;
-                if self.folds.of[s] != f as u32 {
-                    continue;
-                }
+            for &i in &by_fold[f] {
+                let (s, wt) = (idx[i] as usize, w[i]);
                 let z = &problems.zs[s * d..(s + 1) * d];
                 for ((o, zv), c) in phi.iter_mut().zip(z).zip(centre) {
                     *o = (zv - c) * inv_h;
@@ -548,7 +562,7 @@ impl<'a> Validation<'a> {
             .map(|f| {
                 let mut s = GlobalSystem::zeros(k, q);
                 let members = (0..n).filter(|s| self.folds.of[*s] == f as u32);
-                s.add_samples(&features, &self.targets, members);
+                s.add_samples(&features, self.targets, members);
                 s
             })
             .collect();
