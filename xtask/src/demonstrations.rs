@@ -29,10 +29,7 @@ use nullspace_constraints::{
 };
 use nullspace_data::Dataset;
 use nullspace_kinematics::Chain;
-use nullspace_policy::{
-    Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection, ReceptiveFields,
-    WidthRule,
-};
+use nullspace_policy::{Policy, PolicyParams, Projection, ReceptiveFields};
 use nullspace_sim::{
     generate_demonstrations, rollout, surface_basis, ControllerError, DemonstrationConfig,
     Demonstrations, FnController, PathMetrics, RolloutConfig, RolloutStart, DOF,
@@ -277,15 +274,7 @@ fn fold(
     let (train, test) = (d.subset_groups(&train_groups), d.subset_groups(&[held]));
     let projectors = learned.projectors(train.jacobian()?.view(), train.group.as_deref())?;
     let learner = Learner::default();
-    let fp = FieldParams {
-        allocation: Allocation::Coverage {
-            samples_per_model: learner.samples_per_model,
-            threshold: 0.7,
-        },
-        width: WidthRule::Spread(learner.width),
-        kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
-        ..Default::default()
-    };
+    let fp = learner.field_params(seed);
     let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
     let table = fields.weights(train.x.view())?;
     let (x, u) = (train.x.view(), train.u.view());

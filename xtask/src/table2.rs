@@ -113,6 +113,22 @@ pub struct Learner {
     pub paper_ccl_ridge: Option<f64>,
 }
 
+impl Learner {
+    /// The receptive-field parameters of a trial with seed `seed` (k-means from its own
+    /// stream).
+    pub fn field_params(&self, seed: u64) -> FieldParams {
+        FieldParams {
+            allocation: Allocation::Coverage {
+                samples_per_model: self.samples_per_model,
+                threshold: 0.7,
+            },
+            width: WidthRule::Spread(self.width),
+            kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
+            ..Default::default()
+        }
+    }
+}
+
 impl Default for Learner {
     fn default() -> Self {
         Self {
@@ -255,15 +271,7 @@ pub fn run_trial(
     let projectors = learned.projectors(train_jacobians, train.group.as_deref())?;
     timing.constraints = t1.elapsed().as_secs_f64();
 
-    let fp = FieldParams {
-        allocation: Allocation::Coverage {
-            samples_per_model: learner.samples_per_model,
-            threshold: 0.7,
-        },
-        width: WidthRule::Spread(learner.width),
-        kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
-        ..Default::default()
-    };
+    let fp = learner.field_params(seed);
     let tf = Instant::now();
     let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
     timing.fields = tf.elapsed().as_secs_f64();
