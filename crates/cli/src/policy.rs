@@ -11,7 +11,7 @@ use anyhow::{bail, ensure, Context};
 use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Dataset, Matrix};
 use nullspace_eval::PolicyTruth;
-use nullspace_policy::{Allocation, FieldParams, Policy, PolicyModel, Projection, SelectionParams};
+use nullspace_policy::{FieldParams, Policy, PolicyModel, Projection, SelectionParams};
 
 /// The two policy learners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -127,15 +127,7 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
             number(width),
         );
     }
-    let allocation = match args.models {
-        Some(models) => Allocation::Fixed { models },
-        None => Allocation::Coverage { samples_per_model: args.samples_per_model, threshold: 0.7 },
-    };
-    let field_params = FieldParams {
-        allocation,
-        kmeans: nullspace_policy::KMeansParams { seed: args.seed, ..FieldParams::default().kmeans },
-        ..Default::default()
-    };
+    let field_params = FieldParams::with_models(args.models, args.samples_per_model, args.seed);
     let selection = selection_params(&args);
     let projectors = match args.method {
         Learner::Cpl => {

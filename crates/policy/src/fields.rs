@@ -96,6 +96,18 @@ impl Default for FieldParams {
 }
 
 impl FieldParams {
+    /// The default fields with `models` k-means centres, or (`None`) the coverage rule of
+    /// Section V-B from `samples_per_model` samples per centre, and k-means seeded by
+    /// `seed` (the options of `nullspace learn-policy` and of the Python `learn_policy`).
+    pub fn with_models(models: Option<usize>, samples_per_model: f64, seed: u64) -> Self {
+        let defaults = Self::default();
+        let allocation = match models {
+            Some(models) => Allocation::Fixed { models },
+            None => Allocation::Coverage { samples_per_model, threshold: 0.7 },
+        };
+        Self { allocation, kmeans: KMeansParams { seed, ..defaults.kmeans.clone() }, ..defaults }
+    }
+
     /// Validates the parameters.
     pub fn check(&self) -> Result<()> {
         match self.allocation {

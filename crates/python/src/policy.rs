@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use nullspace_policy::{Allocation, FieldParams, PolicyModel, Projection, SelectionParams};
+use nullspace_policy::{FieldParams, PolicyModel, Projection, SelectionParams};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -106,18 +106,8 @@ fn fit_policy(
     choices: (Option<f64>, Option<f64>, Option<PolicyModel>),
     seed: u64,
 ) -> Result<nullspace_policy::Policy, nullspace_policy::Error> {
-    let allocation = match models {
-        Some(models) => Allocation::Fixed { models },
-        None => Allocation::Coverage {
-            samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
-            threshold: 0.7,
-        },
-    };
-    let field_params = FieldParams {
-        allocation,
-        kmeans: nullspace_policy::KMeansParams { seed, ..FieldParams::default().kmeans },
-        ..Default::default()
-    };
+    let field_params =
+        FieldParams::with_models(models, nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL, seed);
     let projection = match learner {
         Learner::Cpl(p) => Projection::Cpl(p.view()),
         Learner::Ccl => Projection::Ccl,
