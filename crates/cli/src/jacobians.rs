@@ -75,7 +75,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let seconds = start.elapsed().as_secs_f64();
     data.jacobian = Some(jacobian);
 
-    nullspace_data::write(&args.out, &data)
+    nullspace_data::write_keeping(&args.out, &data, &args.data)
         .with_context(|| format!("writing {}", args.out.display()))?;
     say!(
         "wrote {}: jacobian ({}, {}, {}), the {rows} Jacobian of {} ({} to {}), computed in {seconds:.3} s",

@@ -321,7 +321,7 @@ pub fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let flat: Vec<f64> =
         (0..n).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| pred[(i, j)]).collect();
     data.pi_hat = Some(Matrix::new(n, q, flat).context("building pi_hat")?);
-    nullspace_data::write(&args.out, &data)
+    nullspace_data::write_keeping(&args.out, &data, &args.data)
         .with_context(|| format!("writing {}", args.out.display()))?;
     say!("wrote {} ({n} predictions)", args.out.display());
     // The metrics are an extra: ground truth that cannot be scored (a single sample, say)

@@ -65,7 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         warning!("{}: replacing its `u_obs` with its `u`", args.data.display());
     }
     data.u_obs = Some(std::mem::replace(&mut data.u, separated.null_space));
-    nullspace_data::write(&args.out, &data)
+    nullspace_data::write_keeping(&args.out, &data, &args.data)
         .with_context(|| format!("writing {}", args.out.display()))?;
     let r = &separated.report;
     say!(

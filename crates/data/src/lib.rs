@@ -72,7 +72,7 @@ pub fn derive_seed(seed: u64, index: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
-pub use npz::{from_npz_bytes, to_npz_bytes};
+pub use npz::{from_npz_bytes, to_npz_bytes, write_npz_keeping};
 
 /// A file format of this crate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -131,6 +131,32 @@ pub fn read_as(path: &Path, format: Format) -> Result<Dataset, Error> {
 /// Every error is an [`Error::File`] naming `path`.
 pub fn write(path: &Path, data: &Dataset) -> Result<(), Error> {
     write_as(path, data, Format::from_path(path)?)
+}
+
+/// Write a data set derived from the file `source` (as [`write`](fn@crate::write) does),
+/// keeping the source's arrays that are not [`Dataset`]'s: when both files are `.npz`,
+/// the user's own arrays pass through commands such as `nullspace predict` unchanged
+/// (docs/data.md: anything else in a file is kept and ignored). A `.bin` file holds only a
+/// [`Dataset`], so with either side `.bin` this is [`write`](fn@crate::write).
+///
+/// `path` may equal `source`: the source is read before the new file replaces it.
+///
+/// # Errors
+/// An [`Error::File`] naming `path`, or naming `source` when it cannot be opened.
+pub fn write_keeping(path: &Path, data: &Dataset, source: &Path) -> Result<(), Error> {
+    let both_npz = Format::from_path(path)? == Format::Npz
+        && Format::from_path(source).is_ok_and(|f| f == Format::Npz);
+    if !both_npz {
+        return write(path, data);
+    }
+    let file = std::fs::File::open(source).map_err(|e| Error::from(e).in_file(source))?;
+    let inner = || -> Result<(), Error> {
+        data.validate()?;
+        atomic::write_atomic(path, |w| {
+            npz::write_npz_keeping(w, data, std::io::BufReader::new(&file)).map(|_| ())
+        })
+    };
+    inner().map_err(|e| e.in_file(path))
 }
 
 /// Write any bytes to `path` atomically, the way [`write`](fn@crate::write) writes data

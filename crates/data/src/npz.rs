@@ -291,7 +291,8 @@ fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
 
 /// Decode a data set from the bytes of an `.npz` file and [`validate`](Dataset::validate) it.
 ///
-/// Arrays other than those of [`Dataset`] and `meta` are ignored. A missing `meta` gives
+/// Arrays other than those of [`Dataset`] and `meta` are ignored (and carried over by
+/// [`write_npz_keeping`]). A missing `meta` gives
 /// [`Metadata::default`].
 ///
 /// # Errors
@@ -418,28 +419,70 @@ fn zip_err(e: ZipError) -> Error {
 pub fn write_npz_to<W: Write + Seek>(w: W, d: &Dataset) -> Result<W, Error> {
     d.validate()?;
     let mut npz = NpzWriter::new(w);
-    write_f64(&mut npz, "x", &d.x.shape(), d.x.as_slice())?;
-    write_f64(&mut npz, "u", &d.u.shape(), d.u.as_slice())?;
+    write_members(&mut npz, d)?;
+    npz.zip_writer().finish().map_err(zip_err)
+}
+
+/// Array names of [`Dataset`] in `.npz` files. A member of an input file with any other
+/// name is the user's: [`write_npz_keeping`] carries it over unread.
+const DATASET_ARRAYS: [&str; 12] =
+    ["x", "u", "jacobian", "t", "group", "pi", "ns_u", "lambda", "u_obs", "ts_u", "pi_hat", "meta"];
+
+/// As [`write_npz_to`], then every member of the `.npz` archive `source` that is not one
+/// of [`Dataset`]'s arrays, copied byte for byte (docs/data.md: anything else in a file is
+/// kept). `d`'s arrays replace the source's arrays of the same name, and an array of the
+/// source that `d` lacks (say an old `pi_hat`) is not carried over.
+///
+/// # Errors
+/// As [`write_npz_to`]; [`Error::Npz`] when `source` is not a readable zip archive.
+pub fn write_npz_keeping<W: Write + Seek, R: Read + Seek>(
+    w: W,
+    d: &Dataset,
+    source: R,
+) -> Result<W, Error> {
+    d.validate()?;
+    let mut source = npyz::zip::ZipArchive::new(source).map_err(|e| Error::Npz {
+        array: None,
+        message: format!("not a readable zip archive: {e}"),
+    })?;
+    let mut npz = NpzWriter::new(w);
+    write_members(&mut npz, d)?;
+    for i in 0..source.len() {
+        let member = source.by_index_raw(i).map_err(|e| Error::Npz {
+            array: None,
+            message: format!("member {i} of the source archive: {e}"),
+        })?;
+        let ours = npyz::npz::array_name_from_file_name(member.name())
+            .is_some_and(|name| DATASET_ARRAYS.contains(&name));
+        if !ours {
+            npz.zip_writer().raw_copy_file(member).map_err(zip_err)?;
+        }
+    }
+    npz.zip_writer().finish().map_err(zip_err)
+}
+
+fn write_members<W: Write + Seek>(npz: &mut NpzWriter<W>, d: &Dataset) -> Result<(), Error> {
+    write_f64(npz, "x", &d.x.shape(), d.x.as_slice())?;
+    write_f64(npz, "u", &d.u.shape(), d.u.as_slice())?;
     if let Some(j) = &d.jacobian {
-        write_f64(&mut npz, "jacobian", &j.shape(), j.as_slice())?;
+        write_f64(npz, "jacobian", &j.shape(), j.as_slice())?;
     }
     if let Some(t) = &d.t {
-        write_f64(&mut npz, "t", &[t.len()], t)?;
+        write_f64(npz, "t", &[t.len()], t)?;
     }
     if let Some(g) = &d.group {
-        write_array::<_, i64>(&mut npz, "group", &[g.len()], g)?;
+        write_array::<_, i64>(npz, "group", &[g.len()], g)?;
     }
     for (name, m) in d.optional_matrices() {
         if let Some(m) = m {
-            write_f64(&mut npz, name, &m.shape(), m.as_slice())?;
+            write_f64(npz, name, &m.shape(), m.as_slice())?;
         }
     }
     if let Some(l) = &d.lambda {
-        write_f64(&mut npz, "lambda", &l.shape(), l.as_slice())?;
+        write_f64(npz, "lambda", &l.shape(), l.as_slice())?;
     }
     let meta = serde_json::to_vec(&d.meta).map_err(|e| Error::Encode { message: e.to_string() })?;
-    write_array::<_, u8>(&mut npz, "meta", &[meta.len()], &meta)?;
-    npz.zip_writer().finish().map_err(zip_err)
+    write_array::<_, u8>(npz, "meta", &[meta.len()], &meta)
 }
 
 /// The bytes of the `.npz` file [`write`](fn@crate::write) would write for `d`.

@@ -6,7 +6,7 @@ use std::io::{Cursor, Read};
 
 use npyz::zip::write::FileOptions;
 use npyz::{DType, Order, TypeStr, WriterBuilder};
-use nullspace_data::{from_npz_bytes, to_npz_bytes, Error, Metadata};
+use nullspace_data::{from_npz_bytes, to_npz_bytes, write_npz_keeping, Error, Metadata};
 
 use crate::common::fixture;
 
@@ -149,6 +149,58 @@ fn user_files_in_fortran_order_float32_big_endian_with_extras_load() {
     assert_eq!(d.jacobian.as_ref().unwrap().as_slice(), &[1.5, 2.5]);
     assert_eq!(d.group, Some(vec![1, 0]));
     assert_eq!(d.meta, Metadata::default());
+}
+
+/// The bytes of member `name` of an archive, uncompressed.
+fn member_bytes(archive: &[u8], name: &str) -> Option<Vec<u8>> {
+    let mut zip = npyz::zip::ZipArchive::new(Cursor::new(archive)).unwrap();
+    let mut f = zip.by_name(name).ok()?;
+    let mut data = Vec::new();
+    f.read_to_end(&mut data).unwrap();
+    Some(data)
+}
+
+#[test]
+fn writing_from_a_user_file_keeps_its_other_arrays_byte_for_byte() {
+    let source = UserNpz::new()
+        .f64("x", &[2, 3], &[1., 4., 2., 5., 3., 6.], Order::Fortran, "<f8")
+        .f64("u", &[2, 1], &[0.5, -0.5], Order::C, ">f8")
+        .f64("pi_hat", &[2, 1], &[7.0, 7.0], Order::C, "<f8")
+        .f64("notes", &[3], &[9., 8., 7.], Order::C, "<f8")
+        .i32("trial", &[4, 5])
+        .finish();
+    let mut d = from_npz_bytes(&source).unwrap();
+    d.u.as_mut_slice()[0] = 2.0;
+    d.pi_hat = None;
+    let out = write_npz_keeping(Cursor::new(Vec::new()), &d, Cursor::new(&source[..]))
+        .unwrap()
+        .into_inner();
+    for extra in ["notes.npy", "trial.npy"] {
+        assert_eq!(member_bytes(&out, extra), member_bytes(&source, extra), "{extra}");
+    }
+    // The data set's own arrays come from `d`: the changed u, and no stale pi_hat.
+    let back = from_npz_bytes(&out).unwrap();
+    assert_eq!(back.u.as_slice(), &[2.0, -0.5]);
+    assert_eq!(back.pi_hat, None);
+    assert!(member_bytes(&out, "pi_hat.npy").is_none());
+    assert_eq!(members(&out).len(), members(&to_npz_bytes(&d).unwrap()).len() + 2);
+}
+
+#[test]
+fn writing_keeping_extras_of_our_own_file_adds_nothing() {
+    // Every array this crate writes counts as the data set's, so nothing is copied twice.
+    let ours = to_npz_bytes(&fixture()).unwrap();
+    let again = write_npz_keeping(Cursor::new(Vec::new()), &fixture(), Cursor::new(&ours[..]))
+        .unwrap()
+        .into_inner();
+    assert_eq!(again, ours);
+}
+
+#[test]
+fn keeping_extras_of_a_file_that_is_not_a_zip_names_the_problem() {
+    let e = write_npz_keeping(Cursor::new(Vec::new()), &fixture(), Cursor::new(&b"PK junk"[..]))
+        .unwrap_err();
+    assert!(matches!(e, Error::Npz { .. }), "{e}");
 }
 
 #[test]

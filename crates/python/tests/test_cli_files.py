@@ -1,0 +1,25 @@
+"""Files written by numpy itself, an independent writer, through the CLI."""
+
+import numpy as np
+
+from conftest import run
+
+
+def test_arrays_of_the_users_own_pass_through_the_cli(cli, wiping_file, tmp_path):
+    # A user's file: our arrays plus their own (a string array, an int matrix), written
+    # by numpy with deflate, which our writer never uses.
+    with np.load(wiping_file) as raw:
+        arrays = {name: raw[name] for name in ("x", "u", "group")}
+    arrays["session"] = np.array(["left", "right"])
+    arrays["trial_ids"] = np.arange(12, dtype=np.int32).reshape(3, 4)
+    source = tmp_path / "mine.npz"
+    np.savez_compressed(source, **arrays)
+
+    out = tmp_path / "with_jacobian.npz"
+    run(cli, "jacobians", "--robot", "iiwa7", "--data", source, "--out", out)
+    with np.load(out) as kept:
+        assert kept["session"].tolist() == ["left", "right"]
+        assert np.array_equal(kept["trial_ids"], arrays["trial_ids"])
+        assert kept["trial_ids"].dtype == np.int32
+        assert kept["jacobian"].shape == (len(arrays["x"]), 9, 7)
+        assert np.array_equal(kept["u"], arrays["u"])
