@@ -9,6 +9,7 @@ mod demonstrations;
 mod fig3;
 mod fig5;
 mod fig6;
+mod nupe;
 mod plot;
 mod plot_wiping;
 mod residual;

@@ -24,8 +24,8 @@ use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstrain
 use nullspace_data::{Dataset, Split, Stack};
 use nullspace_eval::{PolicyScores, PolicyTruth};
 use nullspace_policy::{
-    Allocation, Candidate, FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields,
-    SelectionParams, WidthRule,
+    Allocation, Candidate, FieldParams, KMeansParams, PolicyModel, PolicyParams, Projection,
+    ReceptiveFields, SelectionParams, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -46,6 +46,11 @@ pub struct Args {
     /// width on a reduced protocol (writes `table2_sweep.{json,md}`).
     #[arg(long)]
     pub sweep: bool,
+    /// Instead of Table II, run the study of how far LWCPL's nUPE goes below the
+    /// exact-recovery reference (`pî = N pi`) over ridges, widths, numbers of models and
+    /// the global RBF model (writes `table2_nupe.{json,md}`; docs/policy.md).
+    #[arg(long, conflicts_with_all = ["sweep", "select"])]
+    pub nupe_study: bool,
     /// Override the relative ridge of both learners.
     #[arg(long)]
     pub ridge: Option<f64>,
@@ -90,7 +95,7 @@ impl Args {
             width: self.width.unwrap_or(d.width),
             samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
             select: self.select,
-            paper_ccl_ridge: None,
+            ..d
         }
     }
 }
@@ -111,17 +116,25 @@ pub struct Learner {
     pub select: bool,
     /// Also fit LWCCL with this relative ridge ("LWCCL as in the paper").
     pub paper_ccl_ridge: Option<f64>,
+    /// The model family of both learners.
+    pub model: PolicyModel,
+    /// Exactly this many k-means centres (no coverage pass) in place of
+    /// `samples_per_model`: the global model's size is its number of centres.
+    pub models: Option<usize>,
 }
 
 impl Learner {
     /// The receptive-field parameters of a trial with seed `seed` (k-means from its own
     /// stream).
     pub fn field_params(&self, seed: u64) -> FieldParams {
+        let allocation = match self.models {
+            Some(models) => Allocation::Fixed { models },
+            None => {
+                Allocation::Coverage { samples_per_model: self.samples_per_model, threshold: 0.7 }
+            }
+        };
         FieldParams {
-            allocation: Allocation::Coverage {
-                samples_per_model: self.samples_per_model,
-                threshold: 0.7,
-            },
+            allocation,
             width: WidthRule::Spread(self.width),
             kmeans: KMeansParams { seed: derive_seed(seed, 1000), ..FieldParams::default().kmeans },
             ..Default::default()
@@ -138,6 +151,8 @@ impl Default for Learner {
             samples_per_model: nullspace_policy::fields::DEFAULT_SAMPLES_PER_MODEL,
             select: false,
             paper_ccl_ridge: None,
+            model: PolicyModel::LocalLinear,
+            models: None,
         }
     }
 }
@@ -275,8 +290,9 @@ pub fn run_trial(
     let tf = Instant::now();
     let fields = ReceptiveFields::allocate(train.x.view(), &fp)?;
     timing.fields = tf.elapsed().as_secs_f64();
-    let cpl_params = PolicyParams { ridge: learner.ridge, ..Default::default() };
-    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, ..Default::default() };
+    let model = learner.model;
+    let cpl_params = PolicyParams { ridge: learner.ridge, model, ..Default::default() };
+    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, model, ..Default::default() };
     let tw = Instant::now();
     let table = fields.weights(train.x.view())?;
     timing.weights = tw.elapsed().as_secs_f64();
@@ -386,7 +402,7 @@ pub fn aggregate(trials: &[Trial], ncs: &[usize]) -> Vec<Row> {
     rows
 }
 
-fn milli(m: MeanStd) -> String {
+pub(crate) fn milli(m: MeanStd) -> String {
     format!("{:.1} ± {:.1}", 1e3 * m.mean, 1e3 * m.std)
 }
 
@@ -428,6 +444,9 @@ pub fn table2_noise(seed: u64) -> f64 {
 pub fn run(a: &Args) -> anyhow::Result<()> {
     if a.sweep {
         return sweep(a);
+    }
+    if a.nupe_study {
+        return crate::nupe::run(a);
     }
     let o = &a.options;
     let (mut protocol, trials) = if o.quick {
