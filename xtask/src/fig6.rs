@@ -19,9 +19,11 @@ struct Point {
     nupe: MeanStd,
     ncpe: MeanStd,
     ncce: MeanStd,
-    /// nUPE of `pî = N pi` on the same test data: the floor left by the directions no
-    /// training orientation lets through (the same for both methods).
-    nupe_floor: MeanStd,
+    /// nUPE of `pî = N pi` on the same test data: the exact-recovery reference (the score
+    /// of recovering what each sample shows and nothing in the blocked directions; not a
+    /// bound, docs/policy.md). The same for both methods.
+    #[serde(alias = "nupe_floor")]
+    nupe_reference: MeanStd,
 }
 
 /// The metrics whose trend against noise is reported.
@@ -84,7 +86,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let seed = crate::common::derive_seed(o.seed, 600 + level);
         let label = format!("noise {:.0}%", 100.0 * noise);
         let t = run_trials(&[nc], trials, |_| noise, protocol, a.learner(), seed, &label)?;
-        let floor = MeanStd::of(&t.iter().map(|t| t.nupe_null_space_only).collect::<Vec<_>>());
+        let reference = MeanStd::of(&t.iter().map(|t| t.nupe_null_space_only).collect::<Vec<_>>());
         for r in aggregate(&t, &[nc]) {
             points.push(Point {
                 noise,
@@ -92,12 +94,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                 nupe: r.nupe,
                 ncpe: r.ncpe,
                 ncce: r.ncce,
-                nupe_floor: floor,
+                nupe_reference: reference,
             });
         }
     }
     let mut md = format!(
-        "## Fig. 6: policy errors against noise (Nc = 12, {} configurations x {} points, {trials} trials per level; units 1e-3)\n\n| noise | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE | nUPE of N pi (floor) |\n|---|---|---|---|---|---|---|---|\n",
+        "## Fig. 6: policy errors against noise (Nc = 12, {} configurations x {} points, {trials} trials per level; units 1e-3)\n\n| noise | LWCPL nUPE | LWCPL nCPE | LWCPL nCCE | LWCCL nUPE | LWCCL nCPE | LWCCL nCCE | nUPE of N pi (reference) |\n|---|---|---|---|---|---|---|---|\n",
         protocol.configs, protocol.points
     );
     let f = |m: MeanStd| format!("{:.1} ± {:.1}", 1e3 * m.mean, 1e3 * m.std);
@@ -112,7 +114,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             f(ccl.nupe),
             f(ccl.ncpe),
             f(ccl.ncce),
-            f(cpl.nupe_floor)
+            f(cpl.nupe_reference)
         ));
     }
     md.push_str("\nTrend of the means against noise (least-squares slope, its t-statistic over the residual scatter of the 11 means, and the fitted change from 0% to 20% relative to the mean); |t| > 3.25 is a trend at the 1% level:\n\n| method | metric | slope | t | change 0-20% |\n|---|---|---|---|---|\n");
@@ -181,16 +183,16 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
                 .map_err(plot_err)?;
         }
     }
-    let floor: Vec<(f64, f64)> = points
+    let reference: Vec<(f64, f64)> = points
         .iter()
         .filter(|p| p.method == "lwcpl")
-        .map(|p| (100.0 * p.noise, p.nupe_floor.mean.max(1e-4)))
+        .map(|p| (100.0 * p.noise, p.nupe_reference.mean.max(1e-4)))
         .collect();
     let grey = RGBColor(120, 120, 120);
     chart
-        .draw_series(DashedLineSeries::new(floor, 6, 4, grey.stroke_width(1)))
+        .draw_series(DashedLineSeries::new(reference, 6, 4, grey.stroke_width(1)))
         .map_err(plot_err)?
-        .label("nUPE of N pi (floor)")
+        .label("nUPE of N pi (reference)")
         .legend(swatch(grey.stroke_width(1), 18));
     draw_legend(&mut chart)?;
     root.present().map_err(plot_err)?;

@@ -632,8 +632,8 @@ mod tests {
     /// With the same ridge for both learners (the paper's setting: same fields, same
     /// regression) LWCPL beats LWCCL on nUPE and nCPE by a wide margin, and more
     /// orientations lower LWCPL's nCPE. With each learner at its own best ridge LWCPL
-    /// still wins on nCPE, and its nUPE is at the floor that the never-observed
-    /// constrained directions leave. LWCCL's nCCE <= LWCPL's is not asserted: it does not
+    /// still wins on nCPE, and its nUPE is near the exact-recovery reference (the score of
+    /// `N pi`, which says nothing of the never-observed constrained directions). LWCCL's nCCE <= LWCPL's is not asserted: it does not
     /// hold reliably on our generator (about half the trials; see docs/policy.md).
     #[test]
     fn paper_claims_hold_on_a_reduced_protocol() {
@@ -662,9 +662,9 @@ mod tests {
             run_trials(&[12], 3, table2_noise, protocol, Learner::default(), 4, "test").unwrap();
         let (cpl_c, ccl_c) = (pick(&tuned, 12, &|t| t.cpl.ncpe), pick(&tuned, 12, &|t| t.ccl.ncpe));
         assert!(ccl_c > 1.3 * cpl_c, "tuned nCPE cpl {cpl_c} ccl {ccl_c}");
-        // Tuned LWCPL's nUPE is at the floor left by the constrained directions, which no
-        // training orientation lets through (docs/policy.md).
+        // Tuned LWCPL's nUPE is near the exact-recovery reference (the score of `N pi`: the
+        // constrained directions are never observed where they act, docs/policy.md).
         let ratio = pick(&tuned, 12, &|t| t.cpl.nupe / t.nupe_null_space_only);
-        assert!(ratio < 1.05, "tuned LWCPL nUPE / floor {ratio}");
+        assert!(ratio < 1.05, "tuned LWCPL nUPE / reference {ratio}");
     }
 }
