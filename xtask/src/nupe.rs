@@ -47,9 +47,10 @@ fn settings() -> Vec<(&'static str, Learner)> {
     for ridge in [1e-3, 3e-3, 1e-2, 3e-2] {
         out.push(("ridge", Learner { ridge, ..tuned }));
     }
-    for width in [0.8, 1.0, 1.5] {
+    for width in [0.8, 1.0, 1.5, 2.0, 3.0] {
         out.push(("width", Learner { ridge: 1e-2, width, ..tuned }));
     }
+    out.push(("width and ridge", Learner { ridge: 1e-3, width: 1.5, ..tuned }));
     out.push(("fewer models", Learner { ridge: 1e-2, samples_per_model: 1000.0, ..tuned }));
     for (models, ridge) in [(100, 1e-3), (300, 1e-3), (300, 1e-2), (300, 1e-1), (600, 1e-3)] {
         out.push((
