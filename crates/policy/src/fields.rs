@@ -314,7 +314,24 @@ impl ReceptiveFields {
     /// # Errors
     /// Empty or non-finite data, invalid parameters, more models than samples.
     pub fn allocate(x: MatRef<'_, f64>, params: &FieldParams) -> Result<Self> {
-        params.check()?;
+        let mut one = Self::allocate_widths(x, params, &[params.width])?;
+        one.pop().ok_or(Error::EmptyData { what: "widths" })
+    }
+
+    /// [`Self::allocate`] once for each of `widths` (in place of `params.width`), equal to
+    /// it field for field: the k-means run does not depend on the width, so it is shared,
+    /// and only the coverage pass and the width rule run per width.
+    ///
+    /// # Errors
+    /// As [`Self::allocate`], for any of the widths.
+    pub fn allocate_widths(
+        x: MatRef<'_, f64>,
+        params: &FieldParams,
+        widths: &[WidthRule],
+    ) -> Result<Vec<Self>> {
+        for &width in widths {
+            FieldParams { width, ..params.clone() }.check()?;
+        }
         let (n, d) = (x.nrows(), x.ncols());
         if n == 0 {
             return Err(Error::EmptyData { what: "states x" });
@@ -337,8 +354,23 @@ impl ReceptiveFields {
         let km = KMeansParams { clusters: k0, ..params.kmeans.clone() };
         km.check(n)?;
         let run = kmeans_row_major(&z, d, &km);
-        let mut centres = run.centres;
-        let width = match params.width {
+        let place = |rule: WidthRule| Self::finish(&z, d, &offset, &scale, &run, rule, params);
+        Ok(widths.iter().map(|&rule| place(rule)).collect())
+    }
+
+    /// The fields of one width from a k-means run on the standardised states `z`.
+    fn finish(
+        z: &[f64],
+        d: usize,
+        offset: &[f64],
+        scale: &[f64],
+        run: &crate::kmeans::Run,
+        rule: WidthRule,
+        params: &FieldParams,
+    ) -> Self {
+        let k0 = run.centres.len() / d;
+        let mut centres = run.centres.clone();
+        let width = match rule {
             WidthRule::Spread(h) => h,
             WidthRule::Spacing(f) => f * median_spacing(&centres, d).max(1e-12),
         };
@@ -353,7 +385,7 @@ impl ReceptiveFields {
         if let Allocation::Coverage { threshold, .. } = params.allocation {
             // w >= threshold  <=>  |z - c|^2 <= 2 h^2 ln(1/threshold).
             let limit = 2.0 * width * width * (1.0 / threshold).ln();
-            added = cover(&z, d, &mut centres, &mut near, limit);
+            added = cover(z, d, &mut centres, &mut near, limit);
         }
         let dmax = near.iter().copied().fold(0.0, f64::max);
         let report = FieldReport {
@@ -365,8 +397,8 @@ impl ReceptiveFields {
         };
         let mut fields = Self {
             dim: d,
-            offset,
-            scale,
+            offset: offset.to_vec(),
+            scale: scale.to_vec(),
             centres,
             width,
             cutoff: params.cutoff,
@@ -374,7 +406,7 @@ impl ReceptiveFields {
             lanes: Vec::new(),
         };
         fields.rebuild();
-        Ok(fields)
+        fields
     }
 
     /// Rebuilds the derived lane layout of the centres (after construction and after
@@ -756,6 +788,24 @@ mod tests {
             assert_eq!(c1.len(), c2.len());
             assert!(c1.iter().zip(&c2).all(|(a, b)| a.to_bits() == b.to_bits()));
             assert!(n1.iter().zip(&n2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+    }
+
+    #[test]
+    fn fields_of_many_widths_equal_one_allocation_per_width() {
+        let x = cloud(600, 3, 9);
+        for allocation in [
+            Allocation::Coverage { samples_per_model: 60.0, threshold: 0.7 },
+            Allocation::Fixed { models: 25 },
+        ] {
+            let p = FieldParams { allocation, ..Default::default() };
+            let rules = [WidthRule::Spread(0.3), WidthRule::Spread(1.2), WidthRule::Spacing(0.8)];
+            let many = ReceptiveFields::allocate_widths(x.as_ref(), &p, &rules).unwrap();
+            for (f, &width) in many.iter().zip(&rules) {
+                let one = FieldParams { width, ..p.clone() };
+                assert_eq!(*f, ReceptiveFields::allocate(x.as_ref(), &one).unwrap());
+            }
+            assert!(many[0].len() >= many[1].len());
         }
     }
 

@@ -79,7 +79,7 @@ pub use policy::{
     ModelReport, Policy, PolicyFit, PolicyMethod, PolicyModel, PolicyParams, PolicyReport,
     PolicyTiming, Projection,
 };
-pub use select::{Candidate, FoldUnit, SelectionParams, SelectionReport};
+pub use select::{Candidate, FoldUnit, SelectionParams, SelectionReport, SelectionRule};
 
 #[cfg(test)]
 mod tests {

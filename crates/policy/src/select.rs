@@ -81,6 +81,26 @@ pub struct SelectionParams {
     pub seed: u64,
     /// Run the per-model work on the rayon pool (results do not change).
     pub parallel: bool,
+    /// How the winner is picked from the scores.
+    pub rule: SelectionRule,
+    /// Place each fold's receptive fields on its training folds only (as the final fit's
+    /// fields never saw the states it will be asked about), instead of once on all the
+    /// data.
+    pub fold_fields: bool,
+    /// Cross-validation runs, each over its own deal of the folds (seeds `seed`,
+    /// `seed + 1`, ...); the scores pool all of them.
+    pub repeats: usize,
+}
+
+/// How [`SelectionParams::fit`] picks the winner from the scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SelectionRule {
+    /// The lowest score (the first of equals).
+    Lowest,
+    /// The one-standard-error rule: of the candidates of the lowest-scoring one's family
+    /// whose score is within one standard error (over folds) of the lowest, the strongest
+    /// ridge, then the widest field.
+    OneStandardError,
 }
 
 impl Default for SelectionParams {
@@ -94,6 +114,9 @@ impl Default for SelectionParams {
             max_global_dim: DEFAULT_MAX_GLOBAL_DIM,
             seed: 0,
             parallel: false,
+            rule: SelectionRule::Lowest,
+            fold_fields: true,
+            repeats: 1,
         }
     }
 }
@@ -122,6 +145,9 @@ pub struct Candidate {
     /// fitted: a singular system without a ridge, or local fields so narrow that most
     /// models rest on fewer effective samples than their `n + 1` coefficients per action.
     pub score: Option<f64>,
+    /// Standard error of the score: the standard deviation over folds (of every repeat)
+    /// of each fold's own relative residual, over the square root of their number.
+    pub standard_error: Option<f64>,
 }
 
 /// How the parameters of a policy were chosen; stored in its report.
@@ -133,7 +159,9 @@ pub struct SelectionReport {
     pub unit: FoldUnit,
     /// Every candidate, in the order tried.
     pub candidates: Vec<Candidate>,
-    /// Index of the chosen candidate (the lowest score; the first of equals).
+    /// How the winner was picked.
+    pub rule: SelectionRule,
+    /// Index of the chosen candidate.
     pub chosen: usize,
 }
 
@@ -180,6 +208,9 @@ impl SelectionParams {
         if self.folds < 2 {
             return invalid("folds", format!("must be >= 2, got {}", self.folds));
         }
+        if self.repeats == 0 {
+            return invalid("repeats", "must be >= 1".into());
+        }
         if self.ridges.is_empty() {
             return invalid("ridges", "no candidate ridge".into());
         }
@@ -225,12 +256,16 @@ impl SelectionParams {
             (self.families().next(), self.families().count(), self.ridges.len())
         {
             // Nothing to choose: the plain fit, without folds.
-            let rf =
-                ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
+            let rf = ReceptiveFields::allocate(
+                x,
+                &self.field_params(model, width, fields, x.nrows(), ns_u.ncols()),
+            )?;
             let params = PolicyParams { ridge: self.ridges[0], model, parallel: self.parallel };
             return params.fit(x, ns_u, projection, &rf);
         }
-        let assignment = Folds::deal(x.nrows(), groups, self.folds, self.seed)?;
+        let deals: Vec<Folds> = (0..self.repeats as u64)
+            .map(|r| Folds::deal(x.nrows(), groups, self.folds, self.seed.wrapping_add(r)))
+            .collect::<Result<_>>()?;
         let mut candidates = Vec::new();
         let mut placed = Vec::new();
         // Narrow fields are skipped only when there is something else to choose.
@@ -239,44 +274,202 @@ impl SelectionParams {
         let probe = PolicyParams { ridge: 0.0, parallel: self.parallel, ..Default::default() };
         let data = probe.training_set(x, ns_u, projection, x.ncols())?;
         let observed = Observed::of(&data);
-        for (model, width) in self.families() {
-            let rf =
-                ReceptiveFields::allocate(x, &self.field_params(model, width, fields, x, ns_u))?;
-            let validation = Validation::new(&observed, &rf, &assignment);
-            let residuals = match model {
-                PolicyModel::LocalLinear if skip_starved && validation.starved() => {
-                    vec![None; self.ridges.len()]
-                }
-                PolicyModel::LocalLinear => validation.local_residuals(&self.ridges, self.parallel),
-                PolicyModel::GlobalRbf => validation.global_residuals(&self.ridges),
-            };
-            for (&ridge, residual) in self.ridges.iter().zip(residuals) {
-                let score = residual.map(|e| e / validation.zero_residual());
-                candidates.push(Candidate { width, model, ridge, models: rf.len(), score });
+        for model in [PolicyModel::LocalLinear, PolicyModel::GlobalRbf] {
+            let widths = self.widths(model);
+            if widths.is_empty() {
+                continue;
             }
-            placed.push(rf);
+            let all = self.place(model, widths, fields, x, ns_u.ncols())?;
+            let starved: Vec<bool> = all
+                .iter()
+                .map(|rf| {
+                    model == PolicyModel::LocalLinear
+                        && skip_starved
+                        && Validation::new(&observed, rf, &deals[0]).starved()
+                })
+                .collect();
+            // Per width, per ridge: every fold's residuals, or `None`.
+            let mut tallies: Vec<Vec<Option<Tally>>> = starved
+                .iter()
+                .map(|&s| vec![(!s).then(Tally::default); self.ridges.len()])
+                .collect();
+            for deal in &deals {
+                if self.fold_fields {
+                    self.fold_field_residuals(&observed, model, fields, deal, &mut tallies)?;
+                } else {
+                    for (rf, tally) in all.iter().zip(tallies.iter_mut()) {
+                        if tally.iter().all(Option::is_none) {
+                            continue;
+                        }
+                        let v = Validation::new(&observed, rf, deal);
+                        add(tally, v.residuals(model, &self.ridges, self.parallel), None);
+                    }
+                }
+            }
+            for ((&width, rf), tally) in widths.iter().zip(&all).zip(tallies) {
+                for (&ridge, t) in self.ridges.iter().zip(tally) {
+                    candidates.push(Candidate {
+                        width,
+                        model,
+                        ridge,
+                        models: rf.len(),
+                        score: t.as_ref().map(Tally::score),
+                        standard_error: t.as_ref().map(Tally::standard_error),
+                    });
+                }
+            }
+            placed.extend(all);
         }
-        let chosen = candidates
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| c.score.map(|s| (i, s)))
+        let chosen = self.choose(&candidates)?;
+        let best = candidates[chosen];
+        let rf = &placed[chosen / self.ridges.len()];
+        let params = PolicyParams { ridge: best.ridge, model: best.model, parallel: self.parallel };
+        let mut fit = params.fit(x, ns_u, projection, rf)?;
+        fit.policy.set_selection(SelectionReport {
+            folds: deals[0].folds,
+            unit: deals[0].unit,
+            candidates,
+            rule: self.rule,
+            chosen,
+        });
+        Ok(fit)
+    }
+}
+
+/// One candidate's held-out residuals and those of predicting zero, fold by fold.
+#[derive(Debug, Clone, Default)]
+struct Tally {
+    /// `(residual, zero residual)` of every fold of every repeat.
+    folds: Vec<(f64, f64)>,
+}
+
+impl Tally {
+    /// All held-out residuals over all zero residuals.
+    fn score(&self) -> f64 {
+        let (e, z) = self.folds.iter().fold((0.0, 0.0), |(e, z), f| (e + f.0, z + f.1));
+        e / z
+    }
+
+    /// Standard deviation of the folds' own scores over the square root of their number.
+    fn standard_error(&self) -> f64 {
+        let scores: Vec<f64> =
+            self.folds.iter().filter(|f| f.1 > 0.0).map(|(e, z)| e / z).collect();
+        let k = scores.len() as f64;
+        if k < 2.0 {
+            return 0.0;
+        }
+        let mean = scores.iter().sum::<f64>() / k;
+        let var = scores.iter().map(|s| (s - mean) * (s - mean)).sum::<f64>() / (k - 1.0);
+        (var / k).sqrt()
+    }
+}
+
+impl SelectionParams {
+    /// The index of the winner under [`Self::rule`].
+    fn choose(&self, candidates: &[Candidate]) -> Result<usize> {
+        let scored = || candidates.iter().enumerate().filter_map(|(i, c)| c.score.map(|s| (i, s)));
+        let lowest = scored()
             .fold(None, |best: Option<(usize, f64)>, (i, s)| match best {
                 Some((_, b)) if b <= s => best,
                 _ => Some((i, s)),
             })
             .map(|(i, _)| i)
             .ok_or(Error::NoValidCandidate { candidates: candidates.len() })?;
-        let best = candidates[chosen];
-        let rf = &placed[chosen / self.ridges.len()];
-        let params = PolicyParams { ridge: best.ridge, model: best.model, parallel: self.parallel };
-        let mut fit = params.fit(x, ns_u, projection, rf)?;
-        fit.policy.set_selection(SelectionReport {
-            folds: assignment.folds,
-            unit: assignment.unit,
-            candidates,
-            chosen,
-        });
-        Ok(fit)
+        if self.rule == SelectionRule::Lowest {
+            return Ok(lowest);
+        }
+        let best = candidates[lowest];
+        let limit = best.score.unwrap_or(f64::INFINITY) + best.standard_error.unwrap_or(0.0);
+        // The strongest ridge, then the widest field; the first of equals.
+        let simpler = |a: &Candidate, b: &Candidate| (a.ridge, a.width) > (b.ridge, b.width);
+        Ok(scored().filter(|&(i, s)| candidates[i].model == best.model && s <= limit).fold(
+            lowest,
+            |at, (i, _)| {
+                if simpler(&candidates[i], &candidates[at]) {
+                    i
+                } else {
+                    at
+                }
+            },
+        ))
+    }
+
+    /// Adds to `tallies` (per width, per ridge) the residuals of every fold of `deal`,
+    /// each fold scored with receptive fields placed on its training folds only.
+    fn fold_field_residuals(
+        &self,
+        observed: &Observed<'_>,
+        model: PolicyModel,
+        fields: &FieldParams,
+        deal: &Folds,
+        tallies: &mut [Vec<Option<Tally>>],
+    ) -> Result<()> {
+        let data = observed.data;
+        let n = observed.norms.len();
+        let d = data.xs.len() / n.max(1);
+        for f in 0..deal.folds as u32 {
+            let train: Vec<usize> = (0..n).filter(|&s| deal.of[s] != f).collect();
+            let xt = faer::Mat::from_fn(train.len(), d, |i, j| data.xs[train[i] * d + j]);
+            // Too few training samples for the fields (more models than samples): the
+            // family cannot be scored on this fold.
+            let Ok(per_width) = self.place(model, self.widths(model), fields, xt.as_ref(), data.q)
+            else {
+                tallies.iter_mut().flatten().for_each(|t| *t = None);
+                return Ok(());
+            };
+            let split = Folds {
+                of: deal.of.iter().map(|&g| u32::from(g == f)).collect(),
+                folds: 2,
+                unit: deal.unit,
+            };
+            for (rf, tally) in per_width.iter().zip(tallies.iter_mut()) {
+                if tally.iter().all(Option::is_none) {
+                    continue;
+                }
+                let mut v = Validation::new(observed, rf, &split);
+                v.evaluated = Some(1);
+                add(tally, v.residuals(model, &self.ridges, self.parallel), Some(1));
+            }
+        }
+        Ok(())
+    }
+
+    /// The candidate widths of a family.
+    fn widths(&self, model: PolicyModel) -> &[f64] {
+        match model {
+            PolicyModel::LocalLinear => &self.local_widths,
+            PolicyModel::GlobalRbf => &self.global_widths,
+        }
+    }
+
+    /// The receptive fields of every width of a family on the states `x` (one k-means
+    /// run for all of them).
+    fn place(
+        &self,
+        model: PolicyModel,
+        widths: &[f64],
+        fields: &FieldParams,
+        x: MatRef<'_, f64>,
+        actions: usize,
+    ) -> Result<Vec<ReceptiveFields>> {
+        let Some(&first) = widths.first() else { return Ok(Vec::new()) };
+        let params = self.field_params(model, first, fields, x.nrows(), actions);
+        let rules: Vec<WidthRule> = widths.iter().map(|&w| WidthRule::Spread(w)).collect();
+        ReceptiveFields::allocate_widths(x, &params, &rules)
+    }
+}
+
+/// Adds one deal's per-ridge fold residuals to a width's tallies: every fold, or only
+/// fold `only`; a ridge without residuals (a singular system) loses its tally.
+fn add(tally: &mut [Option<Tally>], residuals: Vec<Option<Vec<(f64, f64)>>>, only: Option<usize>) {
+    for (t, r) in tally.iter_mut().zip(residuals) {
+        match (t.as_mut(), r) {
+            (Some(t), Some(r)) => match only {
+                Some(f) => t.folds.push(r[f]),
+                None => t.folds.extend(r),
+            },
+            _ => *t = None,
+        }
     }
 }
 
@@ -295,15 +488,15 @@ impl SelectionParams {
         model: PolicyModel,
         width: f64,
         fields: &FieldParams,
-        x: MatRef<'_, f64>,
-        ns_u: MatRef<'_, f64>,
+        samples: usize,
+        actions: usize,
     ) -> FieldParams {
         let mut params = FieldParams { width: WidthRule::Spread(width), ..fields.clone() };
         if model == PolicyModel::GlobalRbf
             && matches!(fields.allocation, Allocation::Coverage { .. })
         {
-            let cap = (self.max_global_dim / ns_u.ncols().max(1)).max(1);
-            let models = (x.nrows() / self.global_samples_per_model).clamp(1, cap);
+            let cap = (self.max_global_dim / actions.max(1)).max(1);
+            let models = (samples / self.global_samples_per_model).clamp(1, cap);
             params.allocation = Allocation::Fixed { models };
         }
         params
@@ -381,13 +574,44 @@ struct Validation<'a> {
     targets: &'a Targets,
     norms: &'a [f64],
     table: WeightTable,
+    /// The only held-out fold scored (`None`: every fold).
+    evaluated: Option<u32>,
 }
 
 impl<'a> Validation<'a> {
     fn new(observed: &'a Observed<'a>, fields: &'a ReceptiveFields, folds: &'a Folds) -> Self {
         let table = fields.weights_row_major(&observed.data.xs);
         let Observed { data, targets, norms } = observed;
-        Self { data, fields, folds, targets, norms, table }
+        Self { data, fields, folds, targets, norms, table, evaluated: None }
+    }
+
+    /// Whether held-out fold `f` is scored.
+    fn scores(&self, f: u32) -> bool {
+        self.evaluated.is_none_or(|e| e == f)
+    }
+
+    /// Per ridge, `(held-out residual, held-out residual of predicting zero)` of every
+    /// fold (zeros for folds not scored); `None` where a fold's system is singular.
+    fn residuals(
+        &self,
+        model: PolicyModel,
+        ridges: &[f64],
+        parallel: bool,
+    ) -> Vec<Option<Vec<(f64, f64)>>> {
+        let per_fold = match model {
+            PolicyModel::LocalLinear => self.local_residuals(ridges, parallel),
+            PolicyModel::GlobalRbf => self.global_residuals(ridges),
+        };
+        let mut zero = vec![0.0; self.folds.folds];
+        for (s, &f) in self.folds.of.iter().enumerate() {
+            if self.scores(f) {
+                zero[f as usize] += self.norms[s];
+            }
+        }
+        per_fold
+            .into_iter()
+            .map(|r| r.map(|e| e.into_iter().zip(zero.iter().copied()).collect()))
+            .collect()
     }
 
     /// Whether most local models rest on fewer effective samples (Kish) than the `n + 1`
@@ -407,14 +631,9 @@ impl<'a> Validation<'a> {
         2 * starved > k
     }
 
-    /// The held-out residual of predicting zero: `sum |ns_u_n|^2`.
-    fn zero_residual(&self) -> f64 {
-        self.norms.iter().sum()
-    }
-
-    /// Held-out residual sum of the local models at every ridge (`None` where a fold's
-    /// system is singular).
-    fn local_residuals(&self, ridges: &[f64], parallel: bool) -> Vec<Option<f64>> {
+    /// Held-out residual sums of the local models, per fold, at every ridge (`None` where
+    /// a fold's system is singular).
+    fn local_residuals(&self, ridges: &[f64], parallel: bool) -> Vec<Option<Vec<f64>>> {
         let (q, d) = (self.data.q, self.fields.dim());
         let p = d + 1;
         let zs = self.fields.standardise_rows(&self.data.xs);
@@ -467,17 +686,21 @@ impl<'a> Validation<'a> {
                 if singular[r] {
                     return None;
                 }
-                let mut sum = 0.0;
+                let mut sums = vec![0.0; self.folds.folds];
                 for s in 0..n {
+                    let f = self.folds.of[s];
+                    if !self.scores(f) {
+                        continue;
+                    }
                     let num = &numerator[(r * n + s) * q..(r * n + s + 1) * q];
                     let den = denominator[s];
                     for (o, v) in prediction.iter_mut().zip(num) {
                         // A held-out sample that no field reaches is predicted as zero.
                         *o = if den > 0.0 { v / den } else { 0.0 };
                     }
-                    sum += self.targets.residual(s, q, self.norms[s], &prediction);
+                    sums[f as usize] += self.targets.residual(s, q, self.norms[s], &prediction);
                 }
-                Some(sum)
+                Some(sums)
             })
             .collect()
     }
@@ -519,7 +742,7 @@ impl<'a> Validation<'a> {
         let inv_h = 1.0 / self.fields.width;
         let mut phi = vec![0.0; p];
         let (mut train_m, mut train_r) = (ws.m.clone(), ws.r.clone());
-        for f in 0..nf {
+        for f in (0..nf).filter(|f| self.scores(*f as u32)) {
             train_m.fill(0.0);
             train_r.fill(0.0);
             for g in (0..nf).filter(|g| *g != f) {
@@ -551,8 +774,8 @@ impl<'a> Validation<'a> {
         Ok(out)
     }
 
-    /// Held-out residual sum of the global RBF model at every ridge.
-    fn global_residuals(&self, ridges: &[f64]) -> Vec<Option<f64>> {
+    /// Held-out residual sums of the global RBF model, per fold, at every ridge.
+    fn global_residuals(&self, ridges: &[f64]) -> Vec<Option<Vec<f64>>> {
         let q = self.data.q;
         let n = self.norms.len();
         let nf = self.folds.folds;
@@ -566,9 +789,9 @@ impl<'a> Validation<'a> {
                 s
             })
             .collect();
-        let mut sums: Vec<Option<f64>> = vec![Some(0.0); ridges.len()];
+        let mut sums: Vec<Option<Vec<f64>>> = vec![Some(vec![0.0; nf]); ridges.len()];
         let mut prediction = vec![0.0; q];
-        for f in 0..nf {
+        for f in (0..nf).filter(|f| self.scores(*f as u32)) {
             let mut train = GlobalSystem::zeros(k, q);
             for (g, s) in systems.iter().enumerate() {
                 if g != f {
@@ -576,7 +799,9 @@ impl<'a> Validation<'a> {
                 }
             }
             for (r, &ridge) in ridges.iter().enumerate() {
-                let Some(total) = sums[r] else { continue };
+                if sums[r].is_none() {
+                    continue;
+                }
                 let Ok((w, _)) = train.solve(ridge) else {
                     sums[r] = None;
                     continue;
@@ -586,7 +811,9 @@ impl<'a> Validation<'a> {
                     predict_sample(&features, &w, q, s, &mut prediction);
                     e += self.targets.residual(s, q, self.norms[s], &prediction);
                 }
-                sums[r] = Some(total + e);
+                if let Some(per_fold) = sums[r].as_mut() {
+                    per_fold[f] = e;
+                }
             }
         }
         sums

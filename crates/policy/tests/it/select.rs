@@ -7,7 +7,7 @@ use nullspace_constraints::GroupedConstraints;
 use nullspace_eval::{policy_scores, PolicyTruth};
 use nullspace_policy::{
     Allocation, FieldParams, PolicyModel, PolicyParams, Projection, ReceptiveFields,
-    SelectionParams, WidthRule,
+    SelectionParams, SelectionRule, WidthRule,
 };
 use nullspace_sim::{generate_toy, ToyConfig, ToyPolicy};
 
@@ -70,9 +70,10 @@ fn global_rbf_equals_least_squares_on_the_explicit_design() {
     }
 }
 
-/// Leave-one-group-out scores computed by refitting on each training subset with the same
-/// receptive fields, and predicting the held-out group, equal the selection's (which sums
-/// per-fold normal equations instead of refitting).
+/// Leave-one-group-out scores computed by refitting on each training subset and
+/// predicting the held-out group equal the selection's (which sums per-fold normal
+/// equations instead of refitting), and so do their standard errors; with
+/// `fold_fields` the brute force also places each fold's fields on its training subset.
 #[test]
 fn selection_scores_equal_brute_force_refits() {
     let d = toy(ToyPolicy::Linear, 90, 8);
@@ -81,51 +82,106 @@ fn selection_scores_equal_brute_force_refits() {
     let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
     let fp = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
     let ridges = vec![1e-4, 1e-1];
-    for (model, local, global) in
-        [(PolicyModel::LocalLinear, vec![0.8], vec![]), (PolicyModel::GlobalRbf, vec![], vec![0.8])]
-    {
-        let sp = SelectionParams {
-            folds: 3,
-            ridges: ridges.clone(),
-            local_widths: local,
-            global_widths: global,
-            ..Default::default()
-        };
-        let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
-        let report = fit.policy.report().selection.clone().unwrap();
-        let rf = fit.policy.fields().clone();
-        for (c, &ridge) in report.candidates.iter().zip(&ridges) {
-            let (mut residual, mut zero) = (0.0, 0.0);
-            for g in 0..3 {
-                let train: Vec<usize> = (0..90).filter(|i| groups[*i] != g).collect();
-                let test: Vec<usize> = (0..90).filter(|i| groups[*i] == g).collect();
-                let pick =
-                    |m: &Mat<f64>, idx: &[usize]| Mat::from_fn(idx.len(), 2, |i, j| m[(idx[i], j)]);
-                let params = PolicyParams { ridge, model, ..Default::default() };
-                let p = params
-                    .fit(pick(&x, &train).as_ref(), pick(&u, &train).as_ref(), Projection::Ccl, &rf)
-                    .unwrap()
-                    .policy;
-                let pred = p.predict(pick(&x, &test).as_ref()).unwrap();
-                for (i, &s) in test.iter().enumerate() {
-                    let us = d.u.row(s);
-                    let norm2 = us[0] * us[0] + us[1] * us[1];
-                    let proj = (us[0] * pred[(i, 0)] + us[1] * pred[(i, 1)]) / norm2;
-                    residual += (0..2).map(|a| (us[a] - proj * us[a]).powi(2)).sum::<f64>();
-                    zero += norm2;
+    let pick = |m: &Mat<f64>, idx: &[usize]| Mat::from_fn(idx.len(), 2, |i, j| m[(idx[i], j)]);
+    for fold_fields in [false, true] {
+        for (model, local, global) in [
+            (PolicyModel::LocalLinear, vec![0.8], vec![]),
+            (PolicyModel::GlobalRbf, vec![], vec![0.8]),
+        ] {
+            let sp = SelectionParams {
+                folds: 3,
+                ridges: ridges.clone(),
+                local_widths: local,
+                global_widths: global,
+                fold_fields,
+                ..Default::default()
+            };
+            let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
+            let report = fit.policy.report().selection.clone().unwrap();
+            let all_data_fields = fit.policy.fields().clone();
+            for (c, &ridge) in report.candidates.iter().zip(&ridges) {
+                let mut per_fold = Vec::new();
+                for g in 0..3 {
+                    let train: Vec<usize> = (0..90).filter(|i| groups[*i] != g).collect();
+                    let test: Vec<usize> = (0..90).filter(|i| groups[*i] == g).collect();
+                    let rf = if fold_fields {
+                        let p = FieldParams { width: WidthRule::Spread(0.8), ..fp.clone() };
+                        ReceptiveFields::allocate(pick(&x, &train).as_ref(), &p).unwrap()
+                    } else {
+                        all_data_fields.clone()
+                    };
+                    let params = PolicyParams { ridge, model, ..Default::default() };
+                    let (xt, ut) = (pick(&x, &train), pick(&u, &train));
+                    let p = params.fit(xt.as_ref(), ut.as_ref(), Projection::Ccl, &rf).unwrap();
+                    let pred = p.policy.predict(pick(&x, &test).as_ref()).unwrap();
+                    let (mut residual, mut zero) = (0.0, 0.0);
+                    for (i, &s) in test.iter().enumerate() {
+                        let us = d.u.row(s);
+                        let norm2 = us[0] * us[0] + us[1] * us[1];
+                        let proj = (us[0] * pred[(i, 0)] + us[1] * pred[(i, 1)]) / norm2;
+                        residual += (0..2).map(|a| (us[a] - proj * us[a]).powi(2)).sum::<f64>();
+                        zero += norm2;
+                    }
+                    per_fold.push((residual, zero));
                 }
+                let pooled = per_fold.iter().map(|f| f.0).sum::<f64>()
+                    / per_fold.iter().map(|f| f.1).sum::<f64>();
+                let own: Vec<f64> = per_fold.iter().map(|(e, z)| e / z).collect();
+                let mean = own.iter().sum::<f64>() / 3.0;
+                let se = (own.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / 2.0 / 3.0).sqrt();
+                let (score, ours_se) = (c.score.unwrap(), c.standard_error.unwrap());
+                let what = format!("{model:?} ridge {ridge} fold fields {fold_fields}");
+                assert!((score - pooled).abs() < 1e-9, "{what}: {score} vs {pooled}");
+                assert!((ours_se - se).abs() < 1e-9, "{what}: SE {ours_se} vs {se}");
             }
-            let score = c.score.unwrap();
-            assert!(
-                (score - residual / zero).abs() < 1e-9,
-                "{model:?} ridge {ridge}: {score} vs {}",
-                residual / zero
-            );
+            // The chosen candidate scores lowest.
+            let best = report.best().score.unwrap();
+            assert!(report.candidates.iter().all(|c| c.score.unwrap() >= best));
         }
-        // The chosen candidate scores lowest.
-        let best = report.best().score.unwrap();
-        assert!(report.candidates.iter().all(|c| c.score.unwrap() >= best));
     }
+}
+
+/// The one-standard-error rule picks, among the lowest-scoring candidate's family, the
+/// strongest ridge (then the widest field) within one standard error of the lowest score;
+/// with one repeat more, the pooled folds double.
+#[test]
+fn one_standard_error_rule_prefers_the_strongest_ridge_within_reach() {
+    let d = toy(ToyPolicy::LimitCycle, 300, 11);
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let fp = FieldParams::default();
+    let lowest =
+        SelectionParams::default().fit(x.as_ref(), u.as_ref(), Projection::Ccl, None, &fp).unwrap();
+    let rule = SelectionParams { rule: SelectionRule::OneStandardError, ..Default::default() };
+    let one_se = rule.fit(x.as_ref(), u.as_ref(), Projection::Ccl, None, &fp).unwrap();
+    let (a, b) = (
+        lowest.policy.report().selection.clone().unwrap(),
+        one_se.policy.report().selection.clone().unwrap(),
+    );
+    // Same folds, same scores: only the pick differs.
+    assert_eq!(a.candidates, b.candidates);
+    let low = a.best();
+    let limit = low.score.unwrap() + low.standard_error.unwrap();
+    let within: Vec<_> = b
+        .candidates
+        .iter()
+        .filter(|c| c.model == low.model && c.score.is_some_and(|s| s <= limit))
+        .collect();
+    let strongest = within.iter().map(|c| c.ridge).fold(0.0, f64::max);
+    let pick = b.best();
+    assert_eq!(pick.model, low.model);
+    assert!(pick.score.unwrap() <= limit);
+    assert_eq!(pick.ridge, strongest);
+    let widest = within.iter().filter(|c| c.ridge == strongest).map(|c| c.width);
+    assert_eq!(pick.width, widest.fold(0.0, f64::max));
+    assert!(pick.ridge >= low.ridge);
+    // Two repeats: the first deal's folds and another's.
+    let twice = SelectionParams { repeats: 2, ..Default::default() }
+        .fit(x.as_ref(), u.as_ref(), Projection::Ccl, None, &fp)
+        .unwrap();
+    let t = twice.policy.report().selection.clone().unwrap();
+    assert_eq!(t.candidates.len(), a.candidates.len());
+    assert!(t.candidates.iter().zip(&a.candidates).any(|(t, a)| t.score != a.score));
 }
 
 #[test]
