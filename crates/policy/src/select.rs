@@ -10,15 +10,25 @@
 //!
 //! Folds are constraint groups when there are several (a held-out group is a constraint the
 //! fit has not seen, as a new task would be), else samples. They are dealt from a seeded
-//! shuffle, so the choice is deterministic for a seed.
+//! shuffle, so the choice is deterministic for a seed; [`SelectionParams::repeats`] pools
+//! several deals.
+//!
+//! By default each fold's receptive fields are placed on its training folds only
+//! ([`SelectionParams::fold_fields`]): fields placed on all the data give a held-out group
+//! centres of its own (the coverage rule puts one wherever a state is far from the others),
+//! whose models its training folds barely reach, while the final policy meets new states
+//! with fields placed on others. The winner is the lowest score, or
+//! ([`SelectionRule::OneStandardError`]) the most regularised candidate within one standard
+//! error of it.
 //!
 //! # Cost
-//! Per width: the receptive fields, the weights, and one pass over the data that
-//! accumulates each fold's normal equations (about one fit). The training system of fold
-//! `f` is the sum of the other folds' systems, so every (fold, ridge) pair costs only a
-//! small solve and a prediction of the held-out samples. The chosen candidate is then
-//! refitted on all the data by [`PolicyParams::fit`], so the result is the policy that
-//! explicit parameters would give, to the bit.
+//! Per family, one k-means run serves every candidate width (per fold with
+//! `fold_fields`); per width, the weights and one pass over the data that accumulates each
+//! fold's normal equations. The training system of fold `f` is the sum of the other folds'
+//! systems, so every (fold, ridge) pair costs only a small solve and a prediction of the
+//! held-out samples. The chosen candidate is then refitted on all the data by
+//! [`PolicyParams::fit`], so the result is the policy that explicit parameters would give,
+//! to the bit.
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
