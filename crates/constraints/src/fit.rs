@@ -30,8 +30,17 @@ pub struct Identifiability {
     pub unique: bool,
     /// Relative gap `(e_{s+1} - e_s) / e_max` of the solved space's spectrum.
     pub relative_gap: f64,
+    /// Smallest eigenvalue of `G = sum J_n J_n^T` kept in the solved space, relative to the
+    /// largest (1 when the whole task space is solved without restriction). Directions
+    /// reached this weakly are kept and whitened, not dropped.
+    #[serde(default = "one")]
+    pub weakest_reach: f64,
     /// One sentence for people.
     pub note: String,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// Everything a user needs to judge a fit. It holds no wall-clock time: the same data and
@@ -65,13 +74,20 @@ pub struct ConstraintReport {
     /// `(2 E - sum of the s smallest eigenvalues of M) / max eig`: zero at the global
     /// minimum (Ky Fan), positive otherwise.
     pub optimality_gap: f64,
-    /// Eigenvalues of `M`, ascending (whole task space; the directions no `J_n` reaches
-    /// are reported as exact zeros, which they are up to round-off).
+    /// Eigenvalues of `M` relative to the reach, ascending: with `whiten_by_reach` (the
+    /// default) the generalised eigenvalues `e` of `M x = e G x` on the range of `G`, times
+    /// `max eig G` (a direction reached as strongly as the best keeps its eigenvalue of
+    /// `M`); without whitening the eigenvalues of `M` in the reached space. The directions
+    /// no `J_n` reaches are reported as exact zeros.
     pub spectrum: Vec<f64>,
     /// Uniqueness of the answer.
     pub identifiability: Identifiability,
     /// Whether the documented final re-orthonormalisation ran.
     pub polished: bool,
+    /// Newton steps of the refinement on the generalised eigenproblem `M x = e G x` with
+    /// residuals in task coordinates (0 when it did not run: spherical LM, or no whitening).
+    #[serde(default)]
+    pub refinement_steps: usize,
 }
 
 /// A learned constraint, its report, and how long the fit took.
@@ -107,16 +123,66 @@ impl ValidConstraintParams {
         let start = Instant::now();
         let p = &self.0;
         let m = checked_m(problem, p)?;
-        let reach = ReachedSpace::of(problem, p)?;
-        let spectrum = Spectrum::of(&m, &reach, p)?;
-        if spectrum.near_zero_solved >= reach.dimension {
-            return Err(Error::AllZeroActions { samples: problem.len() });
+        // Weakly reached directions are kept (down to round-off) when the refined solution
+        // of the generalised problem is unique and converges; otherwise they are dropped
+        // below `null_tolerance` as before: then they are as null in M x = e G x as the
+        // constraint (the data do not use the little reach they have), so keeping them
+        // would make the answer ambiguous, and dropping them changes nothing in A.
+        let mut attempt = None;
+        if p.restrict_to_reach && p.whiten_by_reach && p.method != ConstraintMethod::SphericalLm {
+            let reach = ReachedSpace::of(problem, p, true)?;
+            if reach.refine {
+                let spectrum = Spectrum::of(&m, &reach, p)?;
+                if spectrum.near_zero_solved < reach.dimension {
+                    let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
+                    // AL-Newton runs in the fine space only when the closed form's rows
+                    // refine: on a whitened block too inexact to refine it can take many
+                    // multiplier updates for nothing.
+                    let probe = p.method != ConstraintMethod::AlNewton || {
+                        let (s, r) = (rows.s, reach.dimension);
+                        let lam = Mat::from_fn(s, r, |i, j| spectrum.u_r[(j, i)]);
+                        refine(&m, problem, &reach, &spectrum, &lam, p.null_tolerance)?.is_some()
+                    };
+                    if probe && spectrum.near_zero_solved <= rows.s {
+                        let solution = solve(problem, &reach, &spectrum, rows, p)?;
+                        let refined = refine(
+                            &m,
+                            problem,
+                            &reach,
+                            &spectrum,
+                            &solution.lambda,
+                            p.null_tolerance,
+                        )?;
+                        if let Some(refined) = refined {
+                            attempt = Some((reach, spectrum, solution, Some(refined)));
+                        }
+                    }
+                }
+            }
         }
-        let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
-        let solution = solve(problem, &reach, &spectrum, rows, p)?;
-        let report =
-            Report { m: &m, reach: &reach, spectrum, samples: problem.len(), method: p.method };
-        let (lambda, report) = report.finish(solution, p.whiten_by_reach)?;
+        let (reach, spectrum, solution, refined) = match attempt {
+            Some(a) => a,
+            None => {
+                let reach = ReachedSpace::of(problem, p, false)?;
+                let spectrum = Spectrum::of(&m, &reach, p)?;
+                if spectrum.near_zero_solved >= reach.dimension {
+                    return Err(Error::AllZeroActions { samples: problem.len() });
+                }
+                let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
+                let solution = solve(problem, &reach, &spectrum, rows, p)?;
+                (reach, spectrum, solution, None)
+            }
+        };
+        let informative = informative(&m, problem);
+        let report = Report {
+            m: &m,
+            reach: &reach,
+            spectrum,
+            samples: problem.len(),
+            method: p.method,
+            informative,
+        };
+        let (lambda, report) = report.finish(solution, refined, p.whiten_by_reach)?;
         Ok(ConstraintFit {
             model: ConstraintModel::new(lambda)?,
             report,
@@ -168,8 +234,24 @@ fn checked_m(problem: &Problem, p: &ConstraintParams) -> Result<Mat<f64>> {
     Ok(m)
 }
 
+/// Eigenvalues of `G` up to this fraction of the largest are round-off: `G` is a sum of
+/// products with rounding errors of order `eps max|G|` per entry, and its EVD adds as much,
+/// so directions no `J_n` reaches show up between exact zero and about `1e-15 max g`. Above
+/// it a direction is reached, however weakly, and is kept (whitened). At `1e-13` the
+/// whitening scales by at most `3e6`, small enough for the refinement (see [`refine`]) to
+/// contract.
+pub(crate) const REACH_ROUND_OFF: f64 = 1e-13;
+
 /// The space the problem is solved in: the range of `G = sum J_n J_n^T` (a basis in the
 /// columns, scaled by `G^{-1/2}` when whitening), or the whole task space.
+///
+/// With whitening, AL-Newton and the closed form keep every direction above round-off
+/// ([`REACH_ROUND_OFF`]) and the result is refined in task coordinates ([`refine`]).
+/// Without whitening (the ordinary eigenproblem of `M`), a weakly reached direction has a
+/// small eigenvalue of `M` merely because it is weakly reached and would be taken for a
+/// constraint row, so directions below `null_tolerance` are dropped as before. Spherical LM
+/// (the literature baseline) keeps that reduction too: its absolute LM tolerances (1e-6)
+/// make it far slower when weak directions are scaled up by whitening.
 struct ReachedSpace {
     /// `t x r` basis, `None` for the whole task space.
     basis: Option<Mat<f64>>,
@@ -177,18 +259,38 @@ struct ReachedSpace {
     unreached: usize,
     /// `r`.
     dimension: usize,
+    /// Smallest kept eigenvalue of `G` relative to the largest.
+    weakest: f64,
+    /// Kept directions reached below [`WEAK_REACH`] of the strongest.
+    weak: usize,
+    /// Whether the basis is scaled by `G^{-1/2}`.
+    whitened: bool,
+    /// Whether the solution is refined in task coordinates ([`refine`]).
+    refine: bool,
 }
 
 impl ReachedSpace {
-    fn of(problem: &Problem, p: &ConstraintParams) -> Result<Self> {
+    /// `fine`: cut `G` at round-off and refine (see [`ValidConstraintParams::fit`]);
+    /// otherwise at `null_tolerance`.
+    fn of(problem: &Problem, p: &ConstraintParams, fine: bool) -> Result<Self> {
         let t = problem.t();
-        let whole = ReachedSpace { basis: None, unreached: 0, dimension: t };
+        let whole = ReachedSpace {
+            basis: None,
+            unreached: 0,
+            dimension: t,
+            weakest: 1.0,
+            weak: 0,
+            whitened: false,
+            refine: false,
+        };
         if !p.restrict_to_reach {
             return Ok(whole);
         }
         let (gw, gu) = problem.reach_eigen()?;
         let gmax = gw.last().copied().unwrap_or(0.0);
-        let keep: Vec<usize> = (0..t).filter(|&i| gw[i] > p.null_tolerance * gmax).collect();
+        let refine = fine && p.whiten_by_reach && p.method != ConstraintMethod::SphericalLm;
+        let tolerance = if refine { REACH_ROUND_OFF } else { p.null_tolerance };
+        let keep: Vec<usize> = (0..t).filter(|&i| gw[i] > tolerance * gmax).collect();
         // With `whiten`, basis column k is scaled by sqrt(g_max / g_k): the problem becomes
         // the generalised eigenproblem M x = e G x on range(G), so directions the Jacobians
         // barely reach (tiny g_k) are not mistaken for constraint rows.
@@ -200,7 +302,17 @@ impl ReachedSpace {
         if p.rows.is_some_and(|s| s >= keep.len()) {
             return Ok(whole);
         }
-        Ok(ReachedSpace { basis: Some(basis), unreached: t - keep.len(), dimension: keep.len() })
+        let weakest = keep.first().map_or(1.0, |&i| gw[i] / gmax);
+        let weak = keep.iter().filter(|&&i| gw[i] < WEAK_REACH * gmax).count();
+        Ok(ReachedSpace {
+            basis: Some(basis),
+            unreached: t - keep.len(),
+            dimension: keep.len(),
+            weakest,
+            weak,
+            whitened: p.whiten_by_reach,
+            refine,
+        })
     }
 
     /// `B^T X B`, or `X` itself in the whole space.
@@ -231,7 +343,7 @@ impl Spectrum {
     fn of(m: &Mat<f64>, reach: &ReachedSpace, p: &ConstraintParams) -> Result<Self> {
         let t = m.nrows();
         let m_r = reach.restrict(m);
-        let (w_r, u_r) = if p.method == ConstraintMethod::Eigen {
+        let (w_r, u_r) = if p.method == ConstraintMethod::Eigen || reach.refine {
             sym_eigen(m_r.as_ref())?
         } else {
             (sym_eigenvalues(m_r.as_ref())?, Mat::zeros(0, 0))
@@ -424,6 +536,14 @@ fn solve(
     }
 }
 
+/// Whether `J_n u_n` is more than round-off: `tr M = sum |J_n u_n|^2` against
+/// `tr G sum |u_n|^2 / N`, the same sum with every `J_n` replaced by the mean `|J_n|^2`.
+fn informative(m: &Mat<f64>, problem: &Problem) -> bool {
+    let trace = |a: &Mat<f64>| (0..a.nrows()).map(|i| a[(i, i)]).sum::<f64>();
+    let n = problem.len().max(1) as f64;
+    trace(m) > UNINFORMATIVE * trace(&problem.reach()) * problem.action_energy() / n
+}
+
 /// What the report is built from besides the solution.
 struct Report<'a> {
     m: &'a Mat<f64>,
@@ -431,28 +551,42 @@ struct Report<'a> {
     spectrum: Spectrum,
     samples: usize,
     method: ConstraintMethod,
+    /// `J_n u_n` is not round-off ([`informative`]).
+    informative: bool,
 }
 
 impl Report<'_> {
     /// Maps the solution back to the task space and reports on it.
-    fn finish(self, solution: Solution, whiten: bool) -> Result<(Mat<f64>, ConstraintReport)> {
-        let Report { m, reach, spectrum, samples, method } = self;
+    fn finish(
+        self,
+        solution: Solution,
+        refined: Option<Refined>,
+        whiten: bool,
+    ) -> Result<(Mat<f64>, ConstraintReport)> {
+        let Report { m, reach, spectrum, samples, method, informative } = self;
         let lam_r = solution.lambda;
         let s = lam_r.nrows();
         let (t, rdim) = (m.nrows(), reach.dimension);
         let w_r = &spectrum.w_r;
         let m_scaled = &spectrum.m_scaled;
-        // report quantities in the solved space (M = B M_r B^T, so they equal the full ones)
-        let violation_solved = orthonormality_error(&lam_r);
-        let kkt = kkt_residual(m_scaled.as_ref(), &lam_r, &solution.z);
-        let two_e_solved = trace_quadratic(spectrum.m_r.as_ref(), &lam_r);
         let trace_m: f64 = (0..t).map(|i| m[(i, i)]).sum();
         let floor: f64 = w_r[..s.min(rdim)].iter().sum();
-        let lambda = to_task_space(lam_r, reach, whiten)?;
+        // report quantities in the solved space (M = B M_r B^T, so they equal the full ones);
+        // after the refinement the same quantities of the refined rows, from M and G
+        let (violation_solved, kkt, two_e_solved, refinement_steps, lambda) = match refined {
+            Some(r) => (r.violation, r.kkt, r.two_e, r.steps, task_rows(r.lambda)?),
+            None => (
+                orthonormality_error(&lam_r),
+                kkt_residual(m_scaled.as_ref(), &lam_r, &solution.z),
+                trace_quadratic(spectrum.m_r.as_ref(), &lam_r),
+                0,
+                to_task_space(lam_r, reach, whiten)?,
+            ),
+        };
         let violation = orthonormality_error(&lambda);
         let two_e = trace_quadratic(m.as_ref(), &lambda);
         let w_max = spectrum.w_max;
-        let identifiability = identifiability(&spectrum, reach, s);
+        let identifiability = identifiability(&spectrum, reach, s, informative);
         let report = ConstraintReport {
             method,
             rows: s,
@@ -469,9 +603,181 @@ impl Report<'_> {
             spectrum: spectrum.whole,
             identifiability,
             polished: solution.polished,
+            refinement_steps,
         };
         Ok((lambda, report))
     }
+}
+
+/// Newton steps of [`refine`] at most (three reach round-off on the Fig. 3 data).
+const MAX_REFINEMENT_STEPS: usize = 8;
+
+/// The rows refined by [`refine`], in task coordinates, and what the report needs of them.
+struct Refined {
+    /// `s x t` rows, orthonormal in the metric `G / max eig G`.
+    lambda: Mat<f64>,
+    steps: usize,
+    /// `max |R B| / max |M_r|`: the stationarity of the solved (whitened) problem, with the
+    /// residual `R` of the generalised eigenproblem computed in task coordinates.
+    kkt: f64,
+    /// `tr(L M L^T)`, twice the objective of the solved problem.
+    two_e: f64,
+    /// `max |L Ĝ L^T - I|`: the solved problem's orthonormality constraint.
+    violation: f64,
+}
+
+/// Refines the rows of the whitened solution on the generalised eigenproblem
+/// `M x = e G x`, with residuals computed from `M` and `G` in task coordinates.
+///
+/// Why: the whitened `M_r = B^T M B` is formed with absolute errors of order
+/// `eps max|M| / g_k` in the directions reached at `g_k` of the strongest (the basis is
+/// scaled by `g_k^{-1/2}`), and its eigenvectors or AL-Newton's minimiser carry them: with
+/// directions reached at 5e-11 (Fig. 3) that caps log10 nPPE at about -18 to -21. The rows
+/// `L = Lambda_r B^T` (orthonormal in `Ĝ = G / max eig G`) have the residual
+/// `R = L M - Theta L Ĝ`, `Theta = L M L^T`, zero exactly at a solution of the solved
+/// problem (its KKT conditions, mapped to task coordinates); computed from `M` and `Ĝ`
+/// themselves its error is relative to the rows' own products, which are tiny for a
+/// constraint row. The Newton correction solves `Delta (M_r) - Theta Delta = -R B` on the
+/// complement of the solution in the eigenbasis of `M_r` (iterative refinement: the errors
+/// of `M_r` slow the contraction, they do not move its fixed point), then `L += Delta B^T`
+/// and the rows are made `Ĝ`-orthonormal again. Eigen-directions of `M_r` whose gap to a
+/// Ritz value is below `null_tolerance` (a subspace that is not unique) are left alone.
+///
+/// The rows are first rotated (an orthogonal `s x s` rotation in whitened coordinates, so
+/// the same solution) to be orthogonal in task coordinates too: a row that mixed a strongly
+/// and a weakly reached direction would have a task norm of `g_k^{-1/2}` and keep its
+/// strong part only to `eps g_k^{-1/2}`.
+fn refine(
+    m: &Mat<f64>,
+    problem: &Problem,
+    reach: &ReachedSpace,
+    spectrum: &Spectrum,
+    lam_r: &Mat<f64>,
+    null_tolerance: f64,
+) -> Result<Option<Refined>> {
+    let b = reach.basis.as_ref().ok_or(Error::Decomposition { what: "reached-space basis" })?;
+    let (s, r, t) = (lam_r.nrows(), b.ncols(), b.nrows());
+    let gmax = problem.reach_eigen()?.0.last().copied().unwrap_or(1.0);
+    let g = problem.reach();
+    let g_hat = Mat::from_fn(t, t, |i, j| g[(i, j)] / gmax);
+    let (w, u) = (&spectrum.w_r, &spectrum.u_r);
+    // task-orthogonal rows: eigenvectors of Y B^T B Y^T, B^T B = diag(|b_k|^2)
+    let d2: Vec<f64> = (0..r).map(|k| (0..t).map(|i| b[(i, k)] * b[(i, k)]).sum()).collect();
+    let k_task =
+        Mat::from_fn(s, s, |i, j| (0..r).map(|k| lam_r[(i, k)] * d2[k] * lam_r[(j, k)]).sum());
+    let (_, rot) = sym_eigen(k_task.as_ref())?;
+    let y = rot.transpose() * lam_r;
+    let mut l = &y * b.transpose();
+    let floor = null_tolerance * spectrum.w_max;
+    let (mut steps, mut last, mut converged) = (0, f64::INFINITY, false);
+    while steps < MAX_REFINEMENT_STEPS {
+        if !metric_reorthonormalise(&mut l, &g_hat) {
+            return Ok(None);
+        }
+        let (theta, rw) = generalised_residual(&l, m, &g_hat, b);
+        let (tw, tv) = sym_eigen(theta.as_ref())?;
+        // correction in the Ritz basis of Theta: x'_ik = -(V^T R_w u_k) / (w_k - theta_i)
+        let p = tv.transpose() * &rw;
+        let mut x = Mat::<f64>::zeros(s, r);
+        for k in s..r {
+            for i in 0..s {
+                let gap = w[k] - tw[i];
+                if gap <= floor {
+                    continue;
+                }
+                let c = -(0..r).map(|j| p[(i, j)] * u[(j, k)]).sum::<f64>() / gap;
+                for j in 0..r {
+                    x[(i, j)] += c * u[(j, k)];
+                }
+            }
+        }
+        let delta = &tv * x * b.transpose();
+        let size = delta.norm_max() / l.norm_max();
+        if !size.is_finite() || size > 0.1 {
+            return Ok(None);
+        }
+        l += &delta;
+        steps += 1;
+        // converged to round-off, or no longer contracting (the residual's own round-off)
+        if size <= 4.0 * f64::EPSILON {
+            converged = true;
+            break;
+        }
+        if size > 0.5 * last {
+            break;
+        }
+        last = size;
+    }
+    if !metric_reorthonormalise(&mut l, &g_hat) {
+        return Ok(None);
+    }
+    let (theta, rw) = generalised_residual(&l, m, &g_hat, b);
+    let two_e = (0..s).map(|i| theta[(i, i)]).sum();
+    let gram = &l * &g_hat * l.transpose();
+    let mut violation = 0.0;
+    for i in 0..s {
+        for j in 0..s {
+            violation = worse(violation, gram[(i, j)] - if i == j { 1.0 } else { 0.0 });
+        }
+    }
+    if !(converged && l.norm_max().is_finite() && violation < 1e-12) {
+        return Ok(None);
+    }
+    Ok(Some(Refined { lambda: l, steps, kkt: rw.norm_max() / spectrum.scale, two_e, violation }))
+}
+
+/// `Theta = L M L^T` and the whitened residual `(L M - Theta L Ĝ) B` of rows `L`.
+fn generalised_residual(
+    l: &Mat<f64>,
+    m: &Mat<f64>,
+    g_hat: &Mat<f64>,
+    b: &Mat<f64>,
+) -> (Mat<f64>, Mat<f64>) {
+    let lm = l * m;
+    let theta = &lm * l.transpose();
+    let residual = &lm - &theta * l * g_hat;
+    (theta, residual * b)
+}
+
+/// `L <- (I - c/2 + 3c^2/8) L` with `c = L Ĝ L^T - I`, three times: the series of
+/// `(L Ĝ L^T)^{-1/2} L` for rows already close to `Ĝ`-orthonormal. It mixes rows only by
+/// `O(|c|)`, so rows of very different task norms stay apart. False (rows unchanged from
+/// the failing pass on) when `|c|` is too large for the series.
+fn metric_reorthonormalise(l: &mut Mat<f64>, g_hat: &Mat<f64>) -> bool {
+    let s = l.nrows();
+    for _ in 0..3 {
+        let c = &*l * g_hat * l.transpose() - Mat::<f64>::identity(s, s);
+        if !(c.norm_max() < 0.1) {
+            return false;
+        }
+        let f = Mat::<f64>::identity(s, s) - &c * 0.5 + &c * &c * 0.375;
+        *l = f * &*l;
+    }
+    true
+}
+
+/// Orthonormal rows with the span of `l`'s: each row scaled to unit norm, then modified
+/// Gram-Schmidt twice (the rows are close to orthogonal already, see [`refine`]).
+fn task_rows(mut l: Mat<f64>) -> Result<Mat<f64>> {
+    let (s, t) = (l.nrows(), l.ncols());
+    for _ in 0..2 {
+        for i in 0..s {
+            for j in 0..i {
+                let d: f64 = (0..t).map(|k| l[(i, k)] * l[(j, k)]).sum();
+                for k in 0..t {
+                    l[(i, k)] -= d * l[(j, k)];
+                }
+            }
+            let norm = (0..t).map(|k| l[(i, k)] * l[(i, k)]).sum::<f64>().sqrt();
+            if !(norm > 0.0 && norm.is_finite()) {
+                return Err(Error::Decomposition { what: "orthonormal constraint rows" });
+            }
+            for k in 0..t {
+                l[(i, k)] /= norm;
+            }
+        }
+    }
+    Ok(l)
 }
 
 /// `Lambda = Lambda_r B^T`; with whitening its rows span the answer but are not
@@ -491,27 +797,55 @@ fn to_task_space(lam_r: Mat<f64>, reach: &ReachedSpace, whiten: bool) -> Result<
     Ok(lambda)
 }
 
+/// A kept direction of `G` below this fraction of the largest eigenvalue is called weakly
+/// reached in the report's note.
+const WEAK_REACH: f64 = 1e-6;
+
+/// `J_n u_n` below this fraction of `|J_n| |u_n|` (in the mean square) is round-off: the
+/// actions lie in the null space of every `J_n` and `M` holds no information on `Lambda`.
+const UNINFORMATIVE: f64 = 1e-26;
+
 /// What the spectrum says about the uniqueness of an `s`-row answer.
-fn identifiability(spectrum: &Spectrum, reach: &ReachedSpace, s: usize) -> Identifiability {
+fn identifiability(
+    spectrum: &Spectrum,
+    reach: &ReachedSpace,
+    s: usize,
+    informative: bool,
+) -> Identifiability {
     let (rdim, unreached) = (reach.dimension, reach.unreached);
     let (near_zero, near_zero_solved) = (spectrum.near_zero, spectrum.near_zero_solved);
     let w_r = &spectrum.w_r;
     let relative_gap = if s < rdim { (w_r[s] - w_r[s - 1]) / spectrum.w_max } else { 0.0 };
-    let unique = near_zero_solved <= s;
+    let unique = informative && near_zero_solved <= s;
     let mut note = String::new();
-    if near_zero > s {
-        note.push_str(&format!("M has {near_zero} near-zero eigenvalues for s = {s} rows; "));
-        if unreached > 0 {
+    if unreached > 0 {
+        note.push_str(&format!(
+            "{unreached} directions no J_n reaches are projected out (solved in the {rdim}-dimensional reached space); "
+        ));
+    }
+    if reach.weak > 0 {
+        note.push_str(&format!(
+            "{} directions are reached weakly (down to {:.1e} of the strongest) and kept, whitened; ",
+            reach.weak, reach.weakest
+        ));
+    }
+    let relative = if reach.whitened { " (relative to G, M x = e G x)" } else { "" };
+    if !informative {
+        note.push_str(&format!(
+            "J_n u_n vanishes to round-off: the actions lie in the null space of every J_n, so M holds no information on Lambda and the subspace is NOT identifiable (any Lambda with Lambda J_n of the same row space gives the same projectors on these samples)"
+        ));
+    } else if unique {
+        note.push_str(&format!(
+            "{near_zero_solved} near-zero eigenvalues of M{relative} for s = {s} rows: the constraint subspace is unique"
+        ));
+        if near_zero_solved < s {
             note.push_str(&format!(
-                "{unreached} of them are directions no J_n reaches, projected out (solved in the {rdim}-dimensional reached space); "
+                ", but rows beyond the first {near_zero_solved} see data energy (the data do not fit {s} rows; see normalised_error)"
             ));
         }
-    }
-    if unique {
-        note.push_str("the constraint subspace is unique");
     } else {
         note.push_str(&format!(
-            "{near_zero_solved} near-zero eigenvalues remain in the solved space for s = {s}: the subspace is NOT unique, any {s} of those directions fit the data equally well"
+            "{near_zero_solved} near-zero eigenvalues of M{relative} remain in the solved space for s = {s}: the subspace is NOT unique, any {s} of those directions fit the data equally well"
         ));
     }
     Identifiability {
@@ -521,6 +855,7 @@ fn identifiability(spectrum: &Spectrum, reach: &ReachedSpace, s: usize) -> Ident
         near_zero_solved,
         unique,
         relative_gap,
+        weakest_reach: reach.weakest,
         note,
     }
 }

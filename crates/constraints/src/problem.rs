@@ -565,6 +565,11 @@ impl Problem {
         self.v.as_ref().map(|v| MatRef::from_row_major_slice(v, self.len, self.t))
     }
 
+    /// `sum_n |u_n|^2`.
+    pub(crate) fn action_energy(&self) -> f64 {
+        self.u_sq.iter().sum()
+    }
+
     /// Total variance of the actions `u` (sum over dimensions of the sample variance,
     /// N-1 denominator), the normaliser of the CCL toolbox's errors.
     pub fn action_variance(&self) -> f64 {
