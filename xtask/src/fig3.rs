@@ -30,8 +30,8 @@ use crate::table1::{errors, Set};
 const ROWS: [usize; 6] = [0, 1, 2, 4, 5, 8];
 
 /// One fit: method, rows, log10 nPPE, log10 nPOE, log10 constraint-space error, near-zero
-/// eigenvalues of M in the solved space.
-type FitResult = (ConstraintMethod, usize, f64, f64, f64, usize);
+/// eigenvalues of M in the solved space, whether the report calls the subspace unique.
+type FitResult = (ConstraintMethod, usize, f64, f64, f64, usize, bool);
 
 #[derive(Debug, Serialize)]
 struct Point {
@@ -40,8 +40,11 @@ struct Point {
     log10_nppe: MeanStd,
     log10_npoe: MeanStd,
     log10_constraint_error: MeanStd,
-    /// Near-zero eigenvalues of M in the solved space (identifiable when equal to `rows`).
+    /// Near-zero eigenvalues of M (relative to G) in the solved space.
     near_zero_eigenvalues: usize,
+    /// Every fit's report calls the subspace unique (`identifiability.unique`); the figure
+    /// marks the other points with a cross.
+    identifiable: bool,
 }
 
 pub fn run(o: &Options) -> anyhow::Result<()> {
@@ -104,6 +107,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
                 l(npoe),
                 l(fitted.report.normalised_error.max(0.0)),
                 fitted.report.identifiability.near_zero_solved,
+                fitted.report.identifiability.unique,
             ))
         })
         .collect::<anyhow::Result<_>>()?;
@@ -121,19 +125,20 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
                 log10_npoe: MeanStd::of(&col(&|r| r.3)),
                 log10_constraint_error: MeanStd::of(&col(&|r| r.4)),
                 near_zero_eigenvalues: mine.first().map_or(0, |r| r.5),
+                identifiable: mine.iter().all(|r| r.6),
             });
         }
     }
     write_json(&o.out, "fig3", &points)?;
     let mut md = format!(
-        "# Fig. 3: errors against constraint rows s (end-effector constraint)\n\n{configs} configurations x {} points ({n} samples), rows p_x, p_y, p_z, x_y, x_z, y_z of the frame space; {inits} initialisations (spherical LM {}). Seed {}.\n\nIdentifiable when the number of near-zero eigenvalues of M (in the reached space) equals s: the wiping policy does not excite every end-effector direction, so for some s the data cannot single out the constraint.\n\n| method | s | log10 nPPE | log10 nPOE | log10 2E/tr(M) | near-zero eigenvalues of M |\n|---|---|---|---|---|---|\n",
+        "# Fig. 3: errors against constraint rows s (end-effector constraint)\n\n{configs} configurations x {} points ({n} samples), rows p_x, p_y, p_z, x_y, x_z, y_z of the frame space; {inits} initialisations (spherical LM {}). Seed {}.\n\nIdentifiable: the fit report's verdict (`identifiability.unique`): at most s near-zero eigenvalues of M relative to the reach G (the generalised problem M x = e G x), and J u not round-off. The figure marks the other points with a cross.\n\n| method | s | log10 nPPE | log10 nPOE | log10 2E/tr(M) | near-zero eigenvalues of M (rel. G) | identifiable |\n|---|---|---|---|---|---|---|\n",
         config.points,
         inits.div_ceil(2),
         o.seed
     );
     for p in &points {
         md.push_str(&format!(
-            "| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} |\n",
+            "| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} | {} |\n",
             p.method,
             p.rows,
             p.log10_nppe.mean,
@@ -142,7 +147,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             p.log10_npoe.std,
             p.log10_constraint_error.mean,
             p.log10_constraint_error.std,
-            p.near_zero_eigenvalues
+            p.near_zero_eigenvalues,
+            if p.identifiable { "yes" } else { "**no**" }
         ));
     }
     write_markdown(&o.out, "fig3", &md)?;
@@ -163,7 +169,10 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
             .floor()
             - 1.0;
         let mut chart = ChartBuilder::on(&root)
-            .caption("Fig. 3: log10 nPPE (solid) and nPOE (dashed) vs rows s", ("sans-serif", 18))
+            .caption(
+                "Fig. 3: log10 nPPE (solid) and nPOE (dashed) vs rows s; x = not identifiable",
+                ("sans-serif", 18),
+            )
             .margin(15)
             .x_label_area_size(35)
             .y_label_area_size(45)
@@ -182,8 +191,22 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
                 .map_err(plot_err)?
                 .label(method.name())
                 .legend(swatch(color.into(), 20));
+            // identifiable points filled, the others crossed
             chart
-                .draw_series(nppe.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .draw_series(
+                    mine.iter()
+                        .zip(&nppe)
+                        .filter(|(p, _)| p.identifiable)
+                        .map(|(_, &xy)| Circle::new(xy, 4, color.filled())),
+                )
+                .map_err(plot_err)?;
+            chart
+                .draw_series(
+                    mine.iter()
+                        .zip(&nppe)
+                        .filter(|(p, _)| !p.identifiable)
+                        .map(|(_, &xy)| Cross::new(xy, 6, color.stroke_width(2))),
+                )
                 .map_err(plot_err)?;
             chart
                 .draw_series(DashedLineSeries::new(npoe, 6, 4, color.stroke_width(1)))

@@ -141,7 +141,10 @@ pub struct ConstraintParams {
     /// with rows further than [`crate::ORTHONORMAL_TOLERANCE`] from orthonormal is
     /// [`Error::NotOrthonormal`]: a model always has orthonormal rows.
     pub polish: bool,
-    /// An eigenvalue of `M` (or `G`) below this fraction of the largest counts as zero.
+    /// An eigenvalue of `M` (relative to `G` when whitening) below this fraction of the
+    /// largest counts as zero. Directions of `G` below it are dropped only when keeping them
+    /// (down to round-off, see `whiten_by_reach`) leaves the answer non-unique, and always for
+    /// spherical LM or without whitening.
     pub null_tolerance: f64,
     /// Automatic `s`: largest `s` whose normalised error `sum_{k<=s} e_k / sum_k e_k` is
     /// below this.
@@ -154,7 +157,10 @@ pub struct ConstraintParams {
     /// eigenproblem `M x = e G x`), so that directions the Jacobians barely reach (e.g. tool
     /// axes tilted by 1e-3 off the surface normal) are not taken for constraint rows. The
     /// solved problem keeps orthonormal rows in the scaled coordinates; the returned
-    /// `Lambda` is re-orthonormalised in the task space (same row space).
+    /// `Lambda` is re-orthonormalised in the task space (same row space). AL-Newton and the
+    /// closed form then keep weakly reached directions down to round-off and refine the
+    /// solution with residuals in task coordinates, so their information is not lost
+    /// ([`crate::ConstraintReport::refinement_steps`]).
     pub whiten_by_reach: bool,
     /// Options of [`ConstraintMethod::SphericalLm`].
     pub spherical: SphericalLmParams,

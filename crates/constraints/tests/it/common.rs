@@ -36,6 +36,12 @@ pub fn null_projector(a: &Mat<f64>) -> Mat<f64> {
 }
 
 pub fn wiping(samples: usize, seed: u64) -> Wiping {
+    wiping_reached(samples, seed, |_| {})
+}
+
+/// [`wiping`] with every Jacobian passed through `reach` before `u = N pi` is formed (to
+/// make some task direction weakly reached).
+pub fn wiping_reached(samples: usize, seed: u64, reach: impl Fn(&mut Mat<f64>)) -> Wiping {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // random unit normal and an in-plane basis
     let mut nv = [gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)];
@@ -64,11 +70,12 @@ pub fn wiping(samples: usize, seed: u64) -> Wiping {
         let jp = Mat::from_fn(3, q, |_, _| gauss(&mut rng));
         let jw = Mat::from_fn(3, q, |_, _| gauss(&mut rng));
         let (cx, cy) = (cross_matrix(x), cross_matrix(y));
-        let j = Mat::from_fn(t, q, |i, k| match i / 3 {
+        let mut j = Mat::from_fn(t, q, |i, k| match i / 3 {
             0 => jp[(i, k)],
             1 => -(0..3).map(|l| cx[i - 3][l] * jw[(l, k)]).sum::<f64>(),
             _ => -(0..3).map(|l| cy[i - 6][l] * jw[(l, k)]).sum::<f64>(),
         });
+        reach(&mut j);
         let a = &lambda * &j;
         let nmat = null_projector(&a);
         let pi = Mat::from_fn(q, 1, |_, _| gauss(&mut rng));

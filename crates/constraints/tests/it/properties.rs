@@ -5,7 +5,7 @@ use faer::Mat;
 use nullspace_constraints::{ConstraintMethod, ConstraintParams, Problem};
 use proptest::prelude::*;
 
-use crate::common::row_projector;
+use crate::common::{log10_nppe, row_projector, wiping_reached};
 
 fn random_problem(t: usize, q: usize, n: usize, planted: usize, seed: u64) -> Problem {
     // v_n = J_n u_n with J_n random and u_n chosen so that v_n avoids `planted` fixed
@@ -84,5 +84,53 @@ proptest! {
         prop_assert!((&a * &n).norm_max() < 1e-10 * (1.0 + a.norm_max()));
         prop_assert!((&n * &n - &n).norm_max() < 1e-12);
         prop_assert!((&n - n.transpose()).norm_max() < 1e-14);
+    }
+
+    /// A constraint row reached only weakly: the Jacobians of the wiping-like task are
+    /// scaled by `alpha` in 1e-3 .. 1e-2 along a task direction `d` (the first constraint
+    /// row, or a mix of it with another position direction). AL-Newton and the closed form
+    /// agree, satisfy the KKT conditions of the generalised problem to its rounding, and
+    /// recover the constraint to log10 nPPE < -24. Below alpha = 1e-3 this constraint row,
+    /// which is not aligned with a task axis, is not recovered to round-off (-19.4 to -20
+    /// at alpha = 2.3e-4, refined or not): see docs/constraints.md.
+    #[test]
+    fn weakly_reached_constraint_is_recovered_to_round_off(log_alpha in -3.0f64..-2.0, mix in 0.0f64..1.0, seed in 0u64..1000, init in any::<u64>()) {
+        let alpha = 10f64.powf(log_alpha);
+        let base = wiping_reached(40, seed, |_| {});
+        // d: the first constraint row (the surface normal in the position block) mixed with
+        // the position x axis, unit norm; the position block is fully reached before scaling
+        let dir = Mat::from_fn(9, 1, |i, _| base.lambda[(0, i)] + if i == 0 { mix } else { 0.0 });
+        let norm = dir.norm_l2();
+        let d = Mat::from_fn(9, 1, |i, _| dir[(i, 0)] / norm);
+        let data = wiping_reached(300, seed, |j| {
+            // J <- (I - (1 - alpha) d d^T) J
+            let dj = d.transpose() * &*j;
+            for i in 0..9 {
+                for k in 0..j.ncols() {
+                    j[(i, k)] -= (1.0 - alpha) * d[(i, 0)] * dj[(0, k)];
+                }
+            }
+        });
+        let problem = data.problem(false);
+        let p = ConstraintParams { rows: Some(3), seed: init, ..Default::default() };
+        let a = ConstraintParams { method: ConstraintMethod::AlNewton, ..p }.fit(&problem).unwrap();
+        let e = ConstraintParams { method: ConstraintMethod::Eigen, ..p }.fit(&problem).unwrap();
+        for f in [&a, &e] {
+            let r = &f.report;
+            prop_assert!(r.identifiability.unique, "{}", r.identifiability.note);
+            prop_assert!(r.identifiability.weakest_reach < 1e-3, "{}", r.identifiability.weakest_reach);
+            let err = log10_nppe(&data, &f.model);
+            // KKT of the generalised problem (residual from M and G, rounded to eps |M| in
+            // task coordinates, so eps |M| g_min^{-1/2} whitened) and its constraint
+            let kkt_floor = 100.0 * f64::EPSILON / r.identifiability.weakest_reach.sqrt();
+            prop_assert!(r.kkt_residual < kkt_floor, "kkt = {} > {kkt_floor}", r.kkt_residual);
+            prop_assert!(r.max_constraint_violation < 1e-13, "c = {}", r.max_constraint_violation);
+            // the Ky Fan floor comes from the EVD of the whitened M_r, rounded to eps / g_min
+            let gap_floor = 100.0 * f64::EPSILON / r.identifiability.weakest_reach;
+            prop_assert!(r.optimality_gap.abs() < gap_floor, "gap = {} > {gap_floor}", r.optimality_gap);
+            prop_assert!(err < -24.0, "log10 nPPE = {err} at alpha = {alpha:e}, mix = {mix}");
+        }
+        let diff = (row_projector(a.model.lambda()) - row_projector(e.model.lambda())).norm_max();
+        prop_assert!(diff < 1e-10, "AL-Newton and closed form differ by {diff}");
     }
 }
