@@ -756,7 +756,8 @@ fn metric_reorthonormalise(l: &mut Mat<f64>, g_hat: &Mat<f64>) -> bool {
     let s = l.nrows();
     for _ in 0..3 {
         let c = &*l * g_hat * l.transpose() - Mat::<f64>::identity(s, s);
-        if !(c.norm_max() < 0.1) {
+        let size = c.norm_max();
+        if size.is_nan() || size >= 0.1 {
             return false;
         }
         let f = Mat::<f64>::identity(s, s) - &c * 0.5 + &c * &c * 0.375;
