@@ -128,38 +128,16 @@ impl ValidConstraintParams {
         // below `null_tolerance` as before: then they are as null in M x = e G x as the
         // constraint (the data do not use the little reach they have), so keeping them
         // would make the answer ambiguous, and dropping them changes nothing in A.
-        let mut attempt = None;
-        if p.restrict_to_reach && p.whiten_by_reach && p.method != ConstraintMethod::SphericalLm {
-            let reach = ReachedSpace::of(problem, p, true)?;
-            if reach.refine {
-                let spectrum = Spectrum::of(&m, &reach, p)?;
-                if spectrum.near_zero_solved < reach.dimension {
-                    let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
-                    // AL-Newton runs in the fine space only when the closed form's rows
-                    // refine: on a whitened block too inexact to refine it can take many
-                    // multiplier updates for nothing.
-                    let probe = p.method != ConstraintMethod::AlNewton || {
-                        let (s, r) = (rows.s, reach.dimension);
-                        let lam = Mat::from_fn(s, r, |i, j| spectrum.u_r[(j, i)]);
-                        refine(&m, problem, &reach, &spectrum, &lam, p.null_tolerance)?.is_some()
-                    };
-                    if probe && spectrum.near_zero_solved <= rows.s {
-                        let solution = solve(problem, &reach, &spectrum, rows, p)?;
-                        let refined = refine(
-                            &m,
-                            problem,
-                            &reach,
-                            &spectrum,
-                            &solution.lambda,
-                            p.null_tolerance,
-                        )?;
-                        if let Some(refined) = refined {
-                            attempt = Some((reach, spectrum, solution, Some(refined)));
-                        }
-                    }
-                }
-            }
-        }
+        // Any failure of the fine attempt (e.g. too few samples for the larger solved space)
+        // falls back as well.
+        let attempt = if p.restrict_to_reach
+            && p.whiten_by_reach
+            && p.method != ConstraintMethod::SphericalLm
+        {
+            fine_attempt(&m, problem, p).ok().flatten()
+        } else {
+            None
+        };
         let (reach, spectrum, solution, refined) = match attempt {
             Some(a) => a,
             None => {
@@ -189,6 +167,38 @@ impl ValidConstraintParams {
             seconds: start.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// A solved space, its spectrum, the solution and its refinement.
+type Attempt = (ReachedSpace, Spectrum, Solution, Option<Refined>);
+
+/// The fit in the space cut at round-off, refined ([`refine`]); `None` when it is not unique
+/// there or the refinement does not converge.
+fn fine_attempt(m: &Mat<f64>, problem: &Problem, p: &ConstraintParams) -> Result<Option<Attempt>> {
+    let reach = ReachedSpace::of(problem, p, true)?;
+    if !reach.refine {
+        return Ok(None);
+    }
+    let spectrum = Spectrum::of(m, &reach, p)?;
+    if spectrum.near_zero_solved >= reach.dimension {
+        return Ok(None);
+    }
+    let rows = RowChoice::of(&spectrum, reach.dimension, problem, p)?;
+    if spectrum.near_zero_solved > rows.s {
+        return Ok(None);
+    }
+    // AL-Newton runs in the fine space only when the closed form's rows refine: on a
+    // whitened block too inexact to refine it can take many multiplier updates for nothing.
+    if p.method == ConstraintMethod::AlNewton {
+        let (s, r) = (rows.s, reach.dimension);
+        let lam = Mat::from_fn(s, r, |i, j| spectrum.u_r[(j, i)]);
+        if refine(m, problem, &reach, &spectrum, &lam, p.null_tolerance)?.is_none() {
+            return Ok(None);
+        }
+    }
+    let solution = solve(problem, &reach, &spectrum, rows, p)?;
+    let refined = refine(m, problem, &reach, &spectrum, &solution.lambda, p.null_tolerance)?;
+    Ok(refined.map(|r| (reach, spectrum, solution, Some(r))))
 }
 
 impl ConstraintParams {
