@@ -12,6 +12,7 @@ mod fig6;
 mod plot;
 mod plot_wiping;
 mod residual;
+mod scaling;
 mod table1;
 mod table2;
 
@@ -43,6 +44,11 @@ enum Command {
     ReproduceBenchmarks(common::Options),
     /// Constraint and policy errors against a residual task part in u, raw and separated (SPEC 9, 12).
     ReproduceResidual(common::Options),
+    /// How run time and peak memory grow with samples and local models (issue 14).
+    ReproduceScaling(common::Options),
+    /// One point of reproduce-scaling, run in a child process for its own peak memory.
+    #[command(hide = true)]
+    ScalingPoint(scaling::PointArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -57,5 +63,7 @@ fn main() -> anyhow::Result<()> {
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
         Command::ReproduceBenchmarks(o) => common::in_pool(&o, || benchmarks::run(&o)),
         Command::ReproduceResidual(o) => common::in_pool(&o, || residual::run(&o)),
+        Command::ReproduceScaling(o) => common::in_pool(&o, || scaling::run(&o)),
+        Command::ScalingPoint(a) => scaling::point(&a),
     }
 }
