@@ -1,6 +1,10 @@
 //! Criterion benchmarks of constraint learning (Table I sizes: 15,000 samples, t = 9,
 //! q = 7, s = 3): building M, AL-Newton from M, the closed form and spherical LM on the
-//! same fit, in the same run.
+//! same fit, in the same run. After criterion, the numpy peer of building M and G
+//! (`benches/build_m_peer.py`) runs on the same arrays and is compared with ours, best of
+//! 20 each, in the same run.
+//!
+//! `cargo bench -p nullspace-constraints --bench constraints`
 
 use criterion::{criterion_group, BenchmarkId, Criterion};
 use nullspace_constraints::{ConstraintMethod, ConstraintParams, Problem};
@@ -80,6 +84,69 @@ fn benches(c: &mut Criterion) {
         });
     }
     g.finish();
+    peer(&jac, &u);
+}
+
+/// Times `benches/build_m_peer.py` (numpy) and ours on the same arrays, best of 20 each,
+/// and prints both, the ratio and how far the two M and G are apart.
+fn peer(jac: &[f64], u: &[f64]) {
+    const REPEATS: usize = 20;
+    let dir = std::env::temp_dir().join(format!("nullspace-build-m-bench-{}", std::process::id()));
+    let raw = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let (jfile, ufile) = (dir.join("jacobians.f64"), dir.join("u.f64"));
+    let written = std::fs::create_dir_all(&dir).is_ok()
+        && std::fs::write(&jfile, raw(jac)).is_ok()
+        && std::fs::write(&ufile, raw(u)).is_ok();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/build_m_peer.py");
+    let out = written
+        .then(|| {
+            std::process::Command::new("python3")
+                .arg(script)
+                .arg(&jfile)
+                .arg(&ufile)
+                .args(["9", "7", &REPEATS.to_string()])
+                .output()
+                .ok()
+        })
+        .flatten();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut ours = f64::INFINITY;
+    let mut problem = None;
+    for _ in 0..REPEATS {
+        let start = std::time::Instant::now();
+        let p = Problem::from_row_major(9, 7, jac, u, false);
+        ours = ours.min(start.elapsed().as_secs_f64());
+        problem = p.ok();
+    }
+    let Some(problem) = problem else { return println!("build_m failed") };
+    match out {
+        Some(o) if o.status.success() => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            let mut lines = text.lines();
+            let secs: f64 = lines.next().and_then(|l| l.trim().parse().ok()).unwrap_or(f64::NAN);
+            let mut gap = |want: faer::Mat<f64>| -> f64 {
+                let theirs: Vec<f64> = lines
+                    .next()
+                    .map(|l| l.split_whitespace().filter_map(|x| x.parse().ok()).collect())
+                    .unwrap_or_default();
+                if theirs.len() != 81 {
+                    return f64::NAN;
+                }
+                let worst =
+                    (0..81).map(|k| (want[(k / 9, k % 9)] - theirs[k]).abs()).fold(0.0, f64::max);
+                worst / want.norm_max()
+            };
+            let (dm, dg) = (gap(problem.m()), gap(problem.reach()));
+            println!(
+                "build_m peer (numpy einsum + matmul, best of {REPEATS}): {:.3} ms; ours: {:.3} ms; ratio {:.2}x; max |ours - numpy| / max |.|: M {dm:.1e}, G {dg:.1e}",
+                secs * 1e3,
+                ours * 1e3,
+                secs / ours
+            );
+        }
+        Some(o) => println!("build_m peer failed: {}", String::from_utf8_lossy(&o.stderr)),
+        None => println!("build_m peer not run (python3 with numpy needed)"),
+    }
 }
 
 /// `CONSTRAINTS_PROFILE=<build_m|al-newton|eigen> [CONSTRAINTS_PROFILE_ITERS=k]`: run one

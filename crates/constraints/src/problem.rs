@@ -39,6 +39,8 @@ pub struct Problem {
     /// A block's sums of `u` and `u^2` in the general-size kernel.
     block_u: Vec<f64>,
     block_usq: Vec<f64>,
+    /// A block's `v_n` in the compile-time kernels, padded for [`shifted_sums`].
+    block_v: Vec<f64>,
     /// State saved before a bulk extension, restored when it meets a non-finite input.
     backup: Vec<f64>,
     backup_len: (usize, usize),
@@ -51,21 +53,135 @@ pub struct Problem {
 /// Samples per block of the accumulation (naive sums inside a block, compensated across).
 const CHUNK: usize = 128;
 
+/// Samples per sub-block of the `G` kernel: 32 Jacobians of 9 x 7 are 16 KB, which stay in
+/// L1 while [`shifted_sums`] sweeps them once per column chunk.
+const SUB: usize = 32;
+
+/// Lanes of the widest register the kernels use (AVX2: four f64).
+const PAD: usize = 4;
+
+/// How far past the end of its last sample [`shifted_sums`] may read: a chunk starting at
+/// `i0` reads `Q (D - 1) + PAD` entries from `i0`, with `D = H` for the chunks that need at
+/// most `H` offsets and `D = T` for the others.
+const fn over_read(t: usize, q: usize, h: usize) -> usize {
+    let mut worst = 0;
+    let mut i0 = 0;
+    while i0 < t * q {
+        let d = if t - i0 / q <= h { h } else { t };
+        let end = i0 + q * (d - 1) + PAD;
+        if end > t * q && end - t * q > worst {
+            worst = end - t * q;
+        }
+        i0 += 1;
+    }
+    worst
+}
+
+/// Room for one padded sample of the largest compile-time kernel (12 x 7: 84 + 37).
+const LAST: usize = 128;
+
+/// Adds `sum_n X_n X_n^T` to the lower triangle `out` (`out[a][b]`, `b <= a`), where `X_n`
+/// is the `T x Q` row-major sample `n` of `data` (`count` samples back to back; `data`
+/// must hold [`over_read`]`(T, Q, H)` entries more).
+///
+/// With `x` a sample flat, `(X X^T)_{b+d,b} = sum_k S_d[bQ + k]` for
+/// `S_d[i] = x[i] x[i + dQ]`, `i < (T - d) Q`: contiguous elementwise products. The flat
+/// index runs in chunks of one SIMD register (four lanes on AVX2); for each chunk the
+/// products with every offset `d` it needs are summed over all samples in registers
+/// (`D <= T` accumulators), and only then added into `out`. So each product costs about
+/// one load, not the two loads and a store of an accumulator in memory. Written with
+/// `pulp`'s vector operations because LLVM left the same loop over `[f64; 4]` lanes
+/// scalar. Multiplies and adds, no fused multiply-add: the same bits on every
+/// instruction set.
+#[inline(always)]
+fn shifted_sums<S: pulp::Simd, const T: usize, const Q: usize, const H: usize>(
+    simd: S,
+    data: &[f64],
+    count: usize,
+    out: &mut [[f64; T]; T],
+) {
+    let lanes = S::F64_LANES.min(PAD);
+    for i0 in (0..T * Q).step_by(lanes) {
+        // Offsets d with i0 < (T - d) Q. Two compile-time counts, `H` (about T / 2) and
+        // `T`, rather than one per chunk: the extra products land in lanes outside the
+        // triangle, and one body per count keeps the code (and its compile time) small.
+        if T - i0 / Q <= H {
+            add_chunk::<T, Q, H>(&chunk_sums::<S, T, Q, H>(simd, data, count, i0), i0, lanes, out);
+        } else {
+            add_chunk::<T, Q, T>(&chunk_sums::<S, T, Q, T>(simd, data, count, i0), i0, lanes, out);
+        }
+    }
+}
+
+/// One register of `S` from the first `S::F64_LANES` entries of `s`.
+#[inline(always)]
+fn load<S: pulp::Simd>(simd: S, s: &[f64]) -> S::f64s {
+    match S::as_simd_f64s(s).0.first() {
+        Some(&v) => v,
+        None => simd.partial_load_f64s(s),
+    }
+}
+
+/// `acc[d][l] = sum_n x_n[i0 + l] x_n[i0 + l + dQ]` over the `count` samples of `data`,
+/// for the lanes `l < S::F64_LANES`.
+#[inline(always)]
+fn chunk_sums<S: pulp::Simd, const T: usize, const Q: usize, const D: usize>(
+    simd: S,
+    data: &[f64],
+    count: usize,
+    i0: usize,
+) -> [[f64; PAD]; D] {
+    let lanes = S::F64_LANES.min(PAD);
+    let mut acc = [simd.splat_f64s(0.0); D];
+    for n in 0..count {
+        let s = &data[n * T * Q + i0..][..Q * (D - 1) + lanes];
+        let x = load(simd, &s[..lanes]);
+        for (d, a) in acc.iter_mut().enumerate() {
+            let y = load(simd, &s[Q * d..Q * d + lanes]);
+            *a = simd.add_f64s(*a, simd.mul_f64s(x, y));
+        }
+    }
+    let mut sums = [[0.0f64; PAD]; D];
+    for (sum, a) in sums.iter_mut().zip(&acc) {
+        simd.partial_store_f64s(&mut sum[..lanes], *a);
+    }
+    sums
+}
+
+/// Adds the lanes of [`chunk_sums`] that lie in the triangle to `out`.
+#[inline(always)]
+fn add_chunk<const T: usize, const Q: usize, const D: usize>(
+    acc: &[[f64; PAD]; D],
+    i0: usize,
+    lanes: usize,
+    out: &mut [[f64; T]; T],
+) {
+    for (d, a) in acc.iter().enumerate() {
+        for (l, v) in a[..lanes].iter().enumerate() {
+            let i = i0 + l;
+            if i < (T - d) * Q {
+                let b = i / Q;
+                out[b + d][b] += v;
+            }
+        }
+    }
+}
+
 /// [`Problem::accumulate_fixed`] as a `pulp::WithSimd` (a struct, not a closure, so that
 /// the inlined kernel is compiled for the instruction set `pulp` dispatches to).
-struct FixedKernel<'a, const T: usize, const Q: usize> {
+struct FixedKernel<'a, const T: usize, const Q: usize, const H: usize> {
     problem: &'a mut Problem,
     jc: &'a [f64],
     uc: &'a [f64],
     check: bool,
 }
 
-impl<const T: usize, const Q: usize> pulp::WithSimd for FixedKernel<'_, T, Q> {
+impl<const T: usize, const Q: usize, const H: usize> pulp::WithSimd for FixedKernel<'_, T, Q, H> {
     type Output = bool;
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> bool {
         let Self { problem, jc, uc, check } = self;
-        problem.accumulate_fixed_body::<T, Q>(jc, uc, check)
+        problem.accumulate_fixed_body::<S, T, Q, H>(simd, jc, uc, check)
     }
 }
 
@@ -105,6 +221,7 @@ impl Problem {
             block_g: vec![0.0; t * t],
             block_u: Vec::new(),
             block_usq: Vec::new(),
+            block_v: Vec::new(),
             backup: Vec::new(),
             backup_len: (0, 0),
             reach_eigen: OnceLock::new(),
@@ -252,40 +369,39 @@ impl Problem {
     fn accumulate_chunk(&mut self, jc: &[f64], uc: &[f64], q: usize, check: bool) -> bool {
         self.reach_eigen = OnceLock::new();
         macro_rules! dispatch {
-            ($(($tt:literal, $qq:literal)),*) => {
+            ($(($tt:literal, $qq:literal, $hh:literal)),*) => {
                 match (self.t, q) {
-                    $(($tt, $qq) => self.accumulate_fixed::<$tt, $qq>(jc, uc, check),)*
+                    $(($tt, $qq) => self.accumulate_fixed::<$tt, $qq, $hh>(jc, uc, check),)*
                     _ => self.accumulate_dyn(jc, uc, q, check),
                 }
             };
         }
-        dispatch!((9, 7), (6, 7), (3, 7), (9, 6), (6, 6), (3, 6), (12, 7))
+        // The third number is the smaller offset count `H` of `shifted_sums`, about T / 2.
+        dispatch!((9, 7, 5), (6, 7, 3), (3, 7, 2), (9, 6, 5), (6, 6, 3), (3, 6, 2), (12, 7, 6))
     }
 
     /// [`Problem::accumulate_chunk`] with `T x Q` known at compile time, compiled for the
     /// instruction set `pulp` finds at run time (AVX2 on most x86-64 machines).
-    fn accumulate_fixed<const T: usize, const Q: usize>(
+    fn accumulate_fixed<const T: usize, const Q: usize, const H: usize>(
         &mut self,
         jc: &[f64],
         uc: &[f64],
         check: bool,
     ) -> bool {
-        pulp::Arch::new().dispatch(FixedKernel::<T, Q> { problem: self, jc, uc, check })
+        pulp::Arch::new().dispatch(FixedKernel::<T, Q, H> { problem: self, jc, uc, check })
     }
 
-    /// The body of [`Problem::accumulate_fixed`]. Per block, a first pass over the samples
-    /// computes `v_n`, `M` and the sums of `u` exactly as the general kernel does (same
-    /// operations in the same order, so `M` is bit for bit the same). `G` is not summed
-    /// over `k` per sample (a horizontal reduction LLVM does not vectorise): for each row
-    /// offset `d`, `G_{b+d,b} = sum_k S_d[bQ + k]` with `S_d[i] = sum_n J_n[i] J_n[i + dQ]`
-    /// (`J_n` flat row-major, `i < (T - d) Q`: 315 contiguous, elementwise multiply-adds
-    /// for 9 x 7, which vectorise). A second pass over the block (in cache by then) adds
-    /// the products of four samples per update of the in-memory `S_d`, which divides the
-    /// accumulators' loads and stores by four; a tail of fewer than four samples is added
-    /// one sample at a time.
+    /// The body of [`Problem::accumulate_fixed`]. Per block of [`CHUNK`] samples, a first
+    /// pass computes `v_n = J_n u_n` (into the block buffer of `v`) and the sums of `u`.
+    /// `M` and `G` then come from one kernel, [`shifted_sums`]: `M` is the `Q = 1` case
+    /// over the block's `v` (the same products added in the same order as a per-sample
+    /// rank-1 update, so `M` is bit for bit the general kernel's), `G` the `T x Q` case
+    /// over the block's Jacobians, in sub-blocks of [`SUB`] samples that stay in L1 while
+    /// the kernel sweeps them once per 4-wide column chunk.
     #[inline(always)]
-    fn accumulate_fixed_body<const T: usize, const Q: usize>(
+    fn accumulate_fixed_body<S: pulp::Simd, const T: usize, const Q: usize, const H: usize>(
         &mut self,
+        simd: S,
         jc: &[f64],
         uc: &[f64],
         check: bool,
@@ -293,73 +409,64 @@ impl Problem {
         if let Some(store) = self.v.as_mut() {
             store.reserve(uc.len() / Q * T);
         }
+        const {
+            assert!(H >= 1 && H <= T && over_read(T, Q, H) <= T * Q);
+            assert!(T * Q + over_read(T, Q, H) <= LAST);
+        };
+        let mut vb = std::mem::take(&mut self.block_v);
+        vb.resize(CHUNK * T + over_read(T, 1, H), 0.0);
+        let total = uc.len() / Q;
+        let mut done = 0;
         for (jb, ub) in jc.chunks(T * Q * CHUNK).zip(uc.chunks(Q * CHUNK)) {
-            let mut bm = [[0.0f64; T]; T];
+            let count = ub.len() / Q;
             let mut bs = [0.0f64; Q];
             let mut bsq = [0.0f64; Q];
-            for (jn, un) in jb.chunks_exact(T * Q).zip(ub.chunks_exact(Q)) {
-                let mut j = [[0.0f64; Q]; T];
-                for (a, row) in j.iter_mut().enumerate() {
-                    row.copy_from_slice(&jn[a * Q..a * Q + Q]);
-                }
+            for ((jn, un), vn) in
+                jb.chunks_exact(T * Q).zip(ub.chunks_exact(Q)).zip(vb.chunks_exact_mut(T))
+            {
                 let mut u = [0.0f64; Q];
                 u.copy_from_slice(un);
-                let mut v = [0.0f64; T];
-                for a in 0..T {
+                for (a, va) in vn.iter_mut().enumerate() {
+                    let row = &jn[a * Q..a * Q + Q];
                     let mut acc = 0.0;
                     for k in 0..Q {
-                        acc += j[a][k] * u[k];
+                        acc += row[k] * u[k];
                     }
-                    v[a] = acc;
-                }
-                for a in 0..T {
-                    for b in 0..=a {
-                        bm[a][b] += v[a] * v[b];
-                    }
+                    *va = acc;
                 }
                 for k in 0..Q {
                     bs[k] += u[k];
                     bsq[k] += u[k] * u[k];
                 }
-                if let Some(store) = self.v.as_mut() {
-                    store.extend_from_slice(&v);
-                }
             }
-            // shifted[d] = S_d (entries (T - d) Q.. unused), four samples per update of the
-            // accumulators (they live in memory: 315 of them for 9 x 7)
-            let mut shifted = [[[0.0f64; Q]; T]; T];
-            let mut quads = jb.chunks_exact(4 * T * Q);
-            for x in quads.by_ref() {
-                let (x0, x1, x2, x3) =
-                    (&x[..T * Q], &x[T * Q..2 * T * Q], &x[2 * T * Q..3 * T * Q], &x[3 * T * Q..]);
-                for (d, sd) in shifted.iter_mut().enumerate() {
-                    let (n, o) = ((T - d) * Q, d * Q);
-                    for (i, s) in sd.as_flattened_mut()[..n].iter_mut().enumerate() {
-                        *s += (x0[i] * x0[i + o] + x1[i] * x1[i + o])
-                            + (x2[i] * x2[i + o] + x3[i] * x3[i + o]);
-                    }
-                }
+            if let Some(store) = self.v.as_mut() {
+                store.extend_from_slice(&vb[..count * T]);
             }
-            for x in quads.remainder().chunks_exact(T * Q) {
-                for (d, sd) in shifted.iter_mut().enumerate() {
-                    let (n, o) = ((T - d) * Q, d * Q);
-                    for (i, s) in sd.as_flattened_mut()[..n].iter_mut().enumerate() {
-                        *s += x[i] * x[i + o];
-                    }
-                }
-            }
+            let mut bm = [[0.0f64; T]; T];
+            shifted_sums::<S, T, 1, H>(simd, &vb, count, &mut bm);
             let mut bg = [[0.0f64; T]; T];
-            for (d, sd) in shifted.iter().enumerate() {
-                for b in 0..T - d {
-                    let mut g = 0.0;
-                    for k in 0..Q {
-                        g += sd[b][k];
-                    }
-                    bg[b + d][b] = g;
+            // The kernel reads up to `over_read` (< T Q) entries past a sample: the next
+            // sample's, except after the last sample of `jc`, which goes through a padded copy.
+            let start = done * T * Q;
+            for s0 in (0..count).step_by(SUB) {
+                let n = SUB.min(count - s0);
+                let from = start + s0 * T * Q;
+                let whole = if done + s0 + n == total { n - 1 } else { n };
+                if whole > 0 {
+                    let end = from + whole * T * Q + over_read(T, Q, H);
+                    shifted_sums::<S, T, Q, H>(simd, &jc[from..end], whole, &mut bg);
+                }
+                if whole < n {
+                    let mut last = [0.0f64; LAST];
+                    let from = from + whole * T * Q;
+                    last[..T * Q].copy_from_slice(&jc[from..from + T * Q]);
+                    shifted_sums::<S, T, Q, H>(simd, &last, 1, &mut bg);
                 }
             }
+            done += count;
             if check && !(bsq.iter().all(|x| x.is_finite()) && (0..T).all(|a| bg[a][a].is_finite()))
             {
+                self.block_v = vb;
                 return false;
             }
             for a in 0..T {
@@ -371,8 +478,9 @@ impl Problem {
                 self.u_sum[k] += bs[k];
                 self.u_sq[k] += bsq[k];
             }
-            self.len += ub.len() / Q;
+            self.len += count;
         }
+        self.block_v = vb;
         true
     }
 
@@ -661,7 +769,8 @@ mod tests {
         general.set_q(q).unwrap();
         assert!(general.accumulate_dyn(&j, &u, q, true));
         assert_eq!(fixed.len(), general.len());
-        assert!((&fixed.m() - &general.m()).norm_max() < 1e-12);
+        // M: the same products added in the same order, so the same bits
+        assert_eq!(fixed.m(), general.m());
         assert!((&fixed.reach() - &general.reach()).norm_max() < 1e-12);
         assert_eq!(fixed.samples().unwrap(), general.samples().unwrap());
         // and against the definition
