@@ -233,14 +233,24 @@ impl Chain {
         let (s, c) = math::sin_cos_array(q);
         let mut frame = Frame::IDENTITY;
         let mut axes = JointAxes { z: [[0.0; N]; 3], o: [[0.0; N]; 3] };
-        for i in 0..N {
-            frame.then(&steps[i].fixed);
-            frame.rotate_z(s[i], c[i]);
-            for k in 0..3 {
-                axes.z[k][i] = frame.axes[2][k];
-                axes.o[k][i] = frame.origin[k];
-            }
+        // Unrolled by hand (LLVM keeps the loop, whose body holds the branches of
+        // `Frame::then`): with constant indices the frame and the joint axes stay in
+        // registers instead of going through the stack on every joint.
+        macro_rules! joints {
+            ($($i:literal)*) => {$(
+                if let (Some(step), Some(&si), Some(&ci)) = (steps.get($i), s.get($i), c.get($i)) {
+                    frame.then(&step.fixed);
+                    frame.rotate_z(si, ci);
+                    for k in 0..3 {
+                        if let (Some(z), Some(o)) = (axes.z[k].get_mut($i), axes.o[k].get_mut($i)) {
+                            (*z, *o) = (frame.axes[2][k], frame.origin[k]);
+                        }
+                    }
+                }
+            )*};
         }
+        const { assert!(N <= 8, "joints! below unrolls eight joints") };
+        joints!(0 1 2 3 4 5 6 7);
         frame.then(&self.tip_fixed);
         Some((frame, axes))
     }
