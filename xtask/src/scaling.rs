@@ -140,7 +140,10 @@ fn child(args: &[&str], dir: &Path, seed: u64) -> anyhow::Result<Vec<Point>> {
     let points: Vec<Point> =
         serde_json::from_slice(&out.stdout).context("reading a scaling point's output")?;
     for p in &points {
-        eprintln!("{} vs {} = {}: {:.4e} s, peak {:.1} MB", p.task, p.against, p.size, p.seconds, p.peak_mb);
+        eprintln!(
+            "{} vs {} = {}: {:.4e} s, peak {:.1} MB",
+            p.task, p.against, p.size, p.seconds, p.peak_mb
+        );
     }
     Ok(points)
 }
@@ -179,7 +182,8 @@ fn write_constraint_data(dir: &Path, n: usize, seed: u64) -> anyhow::Result<()> 
 
 /// Peak resident memory of this process so far, MB (`VmHWM`).
 fn peak_mb() -> anyhow::Result<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
+    let status =
+        std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
     let kb = status
         .lines()
         .find_map(|l| l.strip_prefix("VmHWM:"))
@@ -228,11 +232,8 @@ fn constraint_point(dir: &Path, n: usize) -> anyhow::Result<Point> {
         problem.extend_row_major(Q, &jac[..k * T * Q], &u[..k * Q])?;
         done += k;
     }
-    let params = ConstraintParams {
-        method: ConstraintMethod::Eigen,
-        rows: Some(3),
-        ..Default::default()
-    };
+    let params =
+        ConstraintParams { method: ConstraintMethod::Eigen, rows: Some(3), ..Default::default() };
     params.fit(&problem)?;
     Ok(Point {
         task: "constraint".into(),
@@ -246,12 +247,29 @@ fn constraint_point(dir: &Path, n: usize) -> anyhow::Result<Point> {
     })
 }
 
-/// LWCPL on `n` samples of a smooth policy seen through random rank-4 projectors, with
+/// LWCPL on `n` samples (states on a 2-D sheet in 7-D) of a smooth policy seen through
+/// random rank-4 projectors, with
 /// the default fields (`models: None`, the coverage rule) or `models` k-means centres;
 /// with `models`, also the prediction time per sample on 10 000 new states.
 fn policy_point(n: usize, models: Option<usize>, seed: u64) -> anyhow::Result<Vec<Point>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let x = Mat::from_fn(n, DIM, |_, _| rng.random_range(-1.0..1.0));
+    // States on a smooth 2-D sheet in 7-D, as demonstrations are (a few task variables
+    // drive all joints): uniform 7-D states would need one local model per sample to
+    // meet the coverage rule.
+    let sheet = |a: f64, b: f64| -> [f64; DIM] {
+        std::array::from_fn(|i| {
+            let k = i as f64;
+            0.8 * ((0.5 + 0.2 * k) * a + (1.1 - 0.15 * k) * b + 0.4 * k).sin()
+        })
+    };
+    let mut states = |count: usize| -> Vec<f64> {
+        (0..count)
+            .flat_map(|_| sheet(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5)))
+            .collect()
+    };
+    let flat = states(n);
+    let tests = if models.is_some() { states(10_000) } else { Vec::new() };
+    let x = Mat::from_fn(n, DIM, |i, j| flat[i * DIM + j]);
     let pi = |x: &[f64]| -> [f64; DIM] {
         std::array::from_fn(|i| (2.0 * x[i]).sin() + 0.5 * x[(i + 1) % DIM])
     };
@@ -284,9 +302,11 @@ fn policy_point(n: usize, models: Option<usize>, seed: u64) -> anyhow::Result<Ve
         }
     }
     let start = Instant::now();
-    let fields = ReceptiveFields::allocate(x.as_ref(), &FieldParams::with_models(models, 100.0, seed))?;
+    let fields =
+        ReceptiveFields::allocate(x.as_ref(), &FieldParams::with_models(models, 100.0, seed))?;
     let stack = nullspace_data::StackRef::new(&projectors, n, DIM, DIM)?;
-    let fit = PolicyParams::default().fit(x.as_ref(), ns_u.as_ref(), Projection::Cpl(stack), &fields)?;
+    let fit =
+        PolicyParams::default().fit(x.as_ref(), ns_u.as_ref(), Projection::Cpl(stack), &fields)?;
     let seconds = start.elapsed().as_secs_f64();
     let peak = peak_mb()?;
     let k = fit.policy.models();
@@ -303,16 +323,14 @@ fn policy_point(n: usize, models: Option<usize>, seed: u64) -> anyhow::Result<Ve
         held_mb: 0.0,
     }];
     if models.is_some() {
-        let tests = 10_000;
-        let states: Vec<f64> = (0..tests * DIM).map(|_| rng.random_range(-1.0..1.0)).collect();
         let mut out = [0.0; DIM];
         let mut check = 0.0;
         let start = Instant::now();
-        for s in states.chunks_exact(DIM) {
+        for s in tests.chunks_exact(DIM) {
             fit.policy.predict_into(s, &mut out)?;
             check += out[0];
         }
-        let per = start.elapsed().as_secs_f64() / tests as f64;
+        let per = start.elapsed().as_secs_f64() / (tests.len() / DIM) as f64;
         anyhow::ensure!(check.is_finite(), "non-finite prediction");
         points.push(Point {
             task: "predict".into(),
@@ -327,6 +345,25 @@ fn policy_point(n: usize, models: Option<usize>, seed: u64) -> anyhow::Result<Ve
     }
     Ok(points)
 }
+
+/// What the curves show, by mechanism (the numbers are in the tables above).
+const NOTES: &str = "
+Notes.
+- Constraint learning streams: the peak memory stays flat (one block of 4096 samples,
+  2 MB, plus the binary) while the Jacobians it reads grow to 5 GB at 1e7 samples. Its time
+  is set by reading the files (page cache or disk) and converting the bytes; building M and
+  G is about 70 ns of it per sample, and the fit on M does not depend on the number of
+  samples. An exponent below 1 comes from the fixed costs of the smaller points.
+- Policy learning against samples is worse than linear, in time and in memory, because
+  with the default fields both factors of its work grow with N: the coverage rule places
+  about N / 100 centres (column models), and the default width is a fixed fraction of the
+  data's spread, so each receptive field keeps a fixed fraction of all samples above the
+  weight cut-off. The (sample, model) pairs, and with them the weight table and the
+  weighted normal equations, grow as N^2. At a fixed number of local models (the curve
+  against models) the cost is linear in the models and so linear in N.
+- Prediction per sample grows about linearly with the number of local models (the
+  exponent over the three largest points in the table).
+";
 
 /// The curves: (task, against, label).
 const CURVES: [(&str, &str, &str); 4] = [
@@ -343,7 +380,7 @@ fn curve<'a>(points: &'a [Point], task: &str, against: &str) -> Vec<&'a Point> {
 fn report(o: &Options, points: &[Point]) -> anyhow::Result<()> {
     let name = if o.quick { "scaling_quick" } else { "scaling" };
     let mut md = String::from(
-        "## How cost grows (`cargo xtask reproduce-scaling`)\n\nOne child process per point; peak memory is its `VmHWM`. Exponents: least-squares slope of log time (log peak memory) against log size.\n\n| curve | exponent (time) | exponent (peak memory) | points |\n|---|---|---|---|\n",
+        "## How cost grows (`cargo xtask reproduce-scaling`)\n\nOne child process per point; peak memory is its `VmHWM`. Exponents: least-squares slope of log time (log peak memory) against log size, over all points and over the three largest (fixed costs such as process start dominate the smallest).\n\n| curve | exponent (time) | exponent (time, 3 largest) | exponent (peak memory) | points |\n|---|---|---|---|---|\n",
     );
     for (task, against, label) in CURVES {
         let c = curve(points, task, against);
@@ -353,8 +390,9 @@ fn report(o: &Options, points: &[Point]) -> anyhow::Result<()> {
         let time: Vec<(f64, f64)> = c.iter().map(|p| (p.size as f64, p.seconds)).collect();
         let mem: Vec<(f64, f64)> = c.iter().map(|p| (p.size as f64, p.peak_mb)).collect();
         md.push_str(&format!(
-            "| {label} | {:.2} | {:.2} | {} |\n",
+            "| {label} | {:.2} | {:.2} | {:.2} | {} |\n",
             exponent(&time),
+            exponent(&time[time.len().saturating_sub(3)..]),
             exponent(&mem),
             c.len()
         ));
@@ -372,6 +410,7 @@ fn report(o: &Options, points: &[Point]) -> anyhow::Result<()> {
             p.task, p.against, p.size, p.samples, p.models, p.peak_mb
         ));
     }
+    md.push_str(NOTES);
     write_json(&o.out, name, &points)?;
     let mut svg = String::new();
     plot(&mut svg, points)?;
@@ -390,9 +429,10 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
         (&right, 1, "peak memory against size", "peak resident memory (MB)"),
     ] {
         let get = |p: &Point| if value == 0 { p.seconds } else { p.peak_mb };
-        let (lo, hi) = points.iter().map(get).fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
+        let (lo, hi) = points
+            .iter()
+            .map(get)
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
         let xmax = points.iter().map(|p| p.size).max().unwrap_or(10) as f64;
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 16))
@@ -405,6 +445,8 @@ fn plot(svg: &mut String, points: &[Point]) -> anyhow::Result<()> {
             .configure_mesh()
             .x_desc("samples, or local models")
             .y_desc(desc)
+            .x_label_formatter(&|v| format!("{v:.0e}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(plot_err)?;
         for ((task, against, label), colour) in CURVES.iter().zip(colours) {
@@ -434,7 +476,8 @@ mod tests {
 
     #[test]
     fn exponent_of_a_power_law() {
-        let pts: Vec<(f64, f64)> = [1e3, 1e4, 1e5].iter().map(|&x: &f64| (x, 3.0 * x.powf(1.5))).collect();
+        let pts: Vec<(f64, f64)> =
+            [1e3, 1e4, 1e5].iter().map(|&x: &f64| (x, 3.0 * x.powf(1.5))).collect();
         assert!((exponent(&pts) - 1.5).abs() < 1e-12);
     }
 
