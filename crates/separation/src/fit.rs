@@ -8,6 +8,7 @@ use nullspace_data::{Dataset, Matrix};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::attractor::fit_group_attractor;
 use crate::error::{Error, Result};
 use crate::ncl::fit_ncl;
 use crate::params::{SeparationMethod, SeparationParams, ValidSeparationParams};
@@ -33,8 +34,13 @@ pub struct GroupReport {
     /// [`TaskVelocity`](SeparationMethod::TaskVelocity): its rows `s`.
     pub rows: usize,
     /// [`TaskVelocity`](SeparationMethod::TaskVelocity): the normalised spectrum of the
-    /// detrended `M̃` (ascending).
+    /// detrended `M̃` (ascending); [`TaskAttractor`](SeparationMethod::TaskAttractor): of
+    /// `M(K)` at the chosen gain.
     pub spectrum: Vec<f64>,
+    /// [`TaskAttractor`](SeparationMethod::TaskAttractor): the chosen task gain `K` (in
+    /// the units of `1 / t`), `None` otherwise.
+    #[serde(default)]
+    pub task_gain: Option<f64>,
 }
 
 /// Summary of a separation.
@@ -100,7 +106,7 @@ impl ValidSeparationParams {
         let p = self.0;
         check_finite("u", data.u.as_slice(), data.u.cols())?;
         check_finite("x", data.x.as_slice(), data.x.cols())?;
-        if p.method == SeparationMethod::TaskVelocity && data.jacobian.is_none() {
+        if p.method != SeparationMethod::Ncl && data.jacobian.is_none() {
             return Err(Error::MissingArray { method: p.method.name(), array: "jacobian" });
         }
         let groups: Vec<(i64, Vec<usize>)> =
@@ -190,15 +196,29 @@ fn separate_group(
                     lambda: Vec::new(),
                     rows: 0,
                     spectrum: Vec::new(),
+                    task_gain: None,
                 },
             })
         }
-        SeparationMethod::TaskVelocity => {
+        SeparationMethod::TaskVelocity | SeparationMethod::TaskAttractor => {
             let jac = data
                 .jacobian
                 .as_ref()
                 .ok_or(Error::MissingArray { method: p.method.name(), array: "jacobian" })?;
-            let fit = fit_group(jac, u_all, data.t.as_deref(), idx, p, group)?;
+            let (fit, task_gain) = if p.method == SeparationMethod::TaskVelocity {
+                (fit_group(jac, u_all, data.t.as_deref(), idx, p, group)?, None)
+            } else {
+                let (fit, k) = fit_group_attractor(
+                    jac,
+                    data.x.view(),
+                    u_all,
+                    data.t.as_deref(),
+                    idx,
+                    p,
+                    group,
+                )?;
+                (fit, Some(k))
+            };
             let lambda = faer::Mat::from_fn(fit.rows, fit.t, |i, j| fit.lambda[i * fit.t + j]);
             let model = ConstraintModel::new(lambda)?;
             let mut ws = ProjectorWorkspace::new();
@@ -220,6 +240,7 @@ fn separate_group(
                     lambda: fit.lambda,
                     rows: fit.rows,
                     spectrum: fit.spectrum,
+                    task_gain,
                 },
             })
         }

@@ -13,6 +13,11 @@
 //!   `Lambda J u = b`; `b` modelled as a low-degree polynomial in time over short windows
 //!   of each demonstration is eliminated in closed form, `Lambda` is an eigenspace of the
 //!   detrended `M̃` (eq. 11-12 on detrended data), and `ŵ_n = N̂_n u_n`.
+//! - [`TaskAttractor`](SeparationMethod::TaskAttractor): with `J` known, `b` a linear
+//!   attractor in the constrained task coordinates (`b = K (target - Lambda r)`: reaching,
+//!   the surface task), one gain per constraint set and one target per demonstration;
+//!   `r` integrated along the recorded joint positions, the targets eliminated in closed
+//!   form, `Lambda` an eigenspace for each `K`, `K` by a one-dimensional search.
 //!
 //! [`SeparationParams::check`] validates the options once; [`ValidSeparationParams::fit`]
 //! separates a [`nullspace_data::Dataset`] constraint set by constraint set and returns a
@@ -54,6 +59,7 @@
 //! formulation*, 2016. L. Armesto et al., ICRA 2017, eq. 1-2, 9, 11-12.
 #![warn(missing_docs)]
 
+mod attractor;
 mod error;
 mod fit;
 pub mod ncl;

@@ -18,6 +18,14 @@ pub enum SeparationMethod {
     /// quadratic form in `Lambda` whose minimisers are an eigenspace; `ŵ_n = N̂_n u_n`.
     /// Needs `jacobian` (and uses `t` and `group` to find the demonstrations).
     TaskVelocity,
+    /// With `J` known: `Lambda J_n u_n = b_n` with `b` a linear attractor in the
+    /// constrained task coordinates, `b_n = c_d - K Lambda r_n`, one gain `K` per constraint
+    /// set and one target `c_d` per demonstration (reaching, the surface task), `r_n`
+    /// integrated along the recorded joint positions. Eliminating `c_d` leaves an
+    /// eigenproblem for each `K`; `K` by a one-dimensional search; `ŵ_n = N̂_n u_n`. Needs
+    /// `jacobian` and the joint positions as the first columns of `x` (and uses `t` and
+    /// `group` to find the demonstrations).
+    TaskAttractor,
 }
 
 impl SeparationMethod {
@@ -26,6 +34,7 @@ impl SeparationMethod {
         match self {
             SeparationMethod::Ncl => "ncl",
             SeparationMethod::TaskVelocity => "task-velocity",
+            SeparationMethod::TaskAttractor => "task-attractor",
         }
     }
 }
@@ -46,7 +55,8 @@ pub struct SeparationParams {
     /// [`Ncl`](SeparationMethod::Ncl): stop when an accepted step lowers `E` by less than
     /// this fraction.
     pub tolerance: f64,
-    /// [`TaskVelocity`](SeparationMethod::TaskVelocity): constraint rows `s`, at least:
+    /// [`TaskVelocity`](SeparationMethod::TaskVelocity) and
+    /// [`TaskAttractor`](SeparationMethod::TaskAttractor): constraint rows `s`, at least:
     /// the rows are taken up to the largest gap of the spectrum at or after `s` (`None`:
     /// after 1), since extra null directions of the detrended `M̃` do not change `ŵ`.
     pub rows: Option<usize>,

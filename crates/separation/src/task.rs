@@ -173,16 +173,38 @@ pub(crate) fn fit_group(
             }
         }
     }
+    solve(&m, &m_raw, &g, total, params, group)
+}
+
+/// Whitened basis of the task directions the Jacobians reach: columns `R_i / sqrt(d_i)`
+/// for the eigenpairs of `G = sum_n J_n J_n^T` above [`REACH_TOLERANCE`] of the largest.
+pub(crate) fn whitened_basis(g: &Mat<f64>, group: i64) -> Result<Mat<f64>> {
+    let t = g.nrows();
     let eig_g = g
         .as_ref()
         .self_adjoint_eigen(Side::Lower)
         .map_err(|_| Error::Factorisation { group, what: "eigendecomposition of sum J J^T" })?;
     let top = (0..t).map(|i| eig_g.S()[i]).fold(0.0, f64::max);
     let reach: Vec<usize> = (0..t).filter(|&i| eig_g.S()[i] > REACH_TOLERANCE * top).collect();
-    let r = reach.len();
-    // Whitened basis of the reachable task space: columns R_i / sqrt(d_i).
-    let basis = Mat::from_fn(t, r, |a, k| eig_g.U()[(a, reach[k])] / eig_g.S()[reach[k]].sqrt());
-    let c = basis.transpose() * &m * &basis;
+    Ok(Mat::from_fn(t, reach.len(), |a, k| eig_g.U()[(a, reach[k])] / eig_g.S()[reach[k]].sqrt()))
+}
+
+/// The eigen part shared by both known-Jacobian estimators: the `Lambda` with orthonormal
+/// rows minimising `tr(Lambda M Lambda^T)` in the metric of `G = sum_n J_n J_n^T`
+/// restricted to its range, the rows taken up to the spectrum's gap and ordered inside
+/// the near-null block by `m_raw`. `total` normalises the objective.
+pub(crate) fn solve(
+    m: &Mat<f64>,
+    m_raw: &Mat<f64>,
+    g: &Mat<f64>,
+    total: f64,
+    params: &crate::SeparationParams,
+    group: i64,
+) -> Result<TaskVelocityFit> {
+    let t = m.nrows();
+    let basis = whitened_basis(g, group)?;
+    let r = basis.ncols();
+    let c = basis.transpose() * m * &basis;
     let eig_c = c.as_ref().self_adjoint_eigen(Side::Lower).map_err(|_| Error::Factorisation {
         group,
         what: "eigendecomposition of the detrended M",
@@ -202,7 +224,7 @@ pub(crate) fn fit_group(
         None => largest_gap(&spectrum, 1),
     };
     let z = eig_c.U().subcols(0, block).to_owned();
-    let c_raw = basis.transpose() * &m_raw * &basis;
+    let c_raw = basis.transpose() * m_raw * &basis;
     let trace: f64 = (0..r).map(|i| c_raw[(i, i)]).sum::<f64>().max(f64::MIN_POSITIVE);
     let in_block = z.transpose() * &c_raw * &z;
     let eig_z = in_block

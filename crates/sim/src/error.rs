@@ -109,6 +109,14 @@ pub enum Error {
         /// Why the last attempt was rejected.
         last: crate::Rejection,
     },
+    /// A reaching demonstration found no acceptable draw within the attempt budget.
+    #[error("reaching demonstration {demonstration} found no acceptable draw in {attempts} attempts (limits or singularities)")]
+    ReachingFailed {
+        /// The demonstration.
+        demonstration: usize,
+        /// Attempts made.
+        attempts: usize,
+    },
     /// A kinematics call failed.
     #[error(transparent)]
     Kinematics {

@@ -57,6 +57,7 @@ mod frame;
 mod generate;
 mod linalg;
 mod policy;
+mod reaching;
 mod residual;
 mod rng;
 mod rollout;
@@ -74,6 +75,9 @@ pub use frame::EeFrame;
 pub use generate::{generate, generate_with, surface_normals, RejectionCounts, Report, Simulation};
 pub use linalg::{surface_basis, DOF};
 pub use policy::{WipingPolicy, STATE_DIM};
+pub use reaching::{
+    generate_reaching, reaching_policy, Reach, Reaching, ReachingConfig, REACHING_ROWS,
+};
 pub use residual::{add_residual, ResidualConfig};
 pub use rollout::{
     path_metrics, rollout, Controller, ControllerError, FnController, PathMetrics, Rollout,

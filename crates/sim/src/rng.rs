@@ -24,6 +24,8 @@ pub(crate) enum Domain {
     Toy = 5,
     /// Planar-arm benchmark trajectory `g`.
     Planar = 6,
+    /// Reaching demonstration `d`: start, target, redraws and noise.
+    Reaching = 7,
 }
 
 pub(crate) fn stream(seed: u64, domain: Domain, a: u64, b: u64) -> ChaCha8Rng {
@@ -47,6 +49,7 @@ mod tests {
             Domain::Residual,
             Domain::Toy,
             Domain::Planar,
+            Domain::Reaching,
         ] {
             for a in 0..10 {
                 for b in 0..10 {

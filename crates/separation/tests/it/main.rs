@@ -2,4 +2,5 @@
 #![allow(clippy::unwrap_used)]
 
 mod ncl;
+mod reaching;
 mod task_velocity;
