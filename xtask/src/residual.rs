@@ -12,6 +12,14 @@
 //!    orientation, scored by nPPE on the training samples, then LWCPL with those `N̂`,
 //!    scored by nCPE on the test orientation with the true `N`.
 //! 4. The error of `ŵ` against the true `ns_u`: `|ŵ - ns_u| / |ns_u|` over the training set.
+//!
+//! # Reaching (Towell et al. 2010), the `reaching` key
+//! `nullspace_sim::generate_reaching` at its defaults (40 demonstrations x 100 points,
+//! iiwa 7, `b = K (target - p)`, `A = J_pos`, noise-free) for training and a second data
+//! set of another seed for testing. Each input (`true`: the true `ns_u`; `raw`: the
+//! observed `u`; then `ŵ` of each separator) trains AL-Newton (s = 3) and LWCPL as above;
+//! nCPE on the test set with the true `N`, and its ratio to the `true` input's in the same
+//! trial.
 
 use anyhow::Context;
 use nullspace_constraints::{
@@ -21,7 +29,10 @@ use nullspace_data::{Dataset, Matrix, Split};
 use nullspace_eval::PolicyTruth;
 use nullspace_policy::{FieldParams, KMeansParams, PolicyParams, Projection, ReceptiveFields};
 use nullspace_separation::{SeparationMethod, SeparationParams};
-use nullspace_sim::{add_residual, generate, ResidualConfig, WipingConfig};
+use nullspace_sim::{
+    add_residual, generate, generate_reaching, ReachingConfig, ResidualConfig, WipingConfig,
+    REACHING_ROWS,
+};
 use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -74,11 +85,16 @@ fn relative_error(a: &Matrix, b: &Matrix) -> f64 {
 }
 
 /// Learns the constraint and LWCPL from `train` with `u` as given, scores them.
-fn learn_and_score(train: &Dataset, test: &Dataset, seed: u64) -> anyhow::Result<(f64, f64)> {
+fn learn_and_score(
+    train: &Dataset,
+    test: &Dataset,
+    rows: usize,
+    seed: u64,
+) -> anyhow::Result<(f64, f64)> {
     let jac = train.jacobian()?.view();
     let params = ConstraintParams {
         method: ConstraintMethod::AlNewton,
-        rows: Some(nullspace_sim::CONSTRAINT_ROWS),
+        rows: Some(rows),
         seed,
         ..Default::default()
     };
@@ -150,14 +166,173 @@ fn trial(fraction: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Score>>
                 input.u = s.null_space;
             }
             let ns_error = relative_error(&input.u, &ns_u);
-            let (log10_nppe, ncpe) = learn_and_score(&input, &test, derive_seed(seed, 40_000))?;
+            let (log10_nppe, ncpe) = learn_and_score(
+                &input,
+                &test,
+                nullspace_sim::CONSTRAINT_ROWS,
+                derive_seed(seed, 40_000),
+            )?;
             Ok(Score { log10_nppe, ncpe, ns_error, seconds })
         })
         .collect()
 }
 
+/// The inputs of the reaching experiment: name, and where `u` comes from.
+#[derive(Debug, Clone, Copy)]
+enum ReachInput {
+    True,
+    Raw,
+    Separated(SeparationMethod),
+}
+
+const REACH_INPUTS: [ReachInput; 5] = [
+    ReachInput::True,
+    ReachInput::Raw,
+    ReachInput::Separated(SeparationMethod::TaskAttractor),
+    ReachInput::Separated(SeparationMethod::TaskVelocity),
+    ReachInput::Separated(SeparationMethod::Ncl),
+];
+
+impl ReachInput {
+    fn name(self) -> &'static str {
+        match self {
+            ReachInput::True => "true",
+            ReachInput::Raw => "raw",
+            ReachInput::Separated(m) => m.name(),
+        }
+    }
+}
+
+/// One row of the `reaching` key of `residual.json`.
+#[derive(Debug, Clone, Serialize)]
+struct ReachRow {
+    /// `true` (the true `ns_u`), `raw` (the observed `u`) or the separator's name.
+    input: &'static str,
+    /// `|ŵ - ns_u| / |ns_u|` on the training samples.
+    ns_error: MeanStd,
+    log10_nppe: MeanStd,
+    ncpe: MeanStd,
+    /// nCPE over the `true` input's nCPE in the same trial.
+    ncpe_ratio: MeanStd,
+    /// Seconds of the separation on one thread (0 for `true` and `raw`).
+    seconds: MeanStd,
+}
+
+/// The `reaching` key: its protocol and rows.
+#[derive(Debug, Clone, Serialize)]
+struct ReachingResult {
+    demonstrations: usize,
+    points: usize,
+    test_demonstrations: usize,
+    trials: usize,
+    rows: Vec<ReachRow>,
+}
+
+/// `residual.json`: the SPEC 12 rows and the reaching experiment.
+#[derive(Debug, Clone, Serialize)]
+struct Output<'a> {
+    rows: &'a [Row],
+    reaching: &'a ReachingResult,
+}
+
+fn reaching_trial(config: &ReachingConfig, seed: u64) -> anyhow::Result<Vec<Score>> {
+    let chain = nullspace_kinematics::Chain::iiwa7();
+    let train = generate_reaching(config, &chain, derive_seed(seed, 50_000))?.dataset;
+    let test = generate_reaching(config, &chain, derive_seed(seed, 50_001))?.dataset;
+    let ns_u = train.ns_u.clone().context("no ns_u")?;
+    REACH_INPUTS
+        .iter()
+        .map(|&which| {
+            let mut input = train.clone();
+            let mut seconds = 0.0;
+            match which {
+                ReachInput::True => input.u = ns_u.clone(),
+                ReachInput::Raw => {}
+                ReachInput::Separated(method) => {
+                    let p = SeparationParams {
+                        method,
+                        rows: Some(REACHING_ROWS),
+                        seed: derive_seed(seed, 30_000),
+                        ..Default::default()
+                    };
+                    let s = p.fit(&input)?;
+                    seconds = s.report.seconds;
+                    input.u = s.null_space;
+                }
+            }
+            let ns_error = relative_error(&input.u, &ns_u);
+            let (log10_nppe, ncpe) =
+                learn_and_score(&input, &test, REACHING_ROWS, derive_seed(seed, 40_000))?;
+            Ok(Score { log10_nppe, ncpe, ns_error, seconds })
+        })
+        .collect()
+}
+
+fn reaching(o: &Options) -> anyhow::Result<ReachingResult> {
+    let (demonstrations, trials) = if o.quick { (8, 1) } else { (40, 3) };
+    let config = ReachingConfig { demonstrations, ..ReachingConfig::default() };
+    let results: Vec<Vec<Score>> = (0..trials)
+        .into_par_iter()
+        .map(|k| {
+            reaching_trial(&config, derive_seed(o.seed, 60_000 + k as u64))
+                .with_context(|| format!("reaching trial {k}"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let rows = REACH_INPUTS
+        .iter()
+        .enumerate()
+        .map(|(i, &which)| {
+            let col = |f: &dyn Fn(&[Score]) -> f64| {
+                MeanStd::of(&results.iter().map(|r| f(r)).collect::<Vec<_>>())
+            };
+            ReachRow {
+                input: which.name(),
+                ns_error: col(&|r| r[i].ns_error),
+                log10_nppe: col(&|r| r[i].log10_nppe),
+                ncpe: col(&|r| r[i].ncpe),
+                ncpe_ratio: col(&|r| r[i].ncpe / r[0].ncpe.max(f64::MIN_POSITIVE)),
+                seconds: col(&|r| r[i].seconds),
+            }
+        })
+        .collect();
+    Ok(ReachingResult {
+        demonstrations,
+        points: config.points,
+        test_demonstrations: demonstrations,
+        trials,
+        rows,
+    })
+}
+
+fn reaching_markdown(r: &ReachingResult, seed: u64) -> String {
+    let mut md = format!(
+        "\n## Reaching (Towell et al. 2010)\n\n`nullspace_sim::generate_reaching`: iiwa 7, {} demonstrations x {} points for training and {} of another seed for testing, each to its own random target (`b = K (target - p)`, `A = J_pos`, K = 2/s), one null-space policy (rest-posture attractor), noise-free. {} trial(s), seed {seed}. `true`: learned from the true `ns_u`; `raw`: from the observed `u`; then from `ŵ` of each separator (s = 3). AL-Newton (s = 3), nPPE on the training samples; LWCPL, nCPE on the test set with the true `N`; ratio: nCPE over the `true` input's in the same trial. Targets (issue 11): ŵ error < 1e-2, nCPE ratio < 2.\n\n| input | ŵ error | log10 nPPE | nCPE | nCPE / nCPE(true) | separation (s) |\n|---|---|---|---|---|---|\n",
+        r.demonstrations, r.points, r.test_demonstrations, r.trials
+    );
+    for row in &r.rows {
+        md.push_str(&format!(
+            "| {} | {:.2e} ± {:.1e} | {:.2} ± {:.2} | {:.3e} ± {:.1e} | {:.3} ± {:.3} | {:.3} |\n",
+            row.input,
+            row.ns_error.mean,
+            row.ns_error.std,
+            row.log10_nppe.mean,
+            row.log10_nppe.std,
+            row.ncpe.mean,
+            row.ncpe.std,
+            row.ncpe_ratio.mean,
+            row.ncpe_ratio.std,
+            row.seconds.mean
+        ));
+    }
+    md
+}
+
 /// Runs the experiment.
 pub fn run(o: &Options) -> anyhow::Result<()> {
+    // First, and printed at once: it is short next to the wiping trials' NCL fits.
+    let reach = reaching(o)?;
+    let reach_md = reaching_markdown(&reach, o.seed);
+    print!("{reach_md}");
     let (configs, trials) = if o.quick { (4, 1) } else { (25, 3) };
     let residuals: &[f64] = if o.quick { &[0.0, 0.1] } else { &RESIDUALS };
     let tasks: Vec<(usize, usize)> =
@@ -191,7 +366,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             });
         }
     }
-    write_json(&o.out, "residual", &rows)?;
+    write_json(&o.out, "residual", &Output { rows: &rows, reaching: &reach })?;
     let mut md = format!(
         "# Learning with a residual task part in u (SPEC 9)\n\nWiping task, {configs} starts x {ORIENTATIONS} orientations x 150 points, noise-free, one orientation held out; residual `|A^+ b_res| = F |u|` with `b_res` smooth (0.05-0.2 Hz) per trajectory. {trials} trial(s) per size, seed {}. `raw`: learned from the observed u; `separated`: from ŵ of the task-velocity estimator; `ncl`: from ŵ of Towell et al. (2010). AL-Newton (s = 3) per orientation, nPPE on the training samples; LWCPL, nCPE on the held-out orientation; `|ŵ - ns_u| / |ns_u|` on the training samples.\n\n| residual | input | log10 nPPE | nCPE | ŵ error | separation (s) |\n|---|---|---|---|---|---|\n",
         o.seed
@@ -209,8 +384,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             row.seconds.mean
         ));
     }
+    md.push_str(&reach_md);
     write_markdown(&o.out, "residual", &md)?;
-    print!("{md}");
     write_atomic(&o.out.join("residual.svg"), plot(&rows)?.as_bytes())?;
     Ok(())
 }

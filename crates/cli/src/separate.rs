@@ -18,8 +18,10 @@ pub struct Args {
     #[arg(long, value_name = "K")]
     models: Option<usize>,
     /// The estimator: `task-velocity` (Lambda J u = b with b polynomial in time over
-    /// windows; needs `jacobian`) or `ncl` (Towell et al. 2010, the CCL toolbox's
-    /// ccl_learnv_ncl). Default: `task-velocity` when the file has `jacobian`, else `ncl`.
+    /// windows; needs `jacobian`), `task-attractor` (b = K (target - Lambda r), one gain,
+    /// one target per demonstration; needs `jacobian` and the joint positions in `x`) or
+    /// `ncl` (Towell et al. 2010, the CCL toolbox's ccl_learnv_ncl). Default:
+    /// `task-velocity` when the file has `jacobian`, else `ncl`.
     #[arg(long, value_enum)]
     method: Option<Method>,
     /// Constraint rows s (`task-velocity`); default: the largest gap of the spectrum.
@@ -34,6 +36,7 @@ pub struct Args {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum Method {
     TaskVelocity,
+    TaskAttractor,
     Ncl,
 }
 
@@ -45,6 +48,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let method = match args.method {
         Some(Method::Ncl) => SeparationMethod::Ncl,
         Some(Method::TaskVelocity) => SeparationMethod::TaskVelocity,
+        Some(Method::TaskAttractor) => SeparationMethod::TaskAttractor,
         None if data.jacobian.is_some() => SeparationMethod::TaskVelocity,
         None => SeparationMethod::Ncl,
     };

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use nullspace_sim::{DemonstrationConfig, WipingConfig};
+use nullspace_sim::{DemonstrationConfig, ReachingConfig, WipingConfig};
 
 use crate::fk::load_robot;
 
@@ -20,6 +20,43 @@ pub enum Simulate {
     /// as joint positions with encoder noise; writes t, x, u (differenced), jacobian,
     /// group, pi, ns_u, ts_u, lambda.
     Demonstrations(DemonstrationArgs),
+    /// Reaching as in Towell et al. (2010): the hand reaches a random target per
+    /// demonstration (b = K (target - p), A = J_pos) while the redundancy follows one
+    /// null-space policy; writes t, x, u (= ts_u + ns_u, noisy), jacobian, group, lambda,
+    /// pi, ns_u, ts_u.
+    Reaching(ReachingArgs),
+}
+
+/// Arguments of `nullspace simulate reaching`.
+#[derive(Debug, clap::Args)]
+pub struct ReachingArgs {
+    /// The robot: `iiwa7`, `lwr4` (shipped models) or the path of a URDF file with 7
+    /// limited revolute joints.
+    #[arg(long, value_name = "iiwa7|lwr4|PATH.urdf", default_value = "iiwa7")]
+    robot: String,
+    /// Demonstrations, each to its own target, default 40 (overrides the configuration
+    /// file).
+    #[arg(long)]
+    demonstrations: Option<usize>,
+    /// Samples per demonstration, default 100 (overrides the configuration file).
+    #[arg(long)]
+    points: Option<usize>,
+    /// Standard deviation of the Gaussian noise on u in rad/s, default 0 (overrides the
+    /// configuration file).
+    #[arg(long, value_name = "RAD/S")]
+    noise: Option<f64>,
+    /// Master seed; every demonstration draws from its own stream of it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores). The output does not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// A JSON file of ReachingConfig fields (missing fields take their defaults).
+    #[arg(long, value_name = "FILE.json")]
+    config: Option<PathBuf>,
+    /// Output data set: `.npz` (numpy) or `.bin`.
+    #[arg(long, value_name = "FILE.npz|FILE.bin")]
+    out: PathBuf,
 }
 
 /// Arguments of `nullspace simulate demonstrations`.
@@ -101,6 +138,7 @@ pub fn run(cmd: Simulate) -> anyhow::Result<()> {
     match cmd {
         Simulate::Wiping(args) => wiping(args),
         Simulate::Demonstrations(args) => demonstrations(args),
+        Simulate::Reaching(args) => reaching(args),
     }
 }
 
@@ -261,6 +299,46 @@ fn demonstrations(args: DemonstrationArgs) -> anyhow::Result<()> {
         1e3 * r.max_surface_distance,
         100.0 * r.velocity_error,
         elapsed,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn reaching(args: ReachingArgs) -> anyhow::Result<()> {
+    let mut config: ReachingConfig = read_config(args.config.as_ref())?;
+    config.demonstrations = args.demonstrations.unwrap_or(config.demonstrations);
+    config.points = args.points.unwrap_or(config.points);
+    config.noise = args.noise.unwrap_or(config.noise);
+    config.check().context("--demonstrations/--points/--noise/--config")?;
+    nullspace_data::Format::from_path(&args.out).context("--out")?;
+    let chain = load_robot(&args.robot, None, None)?;
+    let pool = thread_pool(args.threads)?;
+    let start = Instant::now();
+    let sim = pool
+        .install(|| nullspace_sim::generate_reaching(&config, &chain, args.seed))
+        .context("simulating")?;
+    let elapsed = start.elapsed().as_secs_f64();
+    nullspace_data::write(&args.out, &sim.dataset)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let d = &sim.dataset;
+    let size = |m: Option<&nullspace_data::Matrix>| {
+        m.map_or(0.0, |m| m.as_slice().iter().map(|v| v * v).sum::<f64>())
+    };
+    let ratio = (size(d.ts_u.as_ref()) / size(d.ns_u.as_ref()).max(f64::MIN_POSITIVE)).sqrt();
+    let worst = sim
+        .reaches
+        .iter()
+        .map(|r| r.final_distance / r.initial_distance.max(f64::MIN_POSITIVE))
+        .fold(0.0, f64::max);
+    let attempts: usize = sim.reaches.iter().map(|r| r.attempts).sum();
+    say!(
+        "reaching: {} samples ({} demonstrations x {} points, {attempts} draws), \
+         |ts_u| / |ns_u| = {ratio:.2}, distance left at the end at most {:.1}% of the start, \
+         {elapsed:.2} s -> {}",
+        d.len(),
+        sim.reaches.len(),
+        config.points,
+        100.0 * worst,
         args.out.display()
     );
     Ok(())

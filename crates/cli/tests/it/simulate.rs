@@ -1,4 +1,4 @@
-//! `nullspace simulate wiping` and `nullspace simulate demonstrations`.
+//! `nullspace simulate wiping`, `nullspace simulate demonstrations` and `nullspace simulate reaching`.
 
 use std::process::Command;
 
@@ -178,4 +178,60 @@ fn demonstrations_take_a_urdf_path_for_the_robot() {
     let from_file = run(urdf.as_os_str(), &dir.path().join("b.npz"));
     assert_eq!(shipped, from_file);
     assert_eq!(shipped.groups(), vec![0]);
+}
+
+#[test]
+fn reaching_writes_the_documented_arrays_and_separates() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.npz");
+    let run = nullspace()
+        .args(["simulate", "reaching", "--demonstrations", "4", "--points", "60"])
+        .args(["--seed", "2", "--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("240 samples") && stdout.contains("|ts_u| / |ns_u|"), "{stdout}");
+    let d = nullspace_data::read(&out).unwrap();
+    assert_eq!([d.x.rows(), d.x.cols()], [240, 7]);
+    assert_eq!(d.jacobian.as_ref().unwrap().shape(), [240, 9, 7]);
+    assert_eq!(d.lambda.as_ref().map(|l| l.shape()), Some([1, 3, 9]));
+    assert_eq!(d.groups(), vec![0]);
+    assert!(d.pi.is_some() && d.ns_u.is_some() && d.ts_u.is_some() && d.t.is_some());
+    assert!(d.u_obs.is_none());
+    assert_eq!(d.meta.seed, Some(2));
+
+    // The task-attractor separation recovers ns_u from the file.
+    let sep = dir.path().join("s.npz");
+    let run = nullspace()
+        .args(["separate", "--method", "task-attractor", "--rows", "3", "--data"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&sep)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let s = nullspace_data::read(&sep).unwrap();
+    let truth = s.ns_u.as_ref().unwrap().as_slice();
+    let num: f64 = s.u.as_slice().iter().zip(truth).map(|(a, b)| (a - b).powi(2)).sum();
+    let err = (num / truth.iter().map(|b| b * b).sum::<f64>()).sqrt();
+    assert!(err < 1e-3, "relative error {err}");
+
+    for (args, needle) in [
+        (vec!["--demonstrations", "0"], "demonstrations"),
+        (vec!["--noise=-1"], "noise"),
+        (vec!["--points", "1"], "points"),
+    ] {
+        let bad = nullspace()
+            .args(["simulate", "reaching"])
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path().join("x.npz"))
+            .output()
+            .unwrap();
+        assert!(!bad.status.success());
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
 }
