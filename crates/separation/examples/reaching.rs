@@ -1,7 +1,7 @@
 //! Reaching data (Towell et al. 2010), separated by each estimator: the error of `ŵ`
 //! against the true `ns_u`, and the time.
 //!
-//! `cargo run -p nullspace-separation --example reaching --release`
+//! `cargo run -p nullspace-separation --example reaching --release [-- DEMONSTRATIONS MODELS POINTS SEED]`
 
 use nullspace_separation::{SeparationMethod, SeparationParams};
 use nullspace_sim::{generate_reaching, ReachingConfig};
@@ -10,8 +10,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let demos: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(40);
     let models: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
-    let config = ReachingConfig { demonstrations: demos, ..ReachingConfig::default() };
-    let sim = generate_reaching(&config, &nullspace_kinematics::Chain::iiwa7(), 1)?.dataset;
+    let points: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(100);
+    let seed: u64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(1);
+    let config = ReachingConfig { demonstrations: demos, points, ..ReachingConfig::default() };
+    let sim = generate_reaching(&config, &nullspace_kinematics::Chain::iiwa7(), seed)?.dataset;
     let truth = sim.ns_u.clone().ok_or("no ns_u")?;
     let err = |w: &[f64]| {
         let num: f64 = w.iter().zip(truth.as_slice()).map(|(a, b)| (a - b).powi(2)).sum();

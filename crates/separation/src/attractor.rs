@@ -15,8 +15,8 @@
 //! `M(K) = sum_n (ṽ_n + K ỹ_n)(ṽ_n + K ỹ_n)^T`. For a fixed `K` the minimisers are the
 //! eigenvectors of [`crate::task`]'s problem; `K` is the minimiser of the normalised
 //! objective `sum_{i<s} mu_i(K) / sum_i mu_i(K)` over a log grid of `K T` in
-//! `[1e-2, 1e3]` (`T` the mean demonstration length) and `K = 0`, refined by golden
-//! section. `K = 0` is a task velocity constant per demonstration.
+//! `[1e-2, 1e3]` (`T` the mean demonstration length) and `K = 0`, every local minimum of
+//! the grid refined by golden section. `K = 0` is a task velocity constant per demonstration.
 //!
 //! Null-space motion follows the null-space policy, not an attractor with the task's
 //! gain towards a per-demonstration target in the task coordinates, so `M(K)` keeps its
@@ -30,8 +30,8 @@ use crate::error::{Error, Result};
 use crate::task::{demonstrations, solve, whitened_basis, TaskVelocityFit};
 
 /// Grid points of `log10(K T)` over `[-2, 3]`.
-const GRID: usize = 101;
-/// Golden-section iterations around the best grid point.
+const GRID: usize = 401;
+/// Golden-section iterations around each local minimum of the grid.
 const REFINE: usize = 60;
 
 /// The centred second moments of one constraint set.
@@ -156,17 +156,20 @@ pub(crate) fn fit_group_attractor(
     let f = |k: f64| share(&mo.at(k), &basis, s, group);
     let grid: Vec<f64> =
         (0..GRID).map(|i| 10f64.powf(-2.0 + 5.0 * i as f64 / (GRID - 1) as f64) / scale).collect();
+    let values: Vec<f64> = grid.iter().map(|&k| f(k)).collect::<Result<_>>()?;
     let mut best = (0.0, f(0.0)?);
-    let mut at = None;
-    for (i, &k) in grid.iter().enumerate() {
-        let e = f(k)?;
-        if e < best.1 {
-            best = (k, e);
-            at = Some(i);
+    // Every local minimum of the grid is refined: the true gain's basin is narrow (the
+    // objective grows as (K - K_true)^2), and a broad shallow minimum elsewhere can beat
+    // the grid point next to it.
+    for i in 0..GRID {
+        let left = i == 0 || values[i] <= values[i - 1];
+        let right = i + 1 == GRID || values[i] <= values[i + 1];
+        if !(left && right) {
+            continue;
         }
-    }
-    if let Some(i) = at {
-        // Golden section on log K between the neighbours of the best grid point.
+        if values[i] < best.1 {
+            best = (grid[i], values[i]);
+        }
         let (mut lo, mut hi) = (grid[i.saturating_sub(1)].ln(), grid[(i + 1).min(GRID - 1)].ln());
         let ratio = (5f64.sqrt() - 1.0) / 2.0;
         let (mut a, mut b) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
