@@ -243,9 +243,9 @@ fn attempt(
             return Ok(None);
         }
         rec.x.extend_from_slice(&q);
-        for i in 0..DOF {
+        for ui in u {
             let e = if config.noise > 0.0 { noise.sample(rng) } else { 0.0 };
-            rec.u.push(u[i] + e);
+            rec.u.push(ui + e);
         }
         for row in &f.frame_jacobian {
             rec.jacobian.extend_from_slice(row);
