@@ -135,6 +135,25 @@ fn learn_and_score(
     Ok((nppe.max(1e-300).log10(), ncpe))
 }
 
+/// Replaces `data.u` by the null-space part `method` separates from it (`rows` constraint
+/// rows, the trial's separation seed); returns the separation's seconds.
+fn separate(
+    data: &mut Dataset,
+    method: SeparationMethod,
+    rows: usize,
+    seed: u64,
+) -> anyhow::Result<f64> {
+    let p = SeparationParams {
+        method,
+        rows: Some(rows),
+        seed: derive_seed(seed, 30_000),
+        ..Default::default()
+    };
+    let s = p.fit(data)?;
+    data.u = s.null_space;
+    Ok(s.report.seconds)
+}
+
 fn trial(fraction: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Score>> {
     let cfg = WipingConfig::default();
     let mut redraw = 0u64;
@@ -155,15 +174,7 @@ fn trial(fraction: f64, configs: usize, seed: u64) -> anyhow::Result<Vec<Score>>
             let mut input = train.clone();
             let mut seconds = 0.0;
             if let Some(method) = separator {
-                let p = SeparationParams {
-                    method,
-                    rows: Some(nullspace_sim::CONSTRAINT_ROWS),
-                    seed: derive_seed(seed, 30_000),
-                    ..Default::default()
-                };
-                let s = p.fit(&input)?;
-                seconds = s.report.seconds;
-                input.u = s.null_space;
+                seconds = separate(&mut input, method, nullspace_sim::CONSTRAINT_ROWS, seed)?;
             }
             let ns_error = relative_error(&input.u, &ns_u);
             let (log10_nppe, ncpe) = learn_and_score(
@@ -249,15 +260,7 @@ fn reaching_trial(config: &ReachingConfig, seed: u64) -> anyhow::Result<Vec<Scor
                 ReachInput::True => input.u = ns_u.clone(),
                 ReachInput::Raw => {}
                 ReachInput::Separated(method) => {
-                    let p = SeparationParams {
-                        method,
-                        rows: Some(REACHING_ROWS),
-                        seed: derive_seed(seed, 30_000),
-                        ..Default::default()
-                    };
-                    let s = p.fit(&input)?;
-                    seconds = s.report.seconds;
-                    input.u = s.null_space;
+                    seconds = separate(&mut input, method, REACHING_ROWS, seed)?;
                 }
             }
             let ns_error = relative_error(&input.u, &ns_u);
