@@ -85,7 +85,11 @@ def test_policy_predicts_and_scores_in_order(wiping, model, tmp_path):
     ncpe = ns.ncpe(ns_u, pi_hat, n_true, pi)
     ncce = ns.ncce(ns_u, pi_hat, pi)
     assert nupe >= ncpe >= ncce >= 0.0
-    assert ns.nppe(pi, n_true, n_hat, u) >= ns.npoe(ns_u, n_hat, u) >= 0.0
+    # nPPE >= nPOE holds in exact arithmetic; a constraint learned to round-off puts both
+    # near 1e-31, where their rounding decides the order.
+    nppe, npoe = ns.nppe(pi, n_true, n_hat, u), ns.npoe(ns_u, n_hat, u)
+    assert nppe + 1e-28 >= npoe >= 0.0
+    assert nppe < 1e-20
     # The model as a path works as well as the model itself.
     model.save(tmp_path / "m.json")
     by_path = ns.learn_policy(x, u, constraints=str(tmp_path / "m.json"), jacobian=jac, group=g)
