@@ -239,13 +239,6 @@ struct ReachingResult {
     rows: Vec<ReachRow>,
 }
 
-/// `residual.json`: the SPEC 12 rows and the reaching experiment.
-#[derive(Debug, Clone, Serialize)]
-struct Output<'a> {
-    rows: &'a [Row],
-    reaching: &'a ReachingResult,
-}
-
 fn reaching_trial(config: &ReachingConfig, seed: u64) -> anyhow::Result<Vec<Score>> {
     let chain = nullspace_kinematics::Chain::iiwa7();
     let train = generate_reaching(config, &chain, derive_seed(seed, 50_000))?.dataset;
@@ -369,7 +362,10 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
             });
         }
     }
-    write_json(&o.out, "residual", &Output { rows: &rows, reaching: &reach })?;
+    // `residual.json` stays the bare array of SPEC 12 rows that users read; the reaching
+    // experiment has its own file.
+    write_json(&o.out, "residual", &rows)?;
+    write_json(&o.out, "residual_reaching", &reach)?;
     let mut md = format!(
         "# Learning with a residual task part in u (SPEC 9)\n\nWiping task, {configs} starts x {ORIENTATIONS} orientations x 150 points, noise-free, one orientation held out; residual `|A^+ b_res| = F |u|` with `b_res` smooth (0.05-0.2 Hz) per trajectory. {trials} trial(s) per size, seed {}. `raw`: learned from the observed u; `separated`: from ŵ of the task-velocity estimator; `ncl`: from ŵ of Towell et al. (2010). AL-Newton (s = 3) per orientation, nPPE on the training samples; LWCPL, nCPE on the held-out orientation; `|ŵ - ns_u| / |ns_u|` on the training samples.\n\n| residual | input | log10 nPPE | nCPE | ŵ error | separation (s) |\n|---|---|---|---|---|---|\n",
         o.seed
