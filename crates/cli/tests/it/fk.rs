@@ -1,22 +1,16 @@
 //! `nullspace fk`: the JSON against the DH table, the text form, and bad input.
 
-use std::process::{Command, Output};
-
 use nullspace_kinematics::models::{IIWA7_DH, LWR4_DH};
 use nullspace_kinematics::{dh_forward, Chain, Jacobians};
 
-fn nullspace(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nullspace")).args(args).output().unwrap()
-}
+use crate::common::{nullspace, run_failed, stdout_ok, text};
 
 fn json_fk(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&json_text(args)).unwrap()
 }
 
 fn json_text(args: &[&str]) -> String {
-    let out = nullspace(args);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
+    stdout_ok(nullspace().args(args))
 }
 
 /// Every number in a JSON text, in order, read with Rust's correctly rounded parser
@@ -112,9 +106,7 @@ fn fk_reads_a_urdf_file_and_sub_chains() {
 
 #[test]
 fn fk_text_form_is_labelled() {
-    let out = nullspace(&["fk", "--robot", "lwr4", "--q", Q_ARG]);
-    assert!(out.status.success());
-    let text = String::from_utf8(out.stdout).unwrap();
+    let text = stdout_ok(nullspace().args(["fk", "--robot", "lwr4", "--q", Q_ARG]));
     for label in
         ["position", "rotation", "geometric jacobian (6 x 7)", "frame jacobian", "wz", "y_z"]
     {
@@ -123,11 +115,10 @@ fn fk_text_form_is_labelled() {
 }
 
 fn fails_with(args: &[&str], needle: &str) {
-    let out = nullspace(args);
-    assert!(!out.status.success(), "{args:?} should fail");
-    let stderr = String::from_utf8(out.stderr).unwrap();
+    let out = run_failed(nullspace().args(args), needle);
+    let stderr = text(&out.stderr);
     assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
-    assert!(stderr.starts_with("error: ") && stderr.contains(needle), "{args:?}: {stderr}");
+    assert!(stderr.starts_with("error: "), "{args:?}: {stderr}");
     assert!(out.stdout.is_empty());
 }
 

@@ -2,12 +2,12 @@
 //! every other array kept, bad input refused with no output file left behind.
 
 use std::path::Path;
-use std::process::Output;
+use std::process::Command;
 
 use nullspace_data::{Dataset, Matrix, Stack};
 use nullspace_kinematics::{Chain, JacobianRows};
 
-use crate::policy::{bin, path};
+use crate::common::{nullspace, path, run_err, run_err_line, run_ok, text};
 
 /// `n_joints` positions per sample, inside the iiwa 7 / LWR 4 limits, followed by
 /// `extra` columns that are not positions (velocities, say).
@@ -27,27 +27,23 @@ fn recording(samples: usize, n_joints: usize, extra: usize) -> Dataset {
     d
 }
 
-fn jacobians(data: &Path, out: &Path, options: &[&str]) -> Output {
-    bin()
-        .arg("jacobians")
-        .args(options)
-        .args(["--data", path(data), "--out", path(out)])
-        .output()
-        .unwrap()
+fn jacobians(data: &Path, out: &Path, options: &[&str]) -> Command {
+    let mut cmd = nullspace();
+    cmd.arg("jacobians").args(options).args(["--data", path(data), "--out", path(out)]);
+    cmd
 }
 
-/// Asserts success and returns the written data set.
-fn succeeds(output: &Output, out: &Path) -> Dataset {
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+/// Runs `cmd`, asserts success and returns the written data set.
+fn succeeds(cmd: &mut Command, out: &Path) -> Dataset {
+    run_ok(cmd);
     nullspace_data::read(out).unwrap()
 }
 
-/// Asserts a one-line error containing every one of `needles`, and no output file.
-fn fails(output: &Output, out: &Path, needles: &[&str]) {
-    let err = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "accepted: {}", String::from_utf8_lossy(&output.stdout));
-    assert_eq!(err.lines().count(), 1, "{err}");
-    for needle in needles {
+/// Runs `cmd`, asserts a one-line error containing every one of `needles`, and no output
+/// file.
+fn fails(cmd: &mut Command, out: &Path, needles: &[&str]) {
+    let err = run_err_line(cmd, needles[0]);
+    for needle in &needles[1..] {
         assert!(err.contains(needle), "{needle:?} not in {err}");
     }
     assert!(!out.exists(), "{} left behind", out.display());
@@ -63,8 +59,7 @@ fn fails(output: &Output, out: &Path, needles: &[&str]) {
 /// `nullspace fk --json`'s frame Jacobian at `q`, 9 x n row-major.
 fn fk_frame_jacobian(robot: &str, q: &[f64]) -> Vec<f64> {
     let q = q.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",");
-    let out = bin().args(["fk", "--robot", robot, "--q", &q, "--json"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run_ok(nullspace().args(["fk", "--robot", robot, "--q", &q, "--json"]));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let rows: Vec<Vec<f64>> = serde_json::from_value(v["frame_jacobian"].clone()).unwrap();
     rows.concat()
@@ -76,7 +71,7 @@ fn adds_the_frame_jacobian_of_fk_and_keeps_every_array() {
     let (input, out) = (dir.path().join("rec.npz"), dir.path().join("with_j.npz"));
     let data = recording(40, 7, 7);
     nullspace_data::write(&input, &data).unwrap();
-    let written = succeeds(&jacobians(&input, &out, &["--robot", "iiwa7"]), &out);
+    let written = succeeds(&mut jacobians(&input, &out, &["--robot", "iiwa7"]), &out);
 
     let jacobian = written.jacobian().unwrap();
     assert_eq!(jacobian.shape(), [40, 9, 7]);
@@ -110,7 +105,7 @@ fn geometric_and_position_rows_of_a_sub_chain_and_a_urdf_file() {
     nullspace_data::write(&input, &recording(25, 4, 3)).unwrap();
     let out = dir.path().join("geometric.npz");
     let options = ["--robot", "iiwa7", "--tip", "iiwa7_link_4", "--rows", "geometric"];
-    let written = succeeds(&jacobians(&input, &out, &options), &out);
+    let written = succeeds(&mut jacobians(&input, &out, &options), &out);
     let sub = Chain::from_urdf_str_between(
         nullspace_kinematics::models::IIWA7_URDF,
         None,
@@ -129,7 +124,7 @@ fn geometric_and_position_rows_of_a_sub_chain_and_a_urdf_file() {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../kinematics/models/kuka_lwr4.urdf");
     let out = dir.path().join("position.npz");
     let written =
-        succeeds(&jacobians(&input, &out, &["--robot", urdf, "--rows", "position"]), &out);
+        succeeds(&mut jacobians(&input, &out, &["--robot", urdf, "--rows", "position"]), &out);
     let jacobian = written.jacobian().unwrap();
     assert_eq!(jacobian.shape(), [10, 3, 7]);
     let lwr = Chain::lwr4();
@@ -149,12 +144,7 @@ fn the_result_does_not_depend_on_the_thread_count() {
     let mut files = Vec::new();
     for threads in ["1", "2", "3"] {
         let out = dir.path().join(format!("t{threads}.npz"));
-        let output = bin()
-            .env("RAYON_NUM_THREADS", threads)
-            .args(["jacobians", "--robot", "lwr4", "--data", path(&input), "--out", path(&out)])
-            .output()
-            .unwrap();
-        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        run_ok(jacobians(&input, &out, &["--robot", "lwr4"]).env("RAYON_NUM_THREADS", threads));
         files.push(std::fs::read(&out).unwrap());
     }
     assert!(files.windows(2).all(|w| w[0] == w[1]));
@@ -170,9 +160,9 @@ fn positions_outside_the_limits_warn_and_are_computed() {
         data.x.row_mut(sample)[3] = 100.0;
     }
     nullspace_data::write(&input, &data).unwrap();
-    let output = jacobians(&input, &out, &["--robot", "iiwa7"]);
-    let written = succeeds(&output, &out);
-    let err = String::from_utf8_lossy(&output.stderr);
+    let output = run_ok(&mut jacobians(&input, &out, &["--robot", "iiwa7"]));
+    let written = nullspace_data::read(&out).unwrap();
+    let err = text(&output.stderr);
     assert!(err.starts_with("warning: 2 of 6 samples"), "{err}");
     assert!(err.contains("sample 2") && err.contains("iiwa7_joint_4"), "{err}");
     let q = &data.x.row(2)[..7];
@@ -185,7 +175,7 @@ fn too_few_columns_in_x_or_the_wrong_number_in_u() {
     let (input, out) = (dir.path().join("rec.npz"), dir.path().join("out.npz"));
     nullspace_data::write(&input, &recording(5, 6, 0)).unwrap();
     fails(
-        &jacobians(&input, &out, &["--robot", "iiwa7"]),
+        &mut jacobians(&input, &out, &["--robot", "iiwa7"]),
         &out,
         &["`x` has 6 columns", "7 joints"],
     );
@@ -193,7 +183,7 @@ fn too_few_columns_in_x_or_the_wrong_number_in_u() {
     let mut data = recording(5, 7, 0);
     data.u = Matrix::new(5, 3, vec![0.0; 15]).unwrap();
     nullspace_data::write(&input, &data).unwrap();
-    fails(&jacobians(&input, &out, &["--robot", "lwr4"]), &out, &["`u` has 3 columns"]);
+    fails(&mut jacobians(&input, &out, &["--robot", "lwr4"]), &out, &["`u` has 3 columns"]);
 }
 
 #[test]
@@ -203,10 +193,10 @@ fn constraints_for_other_rows_are_refused() {
     let mut data = recording(6, 7, 0);
     data.lambda = Some(Stack::new(3, 1, 9, vec![0.5; 27]).unwrap());
     nullspace_data::write(&input, &data).unwrap();
-    let output = jacobians(&input, &out, &["--robot", "iiwa7", "--rows", "position"]);
-    fails(&output, &out, &["`lambda`", "t = 9", "--rows position"]);
+    let mut cmd = jacobians(&input, &out, &["--robot", "iiwa7", "--rows", "position"]);
+    fails(&mut cmd, &out, &["`lambda`", "t = 9", "--rows position"]);
     // The rows it was written for are fine.
-    succeeds(&jacobians(&input, &out, &["--robot", "iiwa7"]), &out);
+    succeeds(&mut jacobians(&input, &out, &["--robot", "iiwa7"]), &out);
 }
 
 #[test]
@@ -216,26 +206,20 @@ fn bad_robots_and_links() {
     nullspace_data::write(&input, &recording(5, 7, 0)).unwrap();
     let broken = dir.path().join("broken.urdf");
     std::fs::write(&broken, "<robot name=\"r\"><link").unwrap();
-    fails(&jacobians(&input, &out, &["--robot", path(&broken)]), &out, &["broken.urdf"]);
+    fails(&mut jacobians(&input, &out, &["--robot", path(&broken)]), &out, &["broken.urdf"]);
     let missing = dir.path().join("missing.urdf");
-    fails(&jacobians(&input, &out, &["--robot", path(&missing)]), &out, &["missing.urdf"]);
+    fails(&mut jacobians(&input, &out, &["--robot", path(&missing)]), &out, &["missing.urdf"]);
     fails(
-        &jacobians(&input, &out, &["--robot", "iiwa7", "--tip", "hand"]),
+        &mut jacobians(&input, &out, &["--robot", "iiwa7", "--tip", "hand"]),
         &out,
         &["unknown tip link `hand`"],
     );
     fails(
-        &jacobians(&input, &out, &["--robot", "lwr4", "--base", "world"]),
+        &mut jacobians(&input, &out, &["--robot", "lwr4", "--base", "world"]),
         &out,
         &["unknown base link `world`"],
     );
-    let output = bin()
-        .args(["jacobians", "--robot", "iiwa7", "--rows", "rotation"])
-        .args(["--data", path(&input), "--out", path(&out)])
-        .output()
-        .unwrap();
-    assert!(!output.status.success());
-    assert!(String::from_utf8_lossy(&output.stderr).contains("frame"));
+    run_err(&mut jacobians(&input, &out, &["--robot", "iiwa7", "--rows", "rotation"]), "frame");
     assert!(!out.exists());
 }
 
@@ -252,7 +236,7 @@ fn non_finite_positions_are_refused_naming_x() {
         f64::NAN,
     );
     std::fs::write(&input, bytes).unwrap();
-    fails(&jacobians(&input, &out, &["--robot", "iiwa7"]), &out, &["`x`", "NaN"]);
+    fails(&mut jacobians(&input, &out, &["--robot", "iiwa7"]), &out, &["`x`", "NaN"]);
 }
 
 #[test]
@@ -261,11 +245,10 @@ fn an_output_that_is_not_npz_or_is_the_input_is_refused() {
     let input = dir.path().join("rec.npz");
     nullspace_data::write(&input, &recording(5, 7, 0)).unwrap();
     let before = std::fs::read(&input).unwrap();
-    let output = jacobians(&input, &input, &["--robot", "iiwa7"]);
-    assert!(!output.status.success());
+    run_err(&mut jacobians(&input, &input, &["--robot", "iiwa7"]), "is the input data file");
     assert_eq!(std::fs::read(&input).unwrap(), before, "input overwritten");
     let out = dir.path().join("out.json");
-    fails(&jacobians(&input, &out, &["--robot", "iiwa7"]), &out, &[".npz"]);
+    fails(&mut jacobians(&input, &out, &["--robot", "iiwa7"]), &out, &[".npz"]);
 }
 
 /// The `.npz` bytes with the first `old` in member `member` replaced by `new`, and the

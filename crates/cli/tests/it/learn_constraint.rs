@@ -2,30 +2,12 @@
 
 use std::process::Command;
 
-fn nullspace() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_nullspace"))
-}
+use crate::common::{nullspace, read_json, run_err, run_ok, stdout_ok};
 
 fn simulate(dir: &std::path::Path) -> std::path::PathBuf {
     let data = dir.join("w.npz");
-    let out = nullspace()
-        .args([
-            "simulate",
-            "wiping",
-            "--configs",
-            "3",
-            "--constraints",
-            "2",
-            "--points",
-            "40",
-            "--seed",
-            "3",
-            "--out",
-        ])
-        .arg(&data)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let args = ["--configs", "3", "--constraints", "2", "--points", "40", "--seed", "3"];
+    run_ok(&mut crate::simulate::simulate("wiping", &args, &data));
     data
 }
 
@@ -35,18 +17,15 @@ fn learns_one_lambda_per_group_with_errors() {
     let data = simulate(dir.path());
     for method in ["al-newton", "eigen", "spherical-lm"] {
         let model = dir.path().join(format!("{method}.json"));
-        let out = nullspace()
-            .args(["learn-constraint", "--data"])
-            .arg(&data)
-            .args(["--rows", "3", "--method", method, "--seed", "1", "--out"])
-            .arg(&model)
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "{method}: {}", String::from_utf8_lossy(&out.stderr));
+        let stdout = stdout_ok(
+            nullspace()
+                .args(["learn-constraint", "--data"])
+                .arg(&data)
+                .args(["--rows", "3", "--method", method, "--seed", "1", "--out"])
+                .arg(&model),
+        );
         assert!(stdout.contains("nPPE") && stdout.contains("identifiability"), "{stdout}");
-        let json: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+        let json = read_json(&model);
         assert_eq!(json["method"], method);
         let groups = json["groups"].as_array().unwrap();
         assert_eq!(groups.len(), 2);
@@ -69,39 +48,30 @@ fn automatic_rows_and_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let data = simulate(dir.path());
     let model = dir.path().join("m.json");
-    let out = nullspace()
-        .args(["learn-constraint", "--data"])
-        .arg(&data)
-        .arg("--out")
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("3 rows (chosen"));
-    let bad = nullspace()
-        .args(["learn-constraint", "--data"])
-        .arg(&data)
-        .args(["--method", "newton", "--out"])
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(!bad.status.success());
-    let missing = nullspace()
-        .args(["learn-constraint", "--data", "/nonexistent.npz", "--out"])
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(!missing.status.success());
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent.npz"));
-    let too_many = nullspace()
-        .args(["learn-constraint", "--data"])
-        .arg(&data)
-        .args(["--rows", "9", "--out"])
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(!too_many.status.success());
-    assert!(String::from_utf8_lossy(&too_many.stderr).contains("s = 9"));
+    let stdout = stdout_ok(
+        nullspace().args(["learn-constraint", "--data"]).arg(&data).arg("--out").arg(&model),
+    );
+    assert!(stdout.contains("3 rows (chosen"), "{stdout}");
+    run_err(
+        nullspace()
+            .args(["learn-constraint", "--data"])
+            .arg(&data)
+            .args(["--method", "newton", "--out"])
+            .arg(&model),
+        "newton",
+    );
+    run_err(
+        nullspace().args(["learn-constraint", "--data", "/nonexistent.npz", "--out"]).arg(&model),
+        "/nonexistent.npz",
+    );
+    run_err(
+        nullspace()
+            .args(["learn-constraint", "--data"])
+            .arg(&data)
+            .args(["--rows", "9", "--out"])
+            .arg(&model),
+        "s = 9",
+    );
 }
 
 #[test]
@@ -114,23 +84,17 @@ fn an_output_path_that_would_overwrite_the_data_is_refused() {
         (vec!["learn-constraint"], dir.path().join("model.npz")),
         (vec!["learn-policy", "--method", "ccl"], data.clone()),
     ] {
-        let res = nullspace().args(&cmd).arg("--data").arg(&data).arg("--out").arg(&out).output();
-        let res = res.unwrap();
-        assert!(!res.status.success(), "{cmd:?} --out {}", out.display());
-        assert!(String::from_utf8_lossy(&res.stderr).contains("--out"));
+        run_err(nullspace().args(&cmd).arg("--data").arg(&data).arg("--out").arg(&out), "--out");
     }
     assert_eq!(std::fs::read(&data).unwrap(), before, "the data file changed");
     assert!(!dir.path().join("model.npz").exists());
 }
 
-fn learn(data: &std::path::Path, model: &std::path::Path) -> std::process::Output {
-    nullspace()
-        .args(["learn-constraint", "--data"])
-        .arg(data)
-        .args(["--rows", "3", "--out"])
-        .arg(model)
-        .output()
-        .unwrap()
+/// `learn-constraint --rows 3` on `data`, writing `model`.
+pub(crate) fn learn(data: &std::path::Path, model: &std::path::Path) -> Command {
+    let mut cmd = nullspace();
+    cmd.args(["learn-constraint", "--data"]).arg(data).args(["--rows", "3", "--out"]).arg(model);
+    cmd
 }
 
 /// The file names in `dir`, sorted.
@@ -152,12 +116,9 @@ fn the_model_goes_through_a_unique_temporary_that_never_outlives_the_run() {
     let model = dir.path().join("m.json");
     let other = dir.path().join("m.json.tmp");
     std::fs::write(&other, "another run").unwrap();
-    let out = learn(&data, &model);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    run_ok(&mut learn(&data, &model));
     assert_eq!(std::fs::read_to_string(&other).unwrap(), "another run");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
-    assert_eq!(json["groups"].as_array().unwrap().len(), 2);
+    assert_eq!(read_json(&model)["groups"].as_array().unwrap().len(), 2);
     // Like `File::create`: the model is not private to its owner (0666 less the umask).
     #[cfg(unix)]
     {
@@ -172,9 +133,7 @@ fn the_model_goes_through_a_unique_temporary_that_never_outlives_the_run() {
     let blocked = dir.path().join("blocked.json");
     std::fs::create_dir(&blocked).unwrap();
     std::fs::write(blocked.join("keep"), "x").unwrap();
-    let out = learn(&data, &blocked);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("blocked.json"));
+    run_err(&mut learn(&data, &blocked), "blocked.json");
     assert_eq!(listing(dir.path()), ["blocked.json", "m.json", "m.json.tmp", "w.npz"]);
     assert_eq!(listing(&blocked), ["keep"]);
 }

@@ -1,6 +1,7 @@
 //! Integration tests of the `nullspace` command.
 #![allow(clippy::unwrap_used)]
 
+mod common;
 mod fk;
 mod import;
 mod jacobians;

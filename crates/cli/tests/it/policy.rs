@@ -2,13 +2,11 @@
 //! moving under a smooth policy, observed on four planes (one constraint row each).
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
 use nullspace_data::{Dataset, Matrix, Stack};
 
-pub(crate) fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_nullspace"))
-}
+use crate::common::{nullspace, path, run_err, run_err_line, run_ok, stdout_ok, text};
 
 const NORMALS: [[f64; 3]; 4] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.6, 0.8, 0.0]];
 
@@ -69,10 +67,11 @@ fn metric(stdout: &str, name: &str) -> f64 {
         .unwrap_or_else(|| panic!("no {name} in {stdout}"))
 }
 
-pub(crate) fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
+/// `predict` with `policy` on `data`, writing `out`.
+pub(crate) fn predict(policy: &Path, data: &Path, out: &Path) -> Command {
+    let mut cmd = nullspace();
+    cmd.arg("predict").arg("--policy").arg(policy).arg("--data").arg(data).arg("--out").arg(out);
+    cmd
 }
 
 #[test]
@@ -88,7 +87,7 @@ fn cpl_learns_the_toy_policy_and_beats_ccl() {
     for method in ["cpl", "ccl"] {
         let pol = dir.path().join(format!("{method}.bin"));
         let pred = dir.path().join(format!("{method}.npz"));
-        let mut learn = bin();
+        let mut learn = nullspace();
         learn.args([
             "learn-policy",
             "--method",
@@ -104,15 +103,8 @@ fn cpl_learns_the_toy_policy_and_beats_ccl() {
         if method == "cpl" {
             learn.arg("--constraints").arg(&model);
         }
-        run(&mut learn);
-        let stdout = run(bin()
-            .arg("predict")
-            .arg("--policy")
-            .arg(&pol)
-            .arg("--data")
-            .arg(&test)
-            .arg("--out")
-            .arg(&pred));
+        run_ok(&mut learn);
+        let stdout = stdout_ok(&mut predict(&pol, &test, &pred));
         let back = nullspace_data::read(&pred).unwrap();
         assert_eq!(back.pi_hat.as_ref().unwrap().shape(), [100, 3]);
         scores.push((metric(&stdout, "nUPE"), metric(&stdout, "nCPE"), metric(&stdout, "nCCE")));
@@ -133,9 +125,7 @@ fn learn_policy_errors_are_clear() {
     nullspace_data::write(&train, &toy(20, 0)).unwrap();
     let pol = dir.path().join("p.bin");
     // CPL without constraints.
-    let out = learn_policy(&train, &pol, &["--method", "cpl"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--constraints"));
+    run_err(&mut learn_policy(&train, &pol, &["--method", "cpl"]), "--constraints");
     // A group without learned constraints.
     let model = dir.path().join("m.json");
     std::fs::write(
@@ -143,27 +133,16 @@ fn learn_policy_errors_are_clear() {
         r#"{"method":"eigen","groups":[{"group":0,"lambda":[[0,0,1]],"report":{}}]}"#,
     )
     .unwrap();
-    let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr)
-        .contains("constraint set (group) 1 has no constraint model"));
+    run_err(
+        &mut learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]),
+        "constraint set (group) 1 has no constraint model",
+    );
     // More models than samples.
-    let out = learn_policy(&train, &pol, &["--method", "ccl", "--models", "1000"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("local models requested"));
+    let mut cmd = learn_policy(&train, &pol, &["--method", "ccl", "--models", "1000"]);
+    run_err(&mut cmd, "local models requested");
     // A corrupt policy file.
     std::fs::write(&pol, b"NSPOLICY but not really").unwrap();
-    let out = bin()
-        .arg("predict")
-        .arg("--policy")
-        .arg(&pol)
-        .arg("--data")
-        .arg(&train)
-        .arg("--out")
-        .arg(dir.path().join("o.npz"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
+    run_err(&mut predict(&pol, &train, &dir.path().join("o.npz")), path(&pol));
 }
 
 #[test]
@@ -189,10 +168,10 @@ fn constraint_files_that_are_not_orthonormal_constraints_are_refused() {
     ] {
         std::fs::write(&model, &text).unwrap();
         let pol = dir.path().join("p.bin");
-        let out = learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]);
-        assert!(!out.status.success(), "{text} accepted");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(needle), "{text}: {err}");
+        run_err(
+            &mut learn_policy(&train, &pol, &["--method", "cpl", "--constraints", path(&model)]),
+            needle,
+        );
     }
 }
 
@@ -202,63 +181,33 @@ fn predict_writes_its_output_even_when_the_ground_truth_cannot_be_scored() {
     let train = dir.path().join("train.npz");
     nullspace_data::write(&train, &toy(20, 0)).unwrap();
     let pol = dir.path().join("p.bin");
-    run(bin()
-        .args(["learn-policy", "--method", "ccl"])
-        .arg("--data")
-        .arg(&train)
-        .arg("--out")
-        .arg(&pol));
+    run_ok(&mut learn_policy(&train, &pol, &["--method", "ccl"]));
     // One sample with ground truth: the metrics' variance is undefined.
     let one = dir.path().join("one.npz");
     let d = toy(20, 0).subset(&[0]);
     nullspace_data::write(&one, &d).unwrap();
     let out_file = dir.path().join("pred.npz");
-    let stdout = run(bin()
-        .arg("predict")
-        .arg("--policy")
-        .arg(&pol)
-        .arg("--data")
-        .arg(&one)
-        .arg("--out")
-        .arg(&out_file));
+    let stdout = stdout_ok(&mut predict(&pol, &one, &out_file));
     assert!(stdout.contains("not computed"), "{stdout}");
     assert!(nullspace_data::read(&out_file).unwrap().pi_hat.is_some());
 }
 
 /// `learn-policy` on `train` with `options`, writing `out`.
-pub(crate) fn learn_policy(train: &Path, out: &Path, options: &[&str]) -> Output {
-    bin()
-        .arg("learn-policy")
-        .args(options)
-        .arg("--data")
-        .arg(train)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap()
+pub(crate) fn learn_policy(train: &Path, out: &Path, options: &[&str]) -> Command {
+    let mut cmd = nullspace();
+    cmd.arg("learn-policy").args(options).arg("--data").arg(train).arg("--out").arg(out);
+    cmd
 }
 
-/// A path as a command-line argument.
-pub(crate) fn path(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// `learn-policy --method ccl` on `train` with extra options: (success, stdout, stderr).
-fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> (bool, String, String) {
+/// `learn-policy --method ccl` on `train` with extra options.
+fn learn_ccl(train: &Path, out: &Path, options: &[&str]) -> Command {
     learn_ccl_model(train, out, "local-linear", options)
 }
 
 /// [`learn_ccl`] with the model family `model` (`""`: chosen by cross-validation).
-fn learn_ccl_model(
-    train: &Path,
-    out: &Path,
-    model: &str,
-    options: &[&str],
-) -> (bool, String, String) {
+fn learn_ccl_model(train: &Path, out: &Path, model: &str, options: &[&str]) -> Command {
     let family: &[&str] = if model.is_empty() { &[] } else { &["--model", model] };
-    let res = learn_policy(train, out, &[&["--method", "ccl"], family, options].concat());
-    let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
-    (res.status.success(), text(res.stdout), text(res.stderr))
+    learn_policy(train, out, &[&["--method", "ccl"], family, options].concat())
 }
 
 #[test]
@@ -268,46 +217,45 @@ fn degenerate_field_options_are_refused_or_warned_about() {
     nullspace_data::write(&train, &toy(100, 0)).unwrap();
     let pol = dir.path().join("p.bin");
     // No sample in any receptive field: the policy would be zero everywhere; nothing written.
-    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "1e-9", "--models", "10"]);
-    assert!(!ok && err.contains("--width 1e-9") && err.contains("no training sample"), "{err}");
-    assert_eq!(err.lines().count(), 1, "{err}");
+    let mut cmd = learn_ccl(&train, &pol, &["--width", "1e-9", "--models", "10"]);
+    let err = run_err_line(&mut cmd, "no training sample");
+    assert!(err.contains("--width 1e-9"), "{err}");
     assert!(!pol.exists());
     // Widths whose square under- or overflows are refused by name.
     for width in ["1e-200", "1e200", "0"] {
-        let (ok, _, err) = learn_ccl(&train, &pol, &["--width", width]);
-        assert!(!ok && err.contains("--width") && err.contains("between"), "{width}: {err}");
+        let err = run_err(&mut learn_ccl(&train, &pol, &["--width", width]), "between");
+        assert!(err.contains("--width"), "{width}: {err}");
         assert!(!pol.exists());
     }
     // Tiny fields under the coverage rule: about one model per sample, written but warned.
-    let (ok, stdout, err) = learn_ccl(&train, &pol, &["--width", "1e-9"]);
-    assert!(ok, "{err}");
+    let out = run_ok(&mut learn_ccl(&train, &pol, &["--width", "1e-9"]));
+    let (stdout, err) = (text(&out.stdout), text(&out.stderr));
     assert!(err.starts_with("warning: ") && err.contains("--width 1e-9"), "{err}");
     assert!(err.contains("fewer effective samples than the 4 coefficients"), "{err}");
     assert!(stdout.contains("effective samples: median 1.0"), "{stdout}");
     assert!(pol.exists());
     // Fixed models with small fields: most of them get no sample at all.
-    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "0.02", "--models", "40"]);
-    assert!(ok, "{err}");
+    let out = run_ok(&mut learn_ccl(&train, &pol, &["--width", "0.02", "--models", "40"]));
+    let err = text(&out.stderr);
     assert!(err.contains("local models have no training sample") && err.contains("--models 40"));
     // Huge fields: every model sees every sample alike, one global linear model.
-    let (ok, _, err) = learn_ccl(&train, &pol, &["--width", "1e9", "--models", "10"]);
-    assert!(ok, "{err}");
+    let out = run_ok(&mut learn_ccl(&train, &pol, &["--width", "1e9", "--models", "10"]));
+    let err = text(&out.stderr);
     assert!(err.contains("one global linear model") && err.contains("--width 1e9"), "{err}");
     // The defaults warn about nothing, and say what cross-validation chose.
-    let (ok, stdout, err) = learn_ccl_model(&train, &pol, "", &[]);
-    assert!(ok && err.is_empty(), "{err}");
+    let out = run_ok(&mut learn_ccl_model(&train, &pol, "", &[]));
+    let (stdout, err) = (text(&out.stdout), text(&out.stderr));
+    assert!(err.is_empty(), "{err}");
     assert!(stdout.contains("samples per local model"), "{stdout}");
     assert!(stdout.contains("-fold cross-validation over constraint groups"), "{stdout}");
     // --samples-per-model only steers the coverage rule: with --models it is refused.
-    let (ok, _, err) = learn_ccl(&train, &pol, &["--models", "5", "--samples-per-model", "3"]);
-    assert!(!ok && err.contains("--samples-per-model"), "{err}");
+    let mut cmd = learn_ccl(&train, &pol, &["--models", "5", "--samples-per-model", "3"]);
+    run_err(&mut cmd, "--samples-per-model");
 }
 
 #[test]
 fn learn_policy_help_explains_the_degenerate_fields() {
-    let out = bin().args(["learn-policy", "--help"]).output().unwrap();
-    let help = String::from_utf8(out.stdout).unwrap();
-    assert!(out.status.success());
+    let help = stdout_ok(nullspace().args(["learn-policy", "--help"]));
     for needle in ["no training sample in any", "warning line", "one global linear model"] {
         assert!(help.contains(needle), "{needle:?} not in\n{help}");
     }
@@ -324,13 +272,8 @@ fn policy_files_are_byte_identical_across_runs_and_thread_counts() {
         let mut files = Vec::new();
         for threads in ["1", "2", "2"] {
             let out = dir.path().join(format!("{method}-{}.bin", files.len()));
-            let res = bin()
-                .env("RAYON_NUM_THREADS", threads)
-                .args(["learn-policy", "--method", method, "--models", "6"])
-                .args(["--constraints", path(&model), "--data", path(&train), "--out", path(&out)])
-                .output()
-                .unwrap();
-            assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+            let options = ["--method", method, "--models", "6", "--constraints", path(&model)];
+            run_ok(learn_policy(&train, &out, &options).env("RAYON_NUM_THREADS", threads));
             files.push(std::fs::read(&out).unwrap());
         }
         assert!(files.windows(2).all(|w| w[0] == w[1]), "{method}: policy files differ");

@@ -2,17 +2,13 @@
 //! `simulate demonstrations`, `learn-constraint` and `learn-policy`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::OnceLock;
 
-fn nullspace() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_nullspace"))
-}
-
-fn ok(out: Output) -> String {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use crate::common::{nullspace, path, read_json, run_err, run_ok, stdout_ok};
+use crate::learn_constraint::learn;
+use crate::policy::learn_policy;
+use crate::simulate::simulate;
 
 /// Demonstrations, their learned constraints and an LWCPL policy, made once.
 fn fixture() -> &'static (tempfile::TempDir, PathBuf, PathBuf, PathBuf) {
@@ -23,38 +19,22 @@ fn fixture() -> &'static (tempfile::TempDir, PathBuf, PathBuf, PathBuf) {
             (dir.path().join("d.npz"), dir.path().join("c.json"), dir.path().join("p.bin"));
         let config = dir.path().join("config.json");
         std::fs::write(&config, r#"{"duration": [2.0, 2.5]}"#).unwrap();
-        ok(nullspace()
-            .args(["simulate", "demonstrations", "--orientations", "2", "--repeats", "2"])
-            .arg("--config")
-            .arg(&config)
-            .arg("--out")
-            .arg(&data)
-            .output()
-            .unwrap());
-        ok(nullspace()
-            .args(["learn-constraint", "--rows", "3", "--data"])
-            .arg(&data)
-            .arg("--out")
-            .arg(&model)
-            .output()
-            .unwrap());
-        ok(nullspace()
-            .args(["learn-policy", "--method", "cpl", "--data"])
-            .arg(&data)
-            .arg("--constraints")
-            .arg(&model)
-            .arg("--out")
-            .arg(&policy)
-            .output()
-            .unwrap());
+        let args = ["--orientations", "2", "--repeats", "2", "--config", path(&config)];
+        run_ok(&mut simulate("demonstrations", &args, &data));
+        run_ok(&mut learn(&data, &model));
+        run_ok(&mut learn_policy(
+            &data,
+            &policy,
+            &["--method", "cpl", "--constraints", path(&model)],
+        ));
         (dir, data, model, policy)
     })
 }
 
-fn rollout(data: &Path, extra: &[&str], out: &Path) -> Output {
+fn rollout(data: &Path, extra: &[&str], out: &Path) -> Command {
     let (_, _, model, policy) = fixture();
-    nullspace()
-        .args(["rollout", "--robot", "lwr4", "--duration", "1.5", "--policy"])
+    let mut cmd = nullspace();
+    cmd.args(["rollout", "--robot", "lwr4", "--duration", "1.5", "--policy"])
         .arg(policy)
         .arg("--constraints")
         .arg(model)
@@ -62,9 +42,8 @@ fn rollout(data: &Path, extra: &[&str], out: &Path) -> Output {
         .arg(data)
         .args(extra)
         .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap()
+        .arg(out);
+    cmd
 }
 
 #[test]
@@ -72,10 +51,9 @@ fn one_rollout_per_recording_with_the_three_metrics() {
     let (_, data, _, _) = fixture();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.json");
-    let stdout = ok(rollout(data, &[], &out));
+    let stdout = stdout_ok(&mut rollout(data, &[], &out));
     assert!(stdout.contains("4 rollouts of 1.5 s"), "{stdout}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let v = read_json(&out);
     let rows = v["rollouts"].as_array().unwrap();
     assert_eq!(rows.len(), 4);
     let d = nullspace_data::read(data).unwrap();
@@ -95,7 +73,7 @@ fn one_rollout_per_recording_with_the_three_metrics() {
     }
     assert_eq!(groups, vec![0, 0, 1, 1]);
     // One group only.
-    let stdout = ok(rollout(data, &["--group", "1"], &out));
+    let stdout = stdout_ok(&mut rollout(data, &["--group", "1"], &out));
     assert!(stdout.contains("2 rollouts"), "{stdout}");
 }
 
@@ -104,30 +82,22 @@ fn bad_arguments_are_named_and_write_nothing() {
     let (_, data, _, _) = fixture();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.json");
-    let fails = |data: &Path, extra: &[&str], out: &Path| -> String {
-        let run = rollout(data, extra, out);
-        assert!(!run.status.success(), "{extra:?} succeeded");
+    let fails = |data: &Path, extra: &[&str], out: &Path, needle: &str| {
+        run_err(&mut rollout(data, extra, out), needle);
         assert!(!out.exists(), "{extra:?} left {}", out.display());
-        String::from_utf8_lossy(&run.stderr).into_owned()
     };
-    let err = fails(data, &["--group", "7"], &out);
-    assert!(err.contains("no recording starts in group"), "{err}");
-    let err = fails(data, &["--normal", "0,0,0"], &out);
-    assert!(err.contains("--normal 0,0,0 has no direction"), "{err}");
-    let err = fails(data, &["--normal", "0,1"], &out);
-    assert!(err.contains("--normal needs three values"), "{err}");
-    let err = fails(data, &["--step", "0"], &out);
-    assert!(err.contains("`step`"), "{err}");
-    let err = fails(data, &[], &dir.path().join("r.npz"));
-    assert!(err.contains("writes a .json file"), "{err}");
+    fails(data, &["--group", "7"], &out, "no recording starts in group");
+    fails(data, &["--normal", "0,0,0"], &out, "--normal 0,0,0 has no direction");
+    fails(data, &["--normal", "0,1"], &out, "--normal needs three values");
+    fails(data, &["--step", "0"], &out, "`step`");
+    fails(data, &[], &dir.path().join("r.npz"), "writes a .json file");
     // Without `lambda` the true surface must be given.
     let mut d = nullspace_data::read(data).unwrap();
     d.lambda = None;
     let bare = dir.path().join("bare.npz");
     nullspace_data::write(&bare, &d).unwrap();
-    let err = fails(&bare, &[], &out);
-    assert!(err.contains("pass --normal"), "{err}");
+    fails(&bare, &[], &out, "pass --normal");
     // ... and then it runs.
-    ok(rollout(&bare, &["--normal", "0,0,1", "--group", "0"], &out));
+    run_ok(&mut rollout(&bare, &["--normal", "0,0,1", "--group", "0"], &out));
     assert!(out.exists());
 }

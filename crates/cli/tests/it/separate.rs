@@ -1,10 +1,13 @@
 //! `nullspace separate`: `u` replaced by the estimate, the input's `u` kept as `u_obs`,
 //! every other array kept; bad input refused with no output file.
 
+use std::path::Path;
+use std::process::Command;
+
 use nullspace_data::Dataset;
 use nullspace_sim::{add_residual, generate, ResidualConfig, WipingConfig};
 
-use crate::policy::{bin, path};
+use crate::common::{nullspace, run_err, run_err_line, run_ok, stdout_ok};
 
 fn residual_data(dir: &std::path::Path) -> (std::path::PathBuf, Dataset) {
     let config = WipingConfig { points: 150, ..WipingConfig::default() };
@@ -13,6 +16,13 @@ fn residual_data(dir: &std::path::Path) -> (std::path::PathBuf, Dataset) {
     let file = dir.join("in.npz");
     nullspace_data::write(&file, &data).unwrap();
     (file, data)
+}
+
+/// `nullspace separate --data INPUT OPTIONS... --out OUT`.
+pub(crate) fn separate(input: &Path, out: &Path, options: &[&str]) -> Command {
+    let mut cmd = nullspace();
+    cmd.args(["separate", "--data"]).arg(input).args(options).arg("--out").arg(out);
+    cmd
 }
 
 fn relative_error(a: &[f64], b: &[f64]) -> f64 {
@@ -25,10 +35,7 @@ fn replaces_u_keeps_u_obs_and_the_rest() {
     let dir = tempfile::tempdir().unwrap();
     let (input, data) = residual_data(dir.path());
     let out = dir.path().join("out.npz");
-    let res =
-        bin().args(["separate", "--data", path(&input), "--out", path(&out)]).output().unwrap();
-    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
-    let stdout = String::from_utf8_lossy(&res.stdout);
+    let stdout = stdout_ok(&mut separate(&input, &out, &[]));
     assert!(stdout.contains("task-velocity") && stdout.contains("error against ns_u"), "{stdout}");
     let sep = nullspace_data::read(&out).unwrap();
     assert_eq!(sep.u_obs.as_ref(), Some(&data.u));
@@ -46,47 +53,15 @@ fn ncl_runs_with_models_and_bad_input_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let (input, data) = residual_data(dir.path());
     let out = dir.path().join("ncl.npz");
-    let res = bin()
-        .args([
-            "separate",
-            "--data",
-            path(&input),
-            "--method",
-            "ncl",
-            "--models",
-            "5",
-            "--out",
-            path(&out),
-        ])
-        .output()
-        .unwrap();
-    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    run_ok(&mut separate(&input, &out, &["--method", "ncl", "--models", "5"]));
     assert_eq!(nullspace_data::read(&out).unwrap().u.shape(), data.u.shape());
 
     // Zero models, and more RBF centres than a group has samples: one line, no file.
     for (models, needle) in [("0", "models"), ("1000", "group 0")] {
         let bad = dir.path().join(format!("bad{models}.npz"));
-        let res = bin()
-            .args([
-                "separate",
-                "--data",
-                path(&input),
-                "--method",
-                "ncl",
-                "--models",
-                models,
-                "--out",
-                path(&bad),
-            ])
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&res.stderr);
-        assert!(!res.status.success());
-        assert!(err.contains(needle), "{needle:?} not in {err}");
+        run_err_line(&mut separate(&input, &bad, &["--method", "ncl", "--models", models]), needle);
         assert!(!bad.exists());
     }
     // Output over the input.
-    let res =
-        bin().args(["separate", "--data", path(&input), "--out", path(&input)]).output().unwrap();
-    assert!(!res.status.success());
+    run_err(&mut separate(&input, &input, &[]), "is the input data file");
 }

@@ -1,23 +1,27 @@
 //! `nullspace simulate wiping`, `nullspace simulate demonstrations` and `nullspace simulate reaching`.
 
+use std::path::Path;
 use std::process::Command;
 
-fn nullspace() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_nullspace"))
+use crate::common::{nullspace, run_err, run_ok, stdout_ok};
+use crate::separate::separate;
+
+/// `nullspace simulate SIMULATOR ARGS... --out OUT`.
+pub(crate) fn simulate(simulator: &str, args: &[&str], out: &Path) -> Command {
+    let mut cmd = nullspace();
+    cmd.args(["simulate", simulator]).args(args).arg("--out").arg(out);
+    cmd
 }
 
 #[test]
 fn wiping_writes_a_loadable_data_set_with_the_documented_arrays() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w.npz");
-    let status = nullspace()
-        .args(["simulate", "wiping", "--configs", "2", "--constraints", "2", "--points", "20"])
-        .args(["--noise", "0.02", "--seed", "3", "--threads", "2", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-    let stdout = String::from_utf8_lossy(&status.stdout);
+    let args = |threads| {
+        let common = ["--configs", "2", "--constraints", "2", "--points", "20", "--noise", "0.02"];
+        [&common[..], &["--seed", "3", "--threads", threads]].concat()
+    };
+    let stdout = stdout_ok(&mut simulate("wiping", &args("2"), &out));
     assert!(stdout.contains("80 samples") && stdout.contains("acceptance"), "{stdout}");
     let d = nullspace_data::read(&out).unwrap();
     assert_eq!([d.x.rows(), d.x.cols()], [80, 9]);
@@ -29,13 +33,7 @@ fn wiping_writes_a_loadable_data_set_with_the_documented_arrays() {
 
     // Same seed, one thread, .bin: the same data.
     let bin = dir.path().join("w.bin");
-    let again = nullspace()
-        .args(["simulate", "wiping", "--configs", "2", "--constraints", "2", "--points", "20"])
-        .args(["--noise", "0.02", "--seed", "3", "--threads", "1", "--out"])
-        .arg(&bin)
-        .output()
-        .unwrap();
-    assert!(again.status.success());
+    run_ok(&mut simulate("wiping", &args("1"), &bin));
     assert_eq!(nullspace_data::read(&bin).unwrap(), d);
 }
 
@@ -49,53 +47,23 @@ fn wiping_rejects_bad_arguments_with_a_message() {
         (vec!["--configs", "18446744073709551615", "--constraints", "2"], "samples"),
         (vec!["--configs", "100000", "--constraints", "1000"], "samples"),
     ] {
-        let out = nullspace()
-            .args(["simulate", "wiping"])
-            .args(&args)
-            .arg("--out")
-            .arg(dir.path().join("x.npz"))
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(needle), "{args:?}: {err}");
+        run_err(&mut simulate("wiping", &args, &dir.path().join("x.npz")), needle);
     }
-    let out = nullspace()
-        .args(["simulate", "wiping", "--configs", "1", "--constraints", "1", "--out"])
-        .arg(dir.path().join("x.csv"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--out"));
+    let args = ["--configs", "1", "--constraints", "1"];
+    run_err(&mut simulate("wiping", &args, &dir.path().join("x.csv")), "--out");
 }
 
 #[test]
 fn wiping_runs_on_the_lwr4_and_names_a_missing_robot_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w.npz");
-    let run = nullspace()
-        .args(["simulate", "wiping", "--robot", "lwr4", "--configs", "1", "--constraints", "1"])
-        .args(["--points", "20", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let small = ["--configs", "1", "--constraints", "1", "--points", "20"];
+    run_ok(&mut simulate("wiping", &[&["--robot", "lwr4"], &small[..]].concat(), &out));
     let lwr = nullspace_data::read(&out).unwrap();
-    let iiwa = nullspace()
-        .args(["simulate", "wiping", "--configs", "1", "--constraints", "1", "--points", "20"])
-        .arg("--out")
-        .arg(dir.path().join("i.npz"))
-        .output()
-        .unwrap();
-    assert!(iiwa.status.success());
+    run_ok(&mut simulate("wiping", &small, &dir.path().join("i.npz")));
     assert_ne!(nullspace_data::read(&dir.path().join("i.npz")).unwrap().x, lwr.x);
-    let missing = nullspace()
-        .args(["simulate", "wiping", "--robot", "no/such.urdf", "--out"])
-        .arg(dir.path().join("x.npz"))
-        .output()
-        .unwrap();
-    assert!(!missing.status.success());
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("no/such.urdf"));
+    let missing = ["--robot", "no/such.urdf"];
+    run_err(&mut simulate("wiping", &missing, &dir.path().join("x.npz")), "no/such.urdf");
 }
 
 #[test]
@@ -104,20 +72,17 @@ fn demonstrations_write_time_stamps_and_ground_truth() {
     let out = dir.path().join("d.npz");
     let config = dir.path().join("c.json");
     std::fs::write(&config, r#"{"duration": [1.0, 1.5]}"#).unwrap();
-    let run = |threads: &str, out: &std::path::Path| {
-        nullspace()
-            .args(["simulate", "demonstrations", "--orientations", "2", "--repeats", "2"])
+    let run = |threads: &str, out: &Path| {
+        let mut cmd = nullspace();
+        cmd.args(["simulate", "demonstrations", "--orientations", "2", "--repeats", "2"])
             .args(["--rate", "200", "--residual", "0.05", "--seed", "4", "--threads", threads])
             .arg("--config")
             .arg(&config)
             .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap()
+            .arg(out);
+        cmd
     };
-    let first = run("2", &out);
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
-    let stdout = String::from_utf8_lossy(&first.stdout);
+    let stdout = stdout_ok(&mut run("2", &out));
     assert!(stdout.contains("4 demonstrations") && stdout.contains("residual 5.0%"), "{stdout}");
     let d = nullspace_data::read(&out).unwrap();
     let n = d.len();
@@ -131,7 +96,7 @@ fn demonstrations_write_time_stamps_and_ground_truth() {
     assert_eq!(t.iter().filter(|t| **t == 0.0).count(), 4);
     assert!((t[1] - 0.005).abs() < 1e-12);
     let bin = dir.path().join("d.bin");
-    assert!(run("1", &bin).status.success());
+    run_ok(&mut run("1", &bin));
     assert_eq!(nullspace_data::read(&bin).unwrap(), d);
 
     for (args, needle) in [
@@ -140,16 +105,7 @@ fn demonstrations_write_time_stamps_and_ground_truth() {
         (vec!["--robot", "no/such.urdf"], "no/such.urdf"),
         (vec!["--orientations", "100000", "--repeats", "1000"], "samples"),
     ] {
-        let bad = nullspace()
-            .args(["simulate", "demonstrations"])
-            .args(&args)
-            .arg("--out")
-            .arg(dir.path().join("x.npz"))
-            .output()
-            .unwrap();
-        assert!(!bad.status.success());
-        let err = String::from_utf8_lossy(&bad.stderr);
-        assert!(err.contains(needle), "{args:?}: {err}");
+        run_err(&mut simulate("demonstrations", &args, &dir.path().join("x.npz")), needle);
     }
 }
 
@@ -161,17 +117,14 @@ fn demonstrations_take_a_urdf_path_for_the_robot() {
     let config = dir.path().join("c.json");
     std::fs::write(&config, r#"{"duration": [0.5, 0.8], "orientations": 1, "repeats": 2}"#)
         .unwrap();
-    let run = |robot: &std::ffi::OsStr, out: &std::path::Path| {
-        let o = nullspace()
-            .args(["simulate", "demonstrations", "--robot"])
-            .arg(robot)
-            .arg("--config")
-            .arg(&config)
-            .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |robot: &std::ffi::OsStr, out: &Path| {
+        run_ok(
+            simulate("demonstrations", &[], out)
+                .arg("--robot")
+                .arg(robot)
+                .arg("--config")
+                .arg(&config),
+        );
         nullspace_data::read(out).unwrap()
     };
     let shipped = run("lwr4".as_ref(), &dir.path().join("a.npz"));
@@ -184,14 +137,8 @@ fn demonstrations_take_a_urdf_path_for_the_robot() {
 fn reaching_writes_the_documented_arrays_and_separates() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.npz");
-    let run = nullspace()
-        .args(["simulate", "reaching", "--demonstrations", "4", "--points", "60"])
-        .args(["--seed", "2", "--threads", "2", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let stdout = String::from_utf8_lossy(&run.stdout);
+    let args = ["--demonstrations", "4", "--points", "60", "--seed", "2", "--threads", "2"];
+    let stdout = stdout_ok(&mut simulate("reaching", &args, &out));
     assert!(stdout.contains("240 samples") && stdout.contains("|ts_u| / |ns_u|"), "{stdout}");
     let d = nullspace_data::read(&out).unwrap();
     assert_eq!([d.x.rows(), d.x.cols()], [240, 7]);
@@ -204,14 +151,7 @@ fn reaching_writes_the_documented_arrays_and_separates() {
 
     // The task-attractor separation recovers ns_u from the file.
     let sep = dir.path().join("s.npz");
-    let run = nullspace()
-        .args(["separate", "--method", "task-attractor", "--rows", "3", "--data"])
-        .arg(&out)
-        .arg("--out")
-        .arg(&sep)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    run_ok(&mut separate(&out, &sep, &["--method", "task-attractor", "--rows", "3"]));
     let s = nullspace_data::read(&sep).unwrap();
     let truth = s.ns_u.as_ref().unwrap().as_slice();
     let num: f64 = s.u.as_slice().iter().zip(truth).map(|(a, b)| (a - b).powi(2)).sum();
@@ -223,15 +163,6 @@ fn reaching_writes_the_documented_arrays_and_separates() {
         (vec!["--noise=-1"], "noise"),
         (vec!["--points", "1"], "points"),
     ] {
-        let bad = nullspace()
-            .args(["simulate", "reaching"])
-            .args(&args)
-            .arg("--out")
-            .arg(dir.path().join("x.npz"))
-            .output()
-            .unwrap();
-        assert!(!bad.status.success());
-        let err = String::from_utf8_lossy(&bad.stderr);
-        assert!(err.contains(needle), "{args:?}: {err}");
+        run_err(&mut simulate("reaching", &args, &dir.path().join("x.npz")), needle);
     }
 }
