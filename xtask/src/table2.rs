@@ -24,8 +24,8 @@ use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstrain
 use nullspace_data::{Dataset, Split, Stack};
 use nullspace_eval::{PolicyScores, PolicyTruth};
 use nullspace_policy::{
-    Allocation, Candidate, FieldParams, KMeansParams, PolicyModel, PolicyParams, Projection,
-    ReceptiveFields, SelectionParams, WidthRule,
+    fit_shared, Allocation, Candidate, FieldParams, KMeansParams, PolicyModel, PolicyParams,
+    Projection, ReceptiveFields, SelectionParams, SharedFit, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -298,26 +298,36 @@ pub fn run_trial(
     timing.weights = tw.elapsed().as_secs_f64();
     let (x, u) = (train.x.view(), train.u.view());
     let cpl_projection = Projection::Cpl(projectors.view());
-    let (cpl, ccl) = if learner.select {
+    let (cpl, ccl, ccl_paper) = if learner.select {
         let select = SelectionParams { seed, ..Default::default() };
         let groups = train.group.as_deref();
+        let ccl_paper = learner
+            .paper_ccl_ridge
+            .map(|ridge| {
+                let params = PolicyParams { ridge, ..Default::default() };
+                params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)
+            })
+            .transpose()?;
         (
             select.fit(x, u, cpl_projection, groups, &fp)?,
             select.fit(x, u, Projection::Ccl, groups, &fp)?,
+            ccl_paper,
         )
     } else {
-        (
-            cpl_params.fit_with_weights(x, u, cpl_projection, &fields, &table)?,
-            ccl_params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)?,
-        )
-    };
-    let ccl_paper = learner
-        .paper_ccl_ridge
-        .map(|ridge| {
+        // One pass over the fields for all three fits: they share the weights, the
+        // regressors and (the two LWCCL fits) the normal equations.
+        let mut fits = vec![
+            SharedFit { projection: cpl_projection, params: cpl_params },
+            SharedFit { projection: Projection::Ccl, params: ccl_params },
+        ];
+        if let Some(ridge) = learner.paper_ccl_ridge {
             let params = PolicyParams { ridge, ..Default::default() };
-            params.fit_with_weights(x, u, Projection::Ccl, &fields, &table)
-        })
-        .transpose()?;
+            fits.push(SharedFit { projection: Projection::Ccl, params });
+        }
+        let mut fitted = fit_shared(x, u, &fits, &fields, &table)?.into_iter();
+        let mut next = || fitted.next().context("a fit of fit_shared is missing");
+        (next()?, next()?, learner.paper_ccl_ridge.map(|_| next()).transpose()?)
+    };
     for fit in [&cpl, &ccl].into_iter().chain(ccl_paper.as_ref()) {
         timing.normal_equations += fit.timing.normal_equations;
         timing.solves += fit.timing.solves;

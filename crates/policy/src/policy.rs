@@ -197,14 +197,6 @@ impl TryFrom<StoredPolicy> for Policy {
     }
 }
 
-/// One local model's coefficients, report, and seconds in assembly and in the solve.
-struct LocalFit {
-    coefficients: Vec<f64>,
-    report: ModelReport,
-    seconds_assembly: f64,
-    seconds_solve: f64,
-}
-
 /// What every local fit of one policy shares: the fields, the standardised training
 /// states, the per-sample targets, and the ridge.
 pub(crate) struct LocalProblems<'a> {
@@ -213,6 +205,9 @@ pub(crate) struct LocalProblems<'a> {
     pub(crate) zs: &'a [f64],
     pub(crate) targets: &'a Targets,
     pub(crate) q: usize,
+    /// Not read: each solve takes its ridge ([`LocalProblems::solve_expanded`]); the field
+    /// stays so that the selection code's literal still builds.
+    #[allow(dead_code)]
     pub(crate) ridge: f64,
 }
 
@@ -235,21 +230,25 @@ pub(crate) fn packed(i: usize, j: usize, n: usize) -> usize {
 }
 
 /// Per-thread scratch of the local fits. The per-chunk buffers are stored transposed
-/// (one column per sample), so that packing a sample writes contiguous memory.
+/// (one column per sample), so that packing a sample writes contiguous memory. It holds
+/// the normal equations of `sets` target sets of the same model side by side (the fits of
+/// [`fit_shared`]: one GEMM for all of them, over one packing of `phi phiᵀ`); set `j`
+/// is rows `j pg..(j + 1) pg` of `m` and `j q..(j + 1) q` of `r`.
 pub(crate) struct Workspace {
-    /// `pg x CHUNK`: column `r` is `w_r` times packed `R_rᵀR_r`.
+    /// `sets pg x CHUNK`: column `r` is `w_r` times packed `R_rᵀR_r` of every set.
     yt: Mat<f64>,
     /// `pp x CHUNK`: column `r` is packed `phi_r phi_rᵀ`.
     kt: Mat<f64>,
-    /// `q x CHUNK`: column `r` is `w_r R_rᵀ ns_u_r`.
+    /// `sets q x CHUNK`: column `r` is `w_r R_rᵀ ns_u_r` of every set.
     ht: Mat<f64>,
     /// `p x CHUNK`: column `r` is `phi_r`.
     phit: Mat<f64>,
-    /// Packed normal matrix `pg x pp` of the model being assembled.
+    /// Packed normal matrices `sets pg x pp` of the model being assembled.
     pub(crate) m: Mat<f64>,
-    /// Right-hand side `q x p` of the model being assembled.
+    /// Right-hand sides `sets q x p` of the model being assembled.
     pub(crate) r: Mat<f64>,
-    /// The expanded normal matrix `q(n+1)` square and right-hand side, before the ridge.
+    /// The expanded normal matrix `q(n+1)` square and right-hand side of one set, before
+    /// the ridge.
     normal: Mat<f64>,
     rhs: Mat<f64>,
     a: Mat<f64>,
@@ -259,14 +258,19 @@ pub(crate) struct Workspace {
 
 impl Workspace {
     pub(crate) fn new(q: usize, p: usize) -> Self {
+        Self::with_sets(q, p, 1)
+    }
+
+    /// Scratch for `sets` target sets assembled together.
+    pub(crate) fn with_sets(q: usize, p: usize, sets: usize) -> Self {
         let (pg, pp) = (q * (q + 1) / 2, p * (p + 1) / 2);
         Self {
-            yt: Mat::zeros(pg, CHUNK),
+            yt: Mat::zeros(sets * pg, CHUNK),
             kt: Mat::zeros(pp, CHUNK),
-            ht: Mat::zeros(q, CHUNK),
+            ht: Mat::zeros(sets * q, CHUNK),
             phit: Mat::zeros(p, CHUNK),
-            m: Mat::zeros(pg, pp),
-            r: Mat::zeros(q, p),
+            m: Mat::zeros(sets * pg, pp),
+            r: Mat::zeros(sets * q, p),
             normal: Mat::zeros(q * p, q * p),
             rhs: Mat::zeros(q * p, 1),
             a: Mat::zeros(q * p, q * p),
@@ -381,20 +385,7 @@ impl PolicyParams {
         table: &WeightTable,
     ) -> Result<PolicyFit> {
         let data = self.training_set(x, ns_u, projection, fields.dim())?;
-        if table.models() != fields.len() {
-            return Err(Error::DimensionMismatch {
-                what: "weight table models",
-                expected: fields.len(),
-                found: table.models(),
-            });
-        }
-        if table.max_weight().len() != x.nrows() {
-            return Err(Error::DimensionMismatch {
-                what: "weight table samples",
-                expected: x.nrows(),
-                found: table.max_weight().len(),
-            });
-        }
+        check_table(table, fields, x.nrows())?;
         self.fit_models(&data, fields, table)
     }
 
@@ -518,44 +509,204 @@ impl PolicyParams {
         fields: &ReceptiveFields,
         table: &WeightTable,
     ) -> Result<PolicyFit> {
-        let q = data.q;
-        let targets = targets(&data.us, q, &data.projection);
-        // Each sample appears in many local models: standardise it once.
-        let zs = fields.standardise_rows(&data.xs);
-        let problems = LocalProblems { fields, zs: &zs, targets: &targets, q, ridge: self.ridge };
-        let p = fields.dim() + 1;
-        let k = fields.len();
-        let fit_one = |ws: &mut Workspace, m: usize| -> Result<LocalFit> {
-            let (idx, w) = table.model(m);
-            problems.fit(ws, m, idx, w)
-        };
-        let results: Vec<Result<LocalFit>> = if self.parallel {
-            (0..k).into_par_iter().map_init(|| Workspace::new(q, p), fit_one).collect()
-        } else {
-            let mut ws = Workspace::new(q, p);
-            (0..k).map(|m| fit_one(&mut ws, m)).collect()
-        };
-        let mut coefficients = Vec::with_capacity(k * q * p);
-        let mut models = Vec::with_capacity(k);
-        let mut timing = PolicyTiming::default();
-        for r in results {
-            let local = r?;
-            coefficients.extend_from_slice(&local.coefficients);
-            models.push(local.report);
-            timing.normal_equations += local.seconds_assembly;
-            timing.solves += local.seconds_solve;
-        }
-        let report = PolicyReport {
-            method: data.method,
-            model: PolicyModel::LocalLinear,
-            ridge: self.ridge,
-            selection: None,
-            models,
-            pairs: table.pairs(),
-        };
-        let policy = Policy { fields: fields.clone(), actions: q, coefficients, report };
-        Ok(PolicyFit { policy, timing })
+        let mut fits = fit_local_shared(&[(data, self)], fields, table)?;
+        fits.pop().ok_or(Error::EmptyData { what: "fits" })
     }
+}
+
+/// One policy of [`fit_shared`]: the projection it is fitted through and its parameters.
+#[derive(Debug, Clone)]
+pub struct SharedFit<'a> {
+    /// CPL (with its projectors) or CCL.
+    pub projection: Projection<'a>,
+    /// Ridge, model family, threads.
+    pub params: PolicyParams,
+}
+
+/// Fits several policies to the same states and targets on the same fields and weights
+/// (Table II fits LWCPL, LWCCL and LWCCL with the paper's ridge on one set of fields),
+/// equal to [`PolicyParams::fit_with_weights`] for each of `fits` (same coefficients to
+/// round-off, same reports), in the same order.
+///
+/// The local-linear fits share their work: every model's samples, weights and regressors
+/// `phi phiᵀ` are gathered once, the normal equations of all distinct projections (CCL
+/// once, each distinct projector stack once) come out of one matrix product, and fits
+/// that differ only in the ridge share their normal equations and differ only in the
+/// solve. Each fit's [`PolicyTiming::normal_equations`] is its equal share of the shared
+/// assembly. Fits of other model families run one by one.
+///
+/// # Errors
+/// As [`PolicyParams::fit_with_weights`], for any of the fits.
+pub fn fit_shared(
+    x: MatRef<'_, f64>,
+    ns_u: MatRef<'_, f64>,
+    fits: &[SharedFit<'_>],
+    fields: &ReceptiveFields,
+    table: &WeightTable,
+) -> Result<Vec<PolicyFit>> {
+    check_table(table, fields, x.nrows())?;
+    let data: Vec<TrainingSet<'_>> = fits
+        .iter()
+        .map(|f| f.params.training_set(x, ns_u, f.projection, fields.dim()))
+        .collect::<Result<_>>()?;
+    let local: Vec<(&TrainingSet<'_>, &PolicyParams)> = fits
+        .iter()
+        .zip(&data)
+        .filter(|(f, _)| f.params.model == PolicyModel::LocalLinear)
+        .map(|(f, d)| (d, &f.params))
+        .collect();
+    let mut shared = fit_local_shared(&local, fields, table)?.into_iter();
+    let mut out = Vec::with_capacity(fits.len());
+    for (f, d) in fits.iter().zip(&data) {
+        out.push(match f.params.model {
+            PolicyModel::LocalLinear => {
+                shared.next().ok_or(Error::EmptyData { what: "local fits" })?
+            }
+            PolicyModel::GlobalRbf => f.params.fit_models(d, fields, table)?,
+        });
+    }
+    Ok(out)
+}
+
+/// Checks a weight table against the fields and the number of samples.
+fn check_table(table: &WeightTable, fields: &ReceptiveFields, samples: usize) -> Result<()> {
+    if table.models() != fields.len() {
+        return Err(Error::DimensionMismatch {
+            what: "weight table models",
+            expected: fields.len(),
+            found: table.models(),
+        });
+    }
+    if table.max_weight().len() != samples {
+        return Err(Error::DimensionMismatch {
+            what: "weight table samples",
+            expected: samples,
+            found: table.max_weight().len(),
+        });
+    }
+    Ok(())
+}
+
+/// Which target set a fit's projection gives: CCL's targets depend on the data only; CPL's
+/// on its projector stack (the same stack, by address, gives the same targets).
+fn target_key(projection: &Projection<'_>) -> Option<(usize, usize)> {
+    match projection {
+        Projection::Ccl => None,
+        Projection::Cpl(p) => Some((p.as_slice().as_ptr() as usize, p.as_slice().len())),
+    }
+}
+
+/// One model's fits of [`fit_local_shared`]: coefficients and condition estimate per fit.
+struct SharedModel {
+    coefficients: Vec<Vec<f64>>,
+    conditions: Vec<f64>,
+    sums: WeightSums,
+    samples: usize,
+    seconds_assembly: f64,
+    seconds_solve: Vec<f64>,
+}
+
+/// The local-linear fits `fits` (all on the same states and targets) on shared work: one
+/// assembly per model for all their distinct target sets, one expansion per set, one
+/// solve per fit.
+fn fit_local_shared(
+    fits: &[(&TrainingSet<'_>, &PolicyParams)],
+    fields: &ReceptiveFields,
+    table: &WeightTable,
+) -> Result<Vec<PolicyFit>> {
+    let Some(&(first, _)) = fits.first() else {
+        return Ok(Vec::new());
+    };
+    let q = first.q;
+    let mut keys: Vec<Option<(usize, usize)>> = Vec::new();
+    let mut sets: Vec<Targets> = Vec::new();
+    let mut set_of = Vec::with_capacity(fits.len());
+    for (data, _) in fits {
+        let key = target_key(&data.projection);
+        let j = match keys.iter().position(|k| *k == key) {
+            Some(j) => j,
+            None => {
+                keys.push(key);
+                sets.push(targets(&data.us, q, &data.projection));
+                keys.len() - 1
+            }
+        };
+        set_of.push(j);
+    }
+    let set_refs: Vec<&Targets> = sets.iter().collect();
+    // Each sample appears in many local models: standardise it once.
+    let zs = fields.standardise_rows(&first.xs);
+    let problems = LocalProblems { fields, zs: &zs, targets: &sets[0], q, ridge: 0.0 };
+    let p = fields.dim() + 1;
+    let k = fields.len();
+    let fit_one = |ws: &mut Workspace, m: usize| -> Result<SharedModel> {
+        let (idx, w) = table.model(m);
+        let t0 = Instant::now();
+        ws.m.fill(0.0);
+        ws.r.fill(0.0);
+        let sums = problems.assemble_sets(&set_refs, ws, m, idx, w);
+        let mut seconds_assembly = t0.elapsed().as_secs_f64();
+        let mut coefficients = vec![vec![0.0; q * p]; fits.len()];
+        let mut conditions = vec![0.0; fits.len()];
+        let mut seconds_solve = vec![0.0; fits.len()];
+        for j in 0..set_refs.len() {
+            let t1 = Instant::now();
+            problems.expand_set(ws, j);
+            seconds_assembly += t1.elapsed().as_secs_f64();
+            for (f, (_, params)) in fits.iter().enumerate().filter(|(f, _)| set_of[*f] == j) {
+                let t2 = Instant::now();
+                conditions[f] =
+                    problems.solve_expanded(ws, m, params.ridge, &mut coefficients[f])?;
+                seconds_solve[f] = t2.elapsed().as_secs_f64();
+            }
+        }
+        Ok(SharedModel {
+            coefficients,
+            conditions,
+            sums,
+            samples: idx.len(),
+            seconds_assembly,
+            seconds_solve,
+        })
+    };
+    let sets_n = set_refs.len();
+    let results: Vec<Result<SharedModel>> = if fits.iter().any(|(_, params)| params.parallel) {
+        (0..k).into_par_iter().map_init(|| Workspace::with_sets(q, p, sets_n), fit_one).collect()
+    } else {
+        let mut ws = Workspace::with_sets(q, p, sets_n);
+        (0..k).map(|m| fit_one(&mut ws, m)).collect()
+    };
+    let mut coefficients: Vec<Vec<f64>> = vec![Vec::with_capacity(k * q * p); fits.len()];
+    let mut models: Vec<Vec<ModelReport>> = vec![Vec::with_capacity(k); fits.len()];
+    let mut timing = vec![PolicyTiming::default(); fits.len()];
+    let share = 1.0 / fits.len() as f64;
+    for r in results {
+        let model = r?;
+        for f in 0..fits.len() {
+            coefficients[f].extend_from_slice(&model.coefficients[f]);
+            models[f].push(model.sums.report(model.samples, model.conditions[f]));
+            timing[f].normal_equations += share * model.seconds_assembly;
+            timing[f].solves += model.seconds_solve[f];
+        }
+    }
+    Ok(fits
+        .iter()
+        .zip(coefficients)
+        .zip(models)
+        .zip(timing)
+        .map(|((((data, params), coefficients), models), timing)| {
+            let report = PolicyReport {
+                method: data.method,
+                model: PolicyModel::LocalLinear,
+                ridge: params.ridge,
+                selection: None,
+                models,
+                pairs: table.pairs(),
+            };
+            let policy = Policy { fields: fields.clone(), actions: q, coefficients, report };
+            PolicyFit { policy, timing }
+        })
+        .collect())
 }
 
 /// Weight sums of one model's samples.
@@ -581,24 +732,6 @@ impl WeightSums {
 }
 
 impl LocalProblems<'_> {
-    /// The fit of local model `m` from its samples `idx` with weights `w`.
-    fn fit(&self, ws: &mut Workspace, m: usize, idx: &[u32], w: &[f64]) -> Result<LocalFit> {
-        let t0 = Instant::now();
-        ws.m.fill(0.0);
-        ws.r.fill(0.0);
-        let sums = self.assemble(ws, m, idx, w);
-        let t1 = Instant::now();
-        let mut coefficients = vec![0.0; self.q * (self.fields.dim() + 1)];
-        let condition = self.solve_into(ws, m, self.ridge, &mut coefficients)?;
-        let t2 = Instant::now();
-        Ok(LocalFit {
-            coefficients,
-            report: sums.report(idx.len(), condition),
-            seconds_assembly: (t1 - t0).as_secs_f64(),
-            seconds_solve: (t2 - t1).as_secs_f64(),
-        })
-    }
-
     /// Adds the packed normal equations of model `m` over the samples `idx` (weights `w`)
     /// to `ws.m` and `ws.r`.
     pub(crate) fn assemble(
@@ -608,10 +741,25 @@ impl LocalProblems<'_> {
         idx: &[u32],
         w: &[f64],
     ) -> WeightSums {
-        let LocalProblems { fields, zs, targets: tg, q, .. } = *self;
+        self.assemble_sets(&[self.targets], ws, m, idx, w)
+    }
+
+    /// [`LocalProblems::assemble`] for several target sets at once (set `j` into its
+    /// block of `ws`, which must have room for `sets.len()` sets): the samples, weights
+    /// and `phi phiᵀ` are gathered once, and one matrix product sums every set.
+    pub(crate) fn assemble_sets(
+        &self,
+        sets: &[&Targets],
+        ws: &mut Workspace,
+        m: usize,
+        idx: &[u32],
+        w: &[f64],
+    ) -> WeightSums {
+        let LocalProblems { fields, zs, q, .. } = *self;
         let d = fields.dim();
         let p = d + 1;
         let pg = q * (q + 1) / 2;
+        let (ng, nh) = (sets.len() * pg, sets.len() * q);
         let centre = &fields.centres[m * d..(m + 1) * d];
         let inv_h = 1.0 / fields.width;
         let mut sums = WeightSums::default();
@@ -637,27 +785,31 @@ impl LocalProblems<'_> {
                     }
                     at += p - i;
                 }
-                let g = &tg.gram[s * pg..(s + 1) * pg];
-                for (y, gv) in ws.yt.col_as_slice_mut(row).iter_mut().zip(g) {
-                    *y = wt * gv;
-                }
-                let h = &tg.rhs[s * q..(s + 1) * q];
-                for (hv, hs) in ws.ht.col_as_slice_mut(row).iter_mut().zip(h) {
-                    *hv = wt * hs;
+                let ycol = ws.yt.col_as_slice_mut(row);
+                let hcol = ws.ht.col_as_slice_mut(row);
+                for (j, tg) in sets.iter().enumerate() {
+                    let g = &tg.gram[s * pg..(s + 1) * pg];
+                    for (y, gv) in ycol[j * pg..(j + 1) * pg].iter_mut().zip(g) {
+                        *y = wt * gv;
+                    }
+                    let h = &tg.rhs[s * q..(s + 1) * q];
+                    for (hv, hs) in hcol[j * q..(j + 1) * q].iter_mut().zip(h) {
+                        *hv = wt * hs;
+                    }
                 }
             }
             matmul(
-                ws.m.as_mut(),
+                ws.m.as_mut().subrows_mut(0, ng),
                 Accum::Add,
-                ws.yt.as_ref().subcols(0, rows),
+                ws.yt.as_ref().subrows(0, ng).subcols(0, rows),
                 ws.kt.as_ref().subcols(0, rows).transpose(),
                 1.0,
                 Par::Seq,
             );
             matmul(
-                ws.r.as_mut(),
+                ws.r.as_mut().subrows_mut(0, nh),
                 Accum::Add,
-                ws.ht.as_ref().subcols(0, rows),
+                ws.ht.as_ref().subrows(0, nh).subcols(0, rows),
                 ws.phit.as_ref().subcols(0, rows).transpose(),
                 1.0,
                 Par::Seq,
@@ -666,42 +818,43 @@ impl LocalProblems<'_> {
         sums
     }
 
-    /// Solves the packed normal equations in `ws.m`, `ws.r` with the relative `ridge`,
-    /// writing `B_m` (row-major `q x (n+1)`) into `out`. Returns the condition estimate
-    /// `(max L_ii / min L_ii)^2`, infinite for a model without information (which
-    /// predicts zero).
-    pub(crate) fn solve_into(
-        &self,
-        ws: &mut Workspace,
-        m: usize,
-        ridge: f64,
-        out: &mut [f64],
-    ) -> Result<f64> {
-        self.expand(ws);
-        self.solve_expanded(ws, m, ridge, out)
-    }
-
     /// Expands the packed sums `ws.m`, `ws.r` into the full normal equations.
     pub(crate) fn expand(&self, ws: &mut Workspace) {
+        self.expand_set(ws, 0);
+    }
+
+    /// Expands the packed sums of target set `j` of the workspace into the full normal
+    /// equations, column by column of the (column-major) normal matrix.
+    pub(crate) fn expand_set(&self, ws: &mut Workspace, j: usize) {
         let q = self.q;
         let p = self.fields.dim() + 1;
-        for a in 0..q {
-            for b in 0..q {
-                let ab = packed(a, b, q);
+        let pg = q * (q + 1) / 2;
+        let Workspace { m, r, normal, rhs, .. } = ws;
+        for b in 0..q {
+            for jj in 0..p {
+                let col = normal.col_as_slice_mut(b * p + jj);
                 for i in 0..p {
-                    for j in 0..p {
-                        ws.normal[(a * p + i, b * p + j)] = ws.m[(ab, packed(i, j, p))];
+                    let packed_col = &m.col_as_slice(packed(i, jj, p))[j * pg..(j + 1) * pg];
+                    for a in 0..q {
+                        col[a * p + i] = packed_col[packed(a, b, q)];
                     }
                 }
             }
-            for i in 0..p {
-                ws.rhs[(a * p + i, 0)] = ws.r[(a, i)];
+        }
+        let rhs = rhs.col_as_slice_mut(0);
+        for i in 0..p {
+            let rc = &r.col_as_slice(i)[j * q..(j + 1) * q];
+            for a in 0..q {
+                rhs[a * p + i] = rc[a];
             }
         }
     }
 
-    /// [`LocalProblems::solve_into`] from the normal equations [`LocalProblems::expand`]
-    /// left in the workspace (so that several ridges share one expansion).
+    /// Solves the normal equations [`LocalProblems::expand`] left in the workspace with
+    /// the relative `ridge` (several ridges share one expansion), writing `B_m`
+    /// (row-major `q x (n+1)`) into `out`. Returns the condition estimate
+    /// `(max L_ii / min L_ii)^2`, infinite for a model without information (which
+    /// predicts zero).
     pub(crate) fn solve_expanded(
         &self,
         ws: &mut Workspace,
@@ -1016,6 +1169,67 @@ mod tests {
             let bytes = bad.to_bytes().unwrap();
             assert!(matches!(Policy::from_bytes(&bytes), Err(Error::Corrupt { .. })), "case {i}");
         }
+    }
+
+    /// The shared fits equal one fit each, bit for bit: CPL and two CCL ridges (the CCL
+    /// fits share their normal equations), a second CPL stack, and a global model.
+    #[test]
+    fn shared_fits_equal_separate_fits_bit_for_bit() {
+        let (n, q) = (400, 3);
+        let x = Mat::from_fn(n, 2, |i, j| ((i * (j + 3)) as f64 * 0.37).sin());
+        let u = Mat::from_fn(n, q, |i, j| ((i + 2 * j) as f64 * 0.1).cos());
+        let stack = |phase: f64| -> Vec<f64> {
+            // A rank-2 orthogonal projector per sample: I - v vᵀ with a unit v.
+            (0..n)
+                .flat_map(|i| {
+                    let t = i as f64 * 0.05 + phase;
+                    let v = [t.cos() * 0.6, t.sin() * 0.6, 0.8];
+                    (0..q * q).map(move |k| {
+                        let (a, b) = (k / q, k % q);
+                        f64::from(u8::from(a == b)) - v[a] * v[b]
+                    })
+                })
+                .collect()
+        };
+        let (s1, s2) = (stack(0.0), stack(1.0));
+        let p1 = Projection::Cpl(StackRef::new(&s1, n, q, q).unwrap());
+        let p2 = Projection::Cpl(StackRef::new(&s2, n, q, q).unwrap());
+        let fp = FieldParams { allocation: Allocation::Fixed { models: 9 }, ..Default::default() };
+        let f = ReceptiveFields::allocate(x.as_ref(), &fp).unwrap();
+        let table = f.weights(x.as_ref()).unwrap();
+        let local = |ridge| PolicyParams { ridge, ..Default::default() };
+        let fits = [
+            SharedFit { projection: p1, params: local(0.1) },
+            SharedFit { projection: Projection::Ccl, params: local(1.0) },
+            SharedFit { projection: Projection::Ccl, params: local(1e-6) },
+            SharedFit { projection: p2, params: local(0.3) },
+            SharedFit {
+                projection: p1,
+                params: PolicyParams { model: PolicyModel::GlobalRbf, ..local(0.1) },
+            },
+            SharedFit { projection: p1, params: local(0.01) },
+        ];
+        let shared = fit_shared(x.as_ref(), u.as_ref(), &fits, &f, &table).unwrap();
+        assert_eq!(shared.len(), fits.len());
+        for (got, fit) in shared.iter().zip(&fits) {
+            let want = fit
+                .params
+                .fit_with_weights(x.as_ref(), u.as_ref(), fit.projection, &f, &table)
+                .unwrap();
+            assert_eq!(got.policy, want.policy);
+            let bits = |p: &Policy| p.coefficients.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got.policy), bits(&want.policy));
+        }
+        // A table of other fields is refused.
+        let other = ReceptiveFields::allocate(
+            x.as_ref(),
+            &FieldParams { allocation: Allocation::Fixed { models: 5 }, ..Default::default() },
+        )
+        .unwrap();
+        assert!(matches!(
+            fit_shared(x.as_ref(), u.as_ref(), &fits, &other, &table),
+            Err(Error::DimensionMismatch { what: "weight table models", .. })
+        ));
     }
 
     #[test]
