@@ -181,12 +181,68 @@ pub struct ReceptiveFields {
     pub(crate) width: f64,
     pub(crate) cutoff: f64,
     pub(crate) report: FieldReport,
-    /// The centres again, in blocks of [`LANES`] centres stored dimension-major
-    /// (`lanes[(b d + j) LANES + l]` is dimension `j` of centre `b LANES + l`; the last
-    /// block is padded with infinitely distant centres), for the distance scan. Derived
-    /// from `centres`: not stored in files, rebuilt by [`Self::rebuild`].
+    /// The centres again, in the layout of the distance scans. Derived from `centres`:
+    /// not stored in files, rebuilt by [`Self::rebuild`].
     #[serde(skip)]
+    pub(crate) layout: Layout,
+}
+
+/// The centres in blocks of [`LANES`] stored dimension-major (`lanes[(b d + j) LANES +
+/// l]` is dimension `j` of the centre in slot `b LANES + l`; the last block is padded with
+/// infinitely distant centres), in the leaf order of a k-d tree over the centres, so that
+/// the centres of a block lie close together and a block's bounding box lets a scan skip
+/// it when the box is beyond the cut-off radius.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Layout {
     pub(crate) lanes: Vec<f64>,
+    /// Model index of every slot (padding slots: `u32::MAX`, never reported).
+    ids: Vec<u32>,
+    /// Per block, the lower then the upper corner of its centres' bounding box (`2 d`
+    /// values).
+    boxes: Vec<f64>,
+}
+
+impl Layout {
+    fn of(centres: &[f64], d: usize) -> Self {
+        let order = KdTree::build(centres, d).order().to_vec();
+        let sorted: Vec<f64> =
+            order.iter().flat_map(|&m| centres[m * d..(m + 1) * d].iter().copied()).collect();
+        let lanes = to_lanes(&sorted, d);
+        let nb = blocks(&lanes, d);
+        let mut ids = vec![u32::MAX; nb * LANES];
+        for (slot, &m) in order.iter().enumerate() {
+            ids[slot] = m as u32;
+        }
+        let mut boxes = vec![0.0; nb * 2 * d];
+        for (b, bx) in boxes.chunks_exact_mut(2 * d).enumerate() {
+            let (lo, hi) = bx.split_at_mut(d);
+            lo.fill(f64::INFINITY);
+            hi.fill(f64::NEG_INFINITY);
+            for c in sorted.chunks_exact(d).skip(b * LANES).take(LANES) {
+                for j in 0..d {
+                    lo[j] = lo[j].min(c[j]);
+                    hi[j] = hi[j].max(c[j]);
+                }
+            }
+        }
+        Self { lanes, ids, boxes }
+    }
+
+    /// Whether block `b` may hold a centre within squared distance `r2` of some point of
+    /// the box `lo..hi` (a point when `lo == hi`). The box distance is a lower bound on
+    /// every distance the scan computes for the block; the margin covers its rounding, so
+    /// a skipped block has no centre the full scan would have reported.
+    #[inline(always)]
+    fn reaches(&self, b: usize, d: usize, lo: &[f64], hi: &[f64], r2: f64) -> bool {
+        let bx = &self.boxes[b * 2 * d..(b + 1) * 2 * d];
+        let (blo, bhi) = bx.split_at(d);
+        let mut gap2 = 0.0;
+        for j in 0..d {
+            let g = (blo[j] - hi[j]).max(lo[j] - bhi[j]).max(0.0);
+            gap2 += g * g;
+        }
+        !(gap2 > r2 * (1.0 + 1e-9))
+    }
 }
 
 /// The stored form of [`ReceptiveFields`]: the same fields in the same order, without
@@ -206,7 +262,8 @@ impl TryFrom<StoredFields> for ReceptiveFields {
     type Error = String;
     fn try_from(s: StoredFields) -> std::result::Result<Self, String> {
         let StoredFields { dim, offset, scale, centres, width, cutoff, report } = s;
-        let mut f = Self { dim, offset, scale, centres, width, cutoff, report, lanes: Vec::new() };
+        let mut f =
+            Self { dim, offset, scale, centres, width, cutoff, report, layout: Layout::default() };
         // Check before rebuilding: the lane layout divides by the dimension.
         f.validate()?;
         f.rebuild();
@@ -214,11 +271,9 @@ impl TryFrom<StoredFields> for ReceptiveFields {
     }
 }
 
-/// Lane blocks per cache block of [`ReceptiveFields::scan_many`] (256 centres, 18 KiB of
-/// centres for the 9-dimensional wiping state, within L1).
-const SCAN_BLOCKS: usize = 16;
-/// States per cache block of [`ReceptiveFields::scan_many`].
-const SCAN_ROWS: usize = 64;
+/// States per tile of [`ReceptiveFields::scan_many`]: consecutive states (neighbours
+/// along a trajectory) share one bounding box and its list of reachable blocks.
+const SCAN_ROWS: usize = 16;
 
 /// One state against all centres (the body of [`ReceptiveFields::scan`]). A `WithSimd`
 /// implementation rather than a closure, so that the loop is inlined into, and compiled
@@ -235,9 +290,13 @@ impl<F: FnMut(usize, f64)> pulp::WithSimd for ScanOne<'_, F> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
         let Self { fields, z, r2, mut f } = self;
+        let layout = &fields.layout;
         let mut dmin = f64::INFINITY;
         for b in 0..fields.lane_blocks() {
-            let acc = block_dist2(&fields.lanes, fields.dim, b, z);
+            if !layout.reaches(b, fields.dim, z, z, r2) {
+                continue;
+            }
+            let acc = block_dist2(&layout.lanes, fields.dim, b, z);
             for v in acc {
                 dmin = dmin.min(v);
             }
@@ -261,16 +320,29 @@ impl<F: FnMut(usize, usize, f64)> pulp::WithSimd for ScanMany<'_, F> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let Self { fields, zs, r2, mut f } = self;
         let d = fields.dim;
+        let layout = &fields.layout;
         let n = zs.len() / d;
         let nb = fields.lane_blocks();
+        let mut near: Vec<usize> = Vec::with_capacity(nb);
+        let (mut lo, mut hi) = (vec![0.0; d], vec![0.0; d]);
         for i0 in (0..n).step_by(SCAN_ROWS) {
             let i1 = (i0 + SCAN_ROWS).min(n);
-            for b0 in (0..nb).step_by(SCAN_BLOCKS) {
-                let b1 = (b0 + SCAN_BLOCKS).min(nb);
-                for i in i0..i1 {
-                    let z = &zs[i * d..(i + 1) * d];
-                    for b in b0..b1 {
-                        let acc = block_dist2(&fields.lanes, d, b, z);
+            // The tile's bounding box; only the blocks it reaches are scanned.
+            lo.fill(f64::INFINITY);
+            hi.fill(f64::NEG_INFINITY);
+            for z in zs[i0 * d..i1 * d].chunks_exact(d) {
+                for j in 0..d {
+                    lo[j] = lo[j].min(z[j]);
+                    hi[j] = hi[j].max(z[j]);
+                }
+            }
+            near.clear();
+            near.extend((0..nb).filter(|&b| layout.reaches(b, d, &lo, &hi, r2)));
+            for i in i0..i1 {
+                let z = &zs[i * d..(i + 1) * d];
+                for &b in &near {
+                    if layout.reaches(b, d, z, z, r2) {
+                        let acc = block_dist2(&layout.lanes, d, b, z);
                         fields.emit(b, &acc, r2, |m, v| f(i, m, v));
                     }
                 }
@@ -403,7 +475,7 @@ impl ReceptiveFields {
             width,
             cutoff: params.cutoff,
             report,
-            lanes: Vec::new(),
+            layout: Layout::default(),
         };
         fields.rebuild();
         fields
@@ -412,16 +484,18 @@ impl ReceptiveFields {
     /// Rebuilds the derived lane layout of the centres (after construction and after
     /// deserialisation).
     pub(crate) fn rebuild(&mut self) {
-        self.lanes = to_lanes(&self.centres, self.dim);
+        self.layout = Layout::of(&self.centres, self.dim);
     }
 
-    /// Calls `f(m, |z - c_m|^2)` for every centre with squared distance below `r2`, in
-    /// increasing `m`, and returns the smallest squared distance. No allocation.
+    /// Calls `f(m, |z - c_m|^2)` for every centre with squared distance below `r2` (in
+    /// the layout's order, not in increasing `m`), and returns the smallest squared
+    /// distance of the centres it looked at: the smallest of all when that is below `r2`
+    /// (always for `r2 = inf`), else some value of at least `r2`. No allocation.
     ///
-    /// A brute-force scan over blocks of [`LANES`] centres: the inner loop runs over the
-    /// centres of a block, so it vectorises, and it beats a k-d tree in 9 dimensions, where the
-    /// radius of a receptive field is a large part of the data's extent. Each distance is
-    /// summed over dimensions in order, so it equals [`dist2`] bit for bit.
+    /// A scan over blocks of [`LANES`] centres: the inner loop runs over the centres of a
+    /// block, so it vectorises, and a block whose bounding box is beyond `r2` is skipped
+    /// (the centres of a block are neighbours in a k-d tree, so its box is small). Each
+    /// distance is summed over dimensions in order, so it equals [`dist2`] bit for bit.
     ///
     /// The loop is compiled for the best instruction set the processor offers (AVX2 on
     /// most x86-64 machines, chosen at run time through `pulp`); the arithmetic is the
@@ -433,8 +507,8 @@ impl ReceptiveFields {
 
     /// [`Self::scan`] for many standardised states `zs` (row-major): calls `f(i, m, v)`
     /// for every pair with `v < r2`. For each model the states come in increasing order.
-    /// Blocked so that a block of centres stays in the L1 cache while a block of states
-    /// passes over it.
+    /// Tiled: a tile of consecutive states scans only the blocks its bounding box reaches,
+    /// and each state of it only those its own position reaches.
     pub(crate) fn scan_many(&self, zs: &[f64], r2: f64, f: impl FnMut(usize, usize, f64)) {
         pulp::Arch::new().dispatch(ScanMany { fields: self, zs, r2, f });
     }
@@ -442,7 +516,7 @@ impl ReceptiveFields {
     /// Number of lane blocks of the distance scan.
     #[inline(always)]
     fn lane_blocks(&self) -> usize {
-        blocks(&self.lanes, self.dim)
+        blocks(&self.layout.lanes, self.dim)
     }
 
     /// Calls `f(m, v)` for the centres of lane block `b` with `v < r2`, in order.
@@ -456,7 +530,7 @@ impl ReceptiveFields {
             for (l, &v) in acc.iter().enumerate() {
                 // Padding lanes are infinitely far, so they never pass.
                 if v < r2 {
-                    f(b * LANES + l, v);
+                    f(self.layout.ids[b * LANES + l] as usize, v);
                 }
             }
         }
@@ -839,37 +913,71 @@ mod tests {
         assert!(w[1] > w[0]);
     }
 
+    /// The pruned scans report exactly the pairs of a brute-force pass, with the same
+    /// distances bit for bit: one state at a time (`scan`, any order) and many at once
+    /// (`scan_many`, each model's states in increasing order).
     #[test]
-    fn scan_matches_dist2_bit_for_bit_across_blocks() {
-        // More centres than one scan block, so the block boundaries are exercised.
+    fn scans_match_dist2_bit_for_bit_across_blocks() {
+        // Many blocks of centres, so that blocks are skipped and block boundaries crossed.
         let x = cloud(2000, 9, 4);
         let p = FieldParams {
-            allocation: Allocation::Fixed { models: 3 * SCAN_BLOCKS * LANES + 17 },
+            allocation: Allocation::Fixed { models: 20 * LANES + 7 },
             kmeans: KMeansParams { max_iterations: 1, ..FieldParams::default().kmeans },
             ..Default::default()
         };
         let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
         let k = f.len();
-        let mut z = vec![0.0; 9];
+        let xr = x.as_ref();
+        let raw: Vec<f64> = (0..2000).flat_map(|i| (0..9).map(move |j| xr[(i, j)])).collect();
+        let zs = f.standardise_rows(&raw);
+        let want = |i: usize| -> Vec<f64> {
+            (0..k).map(|m| dist2(&zs[i * 9..(i + 1) * 9], &f.centres[m * 9..(m + 1) * 9])).collect()
+        };
+        let r2 = f.radius2();
         for i in (0..2000).step_by(97) {
-            let xi: Vec<f64> = (0..9).map(|j| x[(i, j)]).collect();
-            f.standardise_into(&xi, &mut z);
-            let want: Vec<f64> =
-                (0..k).map(|m| dist2(&z, &f.centres[m * 9..(m + 1) * 9])).collect();
-            let r2 = want[want.len() / 2];
-            let mut got = Vec::new();
-            let dmin = f.scan(&z, r2, |m, v| got.push((m, v)));
-            let expect: Vec<(usize, f64)> =
-                want.iter().copied().enumerate().filter(|&(_, v)| v < r2).collect();
-            assert_eq!(got.len(), expect.len());
-            for ((m, v), (m2, v2)) in got.iter().zip(&expect) {
-                assert_eq!((m, v.to_bits()), (m2, v2.to_bits()));
+            let all = want(i);
+            for r2 in [all[all.len() / 2], r2] {
+                let mut got = Vec::new();
+                let dmin = f.scan(&zs[i * 9..(i + 1) * 9], r2, |m, v| got.push((m, v.to_bits())));
+                got.sort_unstable();
+                let expect: Vec<(usize, u64)> = all
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, v)| *v < r2)
+                    .map(|(m, v)| (m, v.to_bits()))
+                    .collect();
+                assert_eq!(got, expect);
+                let nearest = all.iter().copied().fold(f64::INFINITY, f64::min);
+                if nearest < r2 {
+                    assert_eq!(dmin.to_bits(), nearest.to_bits());
+                } else {
+                    assert!(dmin >= r2);
+                }
             }
-            assert_eq!(
-                dmin.to_bits(),
-                want.iter().copied().fold(f64::INFINITY, f64::min).to_bits()
-            );
+            let mut seen = 0;
+            f.scan(&zs[i * 9..(i + 1) * 9], f64::INFINITY, |_, _| seen += 1);
+            assert_eq!(seen, k, "an infinite radius reaches every centre");
         }
+        let mut pairs = Vec::new();
+        f.scan_many(&zs, r2, |i, m, v| pairs.push((m, i, v.to_bits())));
+        let mut by_model = pairs.clone();
+        by_model.sort_by_key(|&(m, _, _)| m); // stable: keeps the emission order per model
+        assert!(by_model.windows(2).all(|w| w[0].0 != w[1].0 || w[0].1 < w[1].1));
+        by_model.sort_unstable();
+        let mut expect = Vec::new();
+        let mut skipped = 0;
+        for i in 0..2000 {
+            for (m, v) in want(i).into_iter().enumerate() {
+                if v < r2 {
+                    expect.push((m, i, v.to_bits()));
+                } else {
+                    skipped += 1;
+                }
+            }
+        }
+        expect.sort_unstable();
+        assert_eq!(by_model, expect);
+        assert!(skipped > 0 && !expect.is_empty());
     }
 
     #[test]

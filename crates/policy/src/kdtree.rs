@@ -64,6 +64,11 @@ impl KdTree {
         id
     }
 
+    /// The point indices in leaf order (neighbours in the tree are neighbours here).
+    pub(crate) fn order(&self) -> &[usize] {
+        &self.order
+    }
+
     /// Calls `f(index, squared distance)` for every centre within squared distance `r2`
     /// of `z`.
     #[inline]

@@ -982,14 +982,16 @@ impl Policy {
         };
         f.standardise_into(x, z);
         let z = &*z;
-        let dmin = f.scan(z, f.radius2(), |m, v| {
+        f.scan(z, f.radius2(), |m, v| {
             let w = (inv2 * v).exp();
             wsum += w;
             self.accumulate(m, z, w, out);
         });
         if wsum == 0.0 {
             // Far from every centre: weights relative to the nearest model, so that the
-            // ratio of eq. 19 stays finite.
+            // ratio of eq. 19 stays finite. The first scan skipped the blocks beyond its
+            // radius, so its minimum is not the nearest model's distance.
+            let dmin = f.scan(z, f64::INFINITY, |_, _| {});
             f.scan(z, f64::INFINITY, |m, v| {
                 let w = (inv2 * (v - dmin)).exp();
                 if w >= 1e-300 {
