@@ -823,8 +823,9 @@ impl LocalProblems<'_> {
         self.expand_set(ws, 0);
     }
 
-    /// Expands the packed sums of target set `j` of the workspace into the full normal
-    /// equations, column by column of the (column-major) normal matrix.
+    /// Expands the packed sums of target set `j` of the workspace into the normal
+    /// equations, column by column of the (column-major) normal matrix. Only the lower
+    /// triangle is written: the Cholesky factorisation reads nothing else.
     pub(crate) fn expand_set(&self, ws: &mut Workspace, j: usize) {
         let q = self.q;
         let p = self.fields.dim() + 1;
@@ -832,10 +833,12 @@ impl LocalProblems<'_> {
         let Workspace { m, r, normal, rhs, .. } = ws;
         for b in 0..q {
             for jj in 0..p {
-                let col = normal.col_as_slice_mut(b * p + jj);
+                let c = b * p + jj;
+                let col = normal.col_as_slice_mut(c);
                 for i in 0..p {
                     let packed_col = &m.col_as_slice(packed(i, jj, p))[j * pg..(j + 1) * pg];
-                    for a in 0..q {
+                    // Rows a p + i >= c.
+                    for a in (b + usize::from(i < jj))..q {
                         col[a * p + i] = packed_col[packed(a, b, q)];
                     }
                 }
@@ -1232,6 +1235,44 @@ mod tests {
             fit_shared(x.as_ref(), u.as_ref(), &fits, &other, &table),
             Err(Error::DimensionMismatch { what: "weight table models", .. })
         ));
+    }
+
+    /// `expand_set` writes only the lower triangle: the solve must not read the upper
+    /// one (NaN there changes nothing), and it equals the solve of the full symmetric
+    /// matrix.
+    #[test]
+    fn the_solve_reads_only_the_lower_triangle() {
+        let x = Mat::from_fn(300, 2, |i, j| ((i * (j + 3)) as f64 * 0.37).sin());
+        let u = Mat::from_fn(300, 3, |i, j| ((i + 2 * j) as f64 * 0.1).cos());
+        let fp = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
+        let f = ReceptiveFields::allocate(x.as_ref(), &fp).unwrap();
+        let table = f.weights(x.as_ref()).unwrap();
+        let data = PolicyParams::default()
+            .training_set(x.as_ref(), u.as_ref(), Projection::Ccl, 2)
+            .unwrap();
+        let tg = targets(&data.us, 3, &data.projection);
+        let zs = f.standardise_rows(&data.xs);
+        let problems = LocalProblems { fields: &f, zs: &zs, targets: &tg, q: 3, ridge: 0.0 };
+        let mut ws = Workspace::new(3, 3);
+        let (idx, w) = table.model(1);
+        problems.assemble(&mut ws, 1, idx, w);
+        problems.expand(&mut ws);
+        let dim = ws.normal.nrows();
+        let mut full = ws.normal.clone();
+        for c in 0..dim {
+            for r in 0..c {
+                full[(r, c)] = full[(c, r)];
+                ws.normal[(r, c)] = f64::NAN;
+            }
+        }
+        let mut lower_only = vec![0.0; dim];
+        problems.solve_expanded(&mut ws, 1, 0.1, &mut lower_only).unwrap();
+        ws.normal.copy_from(&full);
+        let mut symmetric = vec![0.0; dim];
+        problems.solve_expanded(&mut ws, 1, 0.1, &mut symmetric).unwrap();
+        assert!(lower_only.iter().all(|v| v.is_finite()));
+        let bits = |v: &[f64]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&lower_only), bits(&symmetric));
     }
 
     #[test]
