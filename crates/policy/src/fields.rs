@@ -692,8 +692,9 @@ fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f
     let mut heap: BinaryHeap<(i64, usize)> =
         near.iter().enumerate().map(|(i, &v)| (total_key(v), i)).collect();
     let mut added = 0;
-    // Built on the first insertion: a k-d tree over the training samples.
-    let mut sample_tree: Option<KdTree> = None;
+    // Built on the first insertion: a k-d tree over the training samples, and per node the
+    // largest `near` of its samples.
+    let mut sample_tree: Option<(KdTree, Vec<f64>)> = None;
     while let Some(&(key, worst)) = heap.peek() {
         if key != total_key(near[worst]) {
             heap.pop();
@@ -706,16 +707,15 @@ fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f
         let c0 = centres.len();
         centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
         let cnew = &centres[c0..c0 + d];
-        // Only samples closer to the new centre than their current nearest one change,
-        // and every `near` is at most `dmax`: a radius query over the samples visits just
-        // those (same `dist2`, so the same values as a full pass over the samples).
-        let samples = sample_tree.get_or_insert_with(|| KdTree::build(z, d));
-        samples.within(z, d, cnew, dmax, |i, v| {
-            if v < near[i] {
-                near[i] = v;
-                heap.push((total_key(v), i));
-            }
+        // Only samples closer to the new centre than their current nearest one change:
+        // the tree skips the subtrees whose largest `near` is below their distance (same
+        // `dist2`, so the same values as a full pass over the samples).
+        let (samples, bound) = sample_tree.get_or_insert_with(|| {
+            let tree = KdTree::build(z, d);
+            let bound = tree.maxima(near);
+            (tree, bound)
         });
+        samples.lower(z, d, cnew, near, bound, &mut |i, v| heap.push((total_key(v), i)));
         added += 1;
     }
     added

@@ -1,13 +1,14 @@
-//! A static k-d tree over points (the training samples), for radius queries.
+//! A static k-d tree over points: the training samples of the coverage pass, and the
+//! centres of the receptive fields (whose leaf order groups the centres of the distance
+//! scans).
 //!
 //! The coverage pass of the receptive fields asks, for each new centre, which samples
-//! it brings closer; the tree answers without scanning all samples. Queries are
-//! allocation-free (an explicit fixed-size stack).
+//! it brings closer; the tree answers without scanning all samples, skipping the subtrees
+//! whose samples are all nearer to a centre already than the new one can be.
 
-/// Leaves hold at most this many centres.
+/// Leaves hold at most this many points. The recursion of [`KdTree::lower`] is as deep as
+/// the tree, which is balanced (median splits): about `log2(N / LEAF)` levels.
 const LEAF: usize = 8;
-/// Depth bound of the explicit query stack (a balanced tree over `K <= 2^60` centres).
-const STACK: usize = 128;
 
 #[derive(Debug, Clone, PartialEq)]
 enum Node {
@@ -69,47 +70,86 @@ impl KdTree {
         &self.order
     }
 
-    /// Calls `f(index, squared distance)` for every centre within squared distance `r2`
-    /// of `z`.
-    #[inline]
-    pub(crate) fn within(
+    /// Per node, the largest `near` over its points: the bounds of [`KdTree::lower`].
+    pub(crate) fn maxima(&self, near: &[f64]) -> Vec<f64> {
+        let mut bound = vec![0.0; self.nodes.len()];
+        if !self.nodes.is_empty() {
+            self.maximum_of(0, near, &mut bound);
+        }
+        bound
+    }
+
+    fn maximum_of(&self, id: usize, near: &[f64], bound: &mut [f64]) -> f64 {
+        let v = match self.nodes[id] {
+            Node::Leaf { start, end } => {
+                self.order[start..end].iter().map(|&i| near[i]).fold(0.0, f64::max)
+            }
+            Node::Split { left, right, .. } => {
+                self.maximum_of(left, near, bound).max(self.maximum_of(right, near, bound))
+            }
+        };
+        bound[id] = v;
+        v
+    }
+
+    /// Lowers `near[i]` to `|z - p_i|^2` for every point that is closer to `z` than
+    /// `near[i]`, calling `f(i, v)` for each, where `bound` holds per node an upper bound
+    /// on `near` over its points ([`KdTree::maxima`]; kept valid here). A subtree is
+    /// skipped when its splitting plane is farther from `z` than its bound: no point of it
+    /// can change (the margin covers the rounding of the distances, so the result is that
+    /// of a full pass bit for bit).
+    pub(crate) fn lower(
         &self,
-        centres: &[f64],
+        points: &[f64],
         d: usize,
         z: &[f64],
-        r2: f64,
-        mut f: impl FnMut(usize, f64),
+        near: &mut [f64],
+        bound: &mut [f64],
+        f: &mut impl FnMut(usize, f64),
     ) {
-        if self.nodes.is_empty() {
-            return;
+        if !self.nodes.is_empty() {
+            self.lower_node(0, points, d, z, near, bound, f);
         }
-        let mut stack = [0usize; STACK];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            match self.nodes[stack[top]] {
-                Node::Leaf { start, end } => {
-                    for &i in &self.order[start..end] {
-                        let v = crate::kmeans::dist2(z, &centres[i * d..(i + 1) * d]);
-                        if v < r2 {
-                            f(i, v);
-                        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn lower_node(
+        &self,
+        id: usize,
+        points: &[f64],
+        d: usize,
+        z: &[f64],
+        near: &mut [f64],
+        bound: &mut [f64],
+        f: &mut impl FnMut(usize, f64),
+    ) -> f64 {
+        let v = match self.nodes[id] {
+            Node::Leaf { start, end } => {
+                let mut top = 0.0f64;
+                for &i in &self.order[start..end] {
+                    let v = crate::kmeans::dist2(z, &points[i * d..(i + 1) * d]);
+                    if v < near[i] {
+                        near[i] = v;
+                        f(i, v);
                     }
+                    top = top.max(near[i]);
                 }
-                Node::Split { dim, value, left, right } => {
-                    let diff = z[dim] - value;
-                    let (near, far) = if diff < 0.0 { (left, right) } else { (right, left) };
-                    if diff * diff < r2 && top < STACK {
-                        stack[top] = far;
-                        top += 1;
-                    }
-                    if top < STACK {
-                        stack[top] = near;
-                        top += 1;
-                    }
-                }
+                top
             }
-        }
+            Node::Split { dim, value, left, right } => {
+                let diff = z[dim] - value;
+                let (first, second) = if diff < 0.0 { (left, right) } else { (right, left) };
+                let a = self.lower_node(first, points, d, z, near, bound, f);
+                let b = if diff * diff > bound[second] * (1.0 + 1e-9) {
+                    bound[second]
+                } else {
+                    self.lower_node(second, points, d, z, near, bound, f)
+                };
+                a.max(b)
+            }
+        };
+        bound[id] = v;
+        v
     }
 }
 
@@ -120,20 +160,32 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     #[test]
-    fn radius_query_matches_brute_force() {
+    fn lowering_matches_a_full_pass_and_keeps_the_bounds() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
         let d = 4;
         let c: Vec<f64> = (0..300 * d).map(|_| rng.random::<f64>()).collect();
         let tree = KdTree::build(&c, d);
+        let mut near = vec![f64::INFINITY; 300];
+        near.iter_mut().step_by(7).for_each(|v| *v = 0.2);
+        let mut want = near.clone();
+        let mut bound = tree.maxima(&near);
         for _ in 0..50 {
             let z: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
-            let mut got = Vec::new();
-            tree.within(&c, d, &z, 0.09, |i, _| got.push(i));
-            got.sort_unstable();
-            let want: Vec<usize> = (0..300)
-                .filter(|&i| crate::kmeans::dist2(&z, &c[i * d..(i + 1) * d]) < 0.09)
-                .collect();
-            assert_eq!(got, want);
+            let mut changed = Vec::new();
+            tree.lower(&c, d, &z, &mut near, &mut bound, &mut |i, v| changed.push((i, v)));
+            changed.sort_by_key(|&(i, _)| i);
+            let mut expect = Vec::new();
+            for (i, w) in want.iter_mut().enumerate() {
+                let v = crate::kmeans::dist2(&z, &c[i * d..(i + 1) * d]);
+                if v < *w {
+                    *w = v;
+                    expect.push((i, v));
+                }
+            }
+            assert_eq!(changed, expect);
+            assert_eq!(near, want);
+            // Every bound still covers its subtree: the root's is the largest `near`.
+            assert!(bound[0] >= near.iter().copied().fold(0.0, f64::max));
         }
     }
 }
