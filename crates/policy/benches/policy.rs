@@ -4,7 +4,8 @@
 //!
 //! Steps: k-means with the default field settings, `ReceptiveFields::allocate` (k-means +
 //! coverage), the weight table, `fit_with_weights` for CPL and CCL (one shared table, as
-//! Table II does), `Policy::predict` on the test states and `predict_into` for one state.
+//! Table II does), Table II's three fits by `fit_shared` against the same three fits one by
+//! one, `Policy::predict` on the test states and `predict_into` for one state.
 //!
 //! Peers in the same run, written here from the public API only and checked against the
 //! library in the setup before anything is timed:
@@ -37,8 +38,8 @@ use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Split, StackRef};
 use nullspace_policy::policy::{DEFAULT_RIDGE_CCL, DEFAULT_RIDGE_CPL};
 use nullspace_policy::{
-    kmeans, Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection,
-    ReceptiveFields,
+    fit_shared, kmeans, Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection,
+    ReceptiveFields, SharedFit,
 };
 use nullspace_sim::{generate, WipingConfig};
 
@@ -351,6 +352,32 @@ fn bench(c: &mut Criterion) {
                 .fit_with_weights(pb.x(), pb.u(), Projection::Ccl, &fields, &table)
                 .map(|f| f.policy)
                 .expect("CCL")
+        })
+    });
+    // Table II's three fits (LWCPL, LWCCL, LWCCL with the paper's ridge) on one pass over
+    // the fields, against the same three fits one by one.
+    let shared = [
+        SharedFit { projection: pb.cpl(), params: cpl_params.clone() },
+        SharedFit { projection: Projection::Ccl, params: ccl_params.clone() },
+        SharedFit {
+            projection: Projection::Ccl,
+            params: PolicyParams { ridge: 1e-6, ..Default::default() },
+        },
+    ];
+    let three = format!("K={k},pairs={pairs},fits=3");
+    g.bench_function(BenchmarkId::new("shared_three_fits", &three), |bch| {
+        bch.iter(|| fit_shared(pb.x(), pb.u(), black_box(&shared), &fields, &table).expect("fits"))
+    });
+    g.bench_function(BenchmarkId::new("separate_three_fits", &three), |bch| {
+        bch.iter(|| {
+            black_box(&shared)
+                .iter()
+                .map(|f| {
+                    f.params
+                        .fit_with_weights(pb.x(), pb.u(), f.projection, &fields, &table)
+                        .expect("fit")
+                })
+                .collect::<Vec<_>>()
         })
     });
     g.throughput(Throughput::Elements(idx.len() as u64));
