@@ -175,39 +175,55 @@ impl GlobalSystem {
     /// [`Error::NotPositiveDefinite`] (only without a ridge), with `model` the index of the
     /// failing feature.
     pub(crate) fn solve(&self, ridge: f64) -> Result<(Vec<f64>, f64)> {
+        let mut one = self.solve_ridges(&[ridge]);
+        one.pop().unwrap_or(Err(Error::EmptyData { what: "ridges" }))
+    }
+
+    /// [`Self::solve`] for each of `ridges`, expanding the packed system once.
+    pub(crate) fn solve_ridges(&self, ridges: &[f64]) -> Vec<Result<(Vec<f64>, f64)>> {
         let q = self.q;
-        let (mut a, b) = self.expand();
+        let (normal, b) = self.expand();
         let dim = b.len();
-        let trace: f64 = (0..dim).map(|i| a[(i, i)]).sum();
+        let trace: f64 = (0..dim).map(|i| normal[(i, i)]).sum();
         if !(trace > 0.0) {
-            return Ok((vec![0.0; dim], f64::INFINITY));
-        }
-        let lambda = ridge * trace / dim as f64;
-        for i in 0..dim {
-            a[(i, i)] += lambda;
+            return ridges.iter().map(|_| Ok((vec![0.0; dim], f64::INFINITY))).collect();
         }
         let mut mem =
             MemBuffer::new(cholesky_in_place_scratch::<f64>(dim, Par::Seq, Default::default()));
-        match cholesky_in_place(
-            a.as_mut(),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut mem),
-            Default::default(),
-        ) {
-            Ok(_) => {}
-            Err(LltError::NonPositivePivot { index }) => {
-                return Err(Error::NotPositiveDefinite { model: index / q, pivot: index });
-            }
-        }
-        let mut rhs = Mat::from_fn(dim, 1, |i, _| b[i]);
-        solve_in_place(a.as_ref(), rhs.as_mut(), Par::Seq, MemStack::new(&mut mem));
-        let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
-        for i in 0..dim {
-            lmax = lmax.max(a[(i, i)]);
-            lmin = lmin.min(a[(i, i)]);
-        }
-        Ok(((0..dim).map(|i| rhs[(i, 0)]).collect(), (lmax / lmin).powi(2)))
+        let mut a = normal.clone();
+        let mut rhs = Mat::<f64>::zeros(dim, 1);
+        ridges
+            .iter()
+            .map(|&ridge| {
+                a.copy_from(&normal);
+                let lambda = ridge * trace / dim as f64;
+                for i in 0..dim {
+                    a[(i, i)] += lambda;
+                }
+                match cholesky_in_place(
+                    a.as_mut(),
+                    Default::default(),
+                    Par::Seq,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                ) {
+                    Ok(_) => {}
+                    Err(LltError::NonPositivePivot { index }) => {
+                        return Err(Error::NotPositiveDefinite { model: index / q, pivot: index });
+                    }
+                }
+                for (i, v) in b.iter().enumerate() {
+                    rhs[(i, 0)] = *v;
+                }
+                solve_in_place(a.as_ref(), rhs.as_mut(), Par::Seq, MemStack::new(&mut mem));
+                let (mut lmax, mut lmin) = (0.0f64, f64::INFINITY);
+                for i in 0..dim {
+                    lmax = lmax.max(a[(i, i)]);
+                    lmin = lmin.min(a[(i, i)]);
+                }
+                Ok(((0..dim).map(|i| rhs[(i, 0)]).collect(), (lmax / lmin).powi(2)))
+            })
+            .collect()
     }
 }
 

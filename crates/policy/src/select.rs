@@ -641,6 +641,25 @@ impl<'a> Validation<'a> {
         2 * starved > k
     }
 
+    /// Whether fold `g`'s samples train some scored fold's models.
+    fn trains(&self, g: u32) -> bool {
+        self.evaluated.is_none_or(|e| e != g)
+    }
+
+    /// The scored samples in increasing order, and each sample's place among them
+    /// (`u32::MAX` for samples not scored).
+    fn scored_samples(&self) -> (Vec<usize>, Vec<u32>) {
+        let mut at = vec![u32::MAX; self.folds.of.len()];
+        let mut scored = Vec::new();
+        for (s, &f) in self.folds.of.iter().enumerate() {
+            if self.scores(f) {
+                at[s] = scored.len() as u32;
+                scored.push(s);
+            }
+        }
+        (scored, at)
+    }
+
     /// Held-out residual sums of the local models, per fold, at every ridge (`None` where
     /// a fold's system is singular).
     fn local_residuals(&self, ridges: &[f64], parallel: bool) -> Vec<Option<Vec<f64>>> {
@@ -650,14 +669,19 @@ impl<'a> Validation<'a> {
         let problems =
             LocalProblems { fields: self.fields, zs: &zs, targets: self.targets, q, ridge: 0.0 };
         let k = self.fields.len();
-        let n = self.norms.len();
-        // Each model returns its weighted held-out predictions, pair by pair and ridge by
-        // ridge; they are summed below in model order, whatever the thread count.
-        let one =
-            |ws: &mut Workspace, m: usize| self.local_model_predictions(&problems, ws, m, ridges);
+        // Only the scored samples are predicted and summed (with per-fold fields, a fifth
+        // of them).
+        let (scored, at) = self.scored_samples();
+        let ns = scored.len();
+        // Each model returns its weighted predictions of its scored samples, sample by
+        // sample and ridge by ridge; they are summed below in model order, whatever the
+        // thread count.
+        let one = |ws: &mut Workspace, m: usize| {
+            self.local_model_predictions(&problems, ws, m, ridges, &at)
+        };
         let nr = ridges.len();
-        let mut numerator = vec![0.0; nr * n * q];
-        let mut denominator = vec![0.0; n];
+        let mut numerator = vec![0.0; nr * ns * q];
+        let mut denominator = vec![0.0; ns];
         let mut singular = vec![false; nr];
         // Models in blocks, so that only one block's predictions are held at a time (all of
         // them would be pairs x ridges x q values: gigabytes on wiping-sized data).
@@ -677,16 +701,22 @@ impl<'a> Validation<'a> {
                     }
                     continue;
                 };
-                for (i, (&s, &wt)) in idx.iter().zip(w).enumerate() {
-                    let s = s as usize;
-                    denominator[s] += wt;
+                let mut i = 0;
+                for (&s, &wt) in idx.iter().zip(w) {
+                    let j = at[s as usize];
+                    if j == u32::MAX {
+                        continue;
+                    }
+                    let j = j as usize;
+                    denominator[j] += wt;
                     for r in 0..nr {
                         let src = &c[(i * nr + r) * q..(i * nr + r + 1) * q];
-                        let dst = &mut numerator[(r * n + s) * q..(r * n + s + 1) * q];
+                        let dst = &mut numerator[(r * ns + j) * q..(r * ns + j + 1) * q];
                         for (o, v) in dst.iter_mut().zip(src) {
                             *o += v;
                         }
                     }
+                    i += 1;
                 }
             }
         }
@@ -697,13 +727,10 @@ impl<'a> Validation<'a> {
                     return None;
                 }
                 let mut sums = vec![0.0; self.folds.folds];
-                for s in 0..n {
+                for (j, &s) in scored.iter().enumerate() {
                     let f = self.folds.of[s];
-                    if !self.scores(f) {
-                        continue;
-                    }
-                    let num = &numerator[(r * n + s) * q..(r * n + s + 1) * q];
-                    let den = denominator[s];
+                    let num = &numerator[(r * ns + j) * q..(r * ns + j + 1) * q];
+                    let den = denominator[j];
                     for (o, v) in prediction.iter_mut().zip(num) {
                         // A held-out sample that no field reaches is predicted as zero.
                         *o = if den > 0.0 { v / den } else { 0.0 };
@@ -715,44 +742,61 @@ impl<'a> Validation<'a> {
             .collect()
     }
 
-    /// For model `m`: `w_s B_{m,f(s),r} phi_m(z_s)` for each of its samples `s` (in table
-    /// order) and ridge `r`, where `B_{m,f,r}` is fitted without fold `f`.
+    /// For model `m`: `w_s B_{m,f(s),r} phi_m(z_s)` for each of its scored samples `s` (in
+    /// table order; `at` marks the scored samples) and ridge `r`, where `B_{m,f,r}` is
+    /// fitted without fold `f`.
     fn local_model_predictions(
         &self,
         problems: &LocalProblems<'_>,
         ws: &mut Workspace,
         m: usize,
         ridges: &[f64],
+        at: &[u32],
     ) -> Result<Vec<f64>> {
         let (q, d) = (self.data.q, self.fields.dim());
         let p = d + 1;
         let nf = self.folds.folds;
         let (idx, w) = self.table.model(m);
-        // Positions (in table order) of this model's samples, fold by fold.
+        // Positions (in table order) of this model's samples, fold by fold; the place of
+        // each scored one in the output.
         let mut by_fold = vec![Vec::new(); nf];
+        let mut out_at = vec![0usize; idx.len()];
+        let mut outputs = 0;
         for (i, &s) in idx.iter().enumerate() {
             by_fold[self.folds.of[s as usize] as usize].push(i);
+            if at[s as usize] != u32::MAX {
+                out_at[i] = outputs;
+                outputs += 1;
+            }
         }
-        // Each fold's packed normal equations of this model.
+        // Each fold's packed normal equations of this model (only the folds that train a
+        // scored fold's models).
         let mut packed_m = Vec::with_capacity(nf);
         let mut packed_r = Vec::with_capacity(nf);
-        for members in &by_fold {
-            let fi: Vec<u32> = members.iter().map(|&i| idx[i]).collect();
-            let fw: Vec<f64> = members.iter().map(|&i| w[i]).collect();
+        for (g, members) in by_fold.iter().enumerate() {
             ws.m.fill(0.0);
             ws.r.fill(0.0);
-            problems.assemble(ws, m, &fi, &fw);
+            if self.trains(g as u32) {
+                let fi: Vec<u32> = members.iter().map(|&i| idx[i]).collect();
+                let fw: Vec<f64> = members.iter().map(|&i| w[i]).collect();
+                problems.assemble(ws, m, &fi, &fw);
+            }
             packed_m.push(ws.m.clone());
             packed_r.push(ws.r.clone());
         }
         let nr = ridges.len();
-        let mut out = vec![0.0; idx.len() * nr * q];
+        let mut out = vec![0.0; outputs * nr * q];
         let mut coefficients = vec![vec![0.0; q * p]; nr];
         let centre = &self.fields.centres[m * d..(m + 1) * d];
         let inv_h = 1.0 / self.fields.width;
         let mut phi = vec![0.0; p];
         let (mut train_m, mut train_r) = (ws.m.clone(), ws.r.clone());
         for f in (0..nf).filter(|f| self.scores(*f as u32)) {
+            if by_fold[f].is_empty() && ridges.iter().all(|r| *r > 0.0) {
+                // Nothing to predict, and with a ridge nothing can fail (without one, the
+                // refit of the fold would fail on this model: so must its score).
+                continue;
+            }
             train_m.fill(0.0);
             train_r.fill(0.0);
             for g in (0..nf).filter(|g| *g != f) {
@@ -772,8 +816,9 @@ impl<'a> Validation<'a> {
                     *o = (zv - c) * inv_h;
                 }
                 phi[d] = 1.0;
+                let o0 = out_at[i];
                 for (r, b) in coefficients.iter().enumerate() {
-                    let dst = &mut out[(i * nr + r) * q..(i * nr + r + 1) * q];
+                    let dst = &mut out[(o0 * nr + r) * q..(o0 * nr + r + 1) * q];
                     for (a, o) in dst.iter_mut().enumerate() {
                         let row = &b[a * p..(a + 1) * p];
                         *o = wt * row.iter().zip(&phi).map(|(b, f)| b * f).sum::<f64>();
@@ -791,11 +836,14 @@ impl<'a> Validation<'a> {
         let nf = self.folds.folds;
         let features = Features::of(&self.table, n);
         let k = self.fields.len();
+        // Each fold's system (only the folds that train a scored fold's model).
         let systems: Vec<GlobalSystem> = (0..nf)
             .map(|f| {
                 let mut s = GlobalSystem::zeros(k, q);
-                let members = (0..n).filter(|s| self.folds.of[*s] == f as u32);
-                s.add_samples(&features, self.targets, members);
+                if self.trains(f as u32) {
+                    let members = (0..n).filter(|s| self.folds.of[*s] == f as u32);
+                    s.add_samples(&features, self.targets, members);
+                }
                 s
             })
             .collect();
@@ -808,11 +856,12 @@ impl<'a> Validation<'a> {
                     train.add(s);
                 }
             }
-            for (r, &ridge) in ridges.iter().enumerate() {
+            let solutions = train.solve_ridges(ridges);
+            for (r, solution) in solutions.into_iter().enumerate() {
                 if sums[r].is_none() {
                     continue;
                 }
-                let Ok((w, _)) = train.solve(ridge) else {
+                let Ok((w, _)) = solution else {
                     sums[r] = None;
                     continue;
                 };
