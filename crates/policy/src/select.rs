@@ -13,17 +13,19 @@
 //! shuffle, so the choice is deterministic for a seed; [`SelectionParams::repeats`] pools
 //! several deals.
 //!
-//! By default each fold's receptive fields are placed on its training folds only
+//! By default each fold's local receptive fields are placed on its training folds only
 //! ([`SelectionParams::fold_fields`]): fields placed on all the data give a held-out group
 //! centres of its own (the coverage rule puts one wherever a state is far from the others),
 //! whose models its training folds barely reach, while the final policy meets new states
-//! with fields placed on others. The winner is the lowest score, or
+//! with fields placed on others. The global model's features have no coverage pass (they
+//! are `N / global_samples_per_model` k-means centres, and wide), so they are placed once
+//! on all the data. The winner is the lowest score, or
 //! ([`SelectionRule::OneStandardError`]) the most regularised candidate within one standard
 //! error of it.
 //!
 //! # Cost
-//! Per family, one k-means run serves every candidate width (per fold with
-//! `fold_fields`); per width, the weights and one pass over the data that accumulates each
+//! Per family, one k-means run serves every candidate width (per fold for the local
+//! family with `fold_fields`); per width, the weights and one pass over the data that accumulates each
 //! fold's normal equations. The training system of fold `f` is the sum of the other folds'
 //! systems, so every (fold, ridge) pair costs only a small solve and a prediction of the
 //! held-out samples. The chosen candidate is then refitted on all the data by
@@ -93,9 +95,10 @@ pub struct SelectionParams {
     pub parallel: bool,
     /// How the winner is picked from the scores.
     pub rule: SelectionRule,
-    /// Place each fold's receptive fields on its training folds only (as the final fit's
-    /// fields never saw the states it will be asked about), instead of once on all the
-    /// data.
+    /// Place each fold's local receptive fields on its training folds only (as the final
+    /// fit's fields never saw the states it will be asked about), instead of once on all
+    /// the data. The global model's features are placed on all the data either way (no
+    /// coverage pass gives a held-out fold centres of its own).
     pub fold_fields: bool,
     /// Cross-validation runs, each over its own deal of the folds (seeds `seed`,
     /// `seed + 1`, ...); the scores pool all of them.
@@ -304,7 +307,7 @@ impl SelectionParams {
                 .map(|&s| vec![(!s).then(Tally::default); self.ridges.len()])
                 .collect();
             for deal in &deals {
-                if self.fold_fields {
+                if self.fold_fields && model == PolicyModel::LocalLinear {
                     self.fold_field_residuals(&observed, model, fields, deal, &mut tallies)?;
                 } else {
                     for (rf, tally) in all.iter().zip(tallies.iter_mut()) {

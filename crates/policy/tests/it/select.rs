@@ -73,7 +73,8 @@ fn global_rbf_equals_least_squares_on_the_explicit_design() {
 /// Leave-one-group-out scores computed by refitting on each training subset and
 /// predicting the held-out group equal the selection's (which sums per-fold normal
 /// equations instead of refitting), and so do their standard errors; with
-/// `fold_fields` the brute force also places each fold's fields on its training subset.
+/// `fold_fields` the brute force also places each fold's local fields on its training
+/// subset (the global model's are placed on all the data either way).
 #[test]
 fn selection_scores_equal_brute_force_refits() {
     let d = toy(ToyPolicy::Linear, 90, 8);
@@ -104,7 +105,8 @@ fn selection_scores_equal_brute_force_refits() {
                 for g in 0..3 {
                     let train: Vec<usize> = (0..90).filter(|i| groups[*i] != g).collect();
                     let test: Vec<usize> = (0..90).filter(|i| groups[*i] == g).collect();
-                    let rf = if fold_fields {
+                    // Per-fold fields are the local family's only.
+                    let rf = if fold_fields && model == PolicyModel::LocalLinear {
                         let p = FieldParams { width: WidthRule::Spread(0.8), ..fp.clone() };
                         ReceptiveFields::allocate(pick(&x, &train).as_ref(), &p).unwrap()
                     } else {
