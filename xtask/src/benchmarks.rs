@@ -24,6 +24,9 @@ use crate::common::{derive_seed, progress, write_json, write_markdown, MeanStd, 
 const CCL_BEST: [(&str, f64, f64); 2] =
     [("linear", 7.6e-3, 1.3e-3), ("limit-cycle", 6.5e-3, 1.2e-3)];
 
+/// Timings of the selection and of the plain fit; the fastest is reported.
+const TIMINGS: usize = 3;
+
 /// One problem, one seed, one learner setting.
 #[derive(Debug, Clone, Serialize)]
 struct Run {
@@ -111,22 +114,29 @@ impl Problem {
     }
 
     /// The defaults: cross-validated selection; and its cost over one plain fit (fields
-    /// and fit) with the chosen parameters.
+    /// and fit) with the chosen parameters. Each is timed [`TIMINGS`] times and the
+    /// fastest kept: a fit of a toy takes a fraction of a millisecond, so a single
+    /// timing on the shared machine is mostly the other jobs' noise.
     fn defaults(&self, seed: u64) -> anyhow::Result<Run> {
         let (x, u) = (self.train.x.view(), self.train.u.view());
-        let t0 = Instant::now();
-        let fit = SelectionParams { seed, ..Default::default() }.fit(
-            x,
-            u,
-            self.projection(),
-            self.train.group.as_deref(),
-            &FieldParams::default(),
-        )?;
-        let seconds = t0.elapsed().as_secs_f64();
+        let mut seconds = f64::INFINITY;
+        let mut fit = None;
+        for _ in 0..TIMINGS {
+            let t0 = Instant::now();
+            let f = SelectionParams { seed, ..Default::default() }.fit(
+                x,
+                u,
+                self.projection(),
+                self.train.group.as_deref(),
+                &FieldParams::default(),
+            )?;
+            seconds = seconds.min(t0.elapsed().as_secs_f64());
+            fit = Some(f);
+        }
+        let fit = fit.context("no timing")?;
         let chosen = fit.policy.report().selection.as_ref().map(|s| *s.best());
         let plain = chosen
             .map(|c| -> anyhow::Result<f64> {
-                let t = Instant::now();
                 let single = SelectionParams {
                     ridges: vec![c.ridge],
                     local_widths: if c.model == PolicyModel::LocalLinear {
@@ -141,8 +151,13 @@ impl Problem {
                     },
                     ..Default::default()
                 };
-                single.fit(x, u, self.projection(), None, &FieldParams::default())?;
-                Ok(t.elapsed().as_secs_f64())
+                let mut fastest = f64::INFINITY;
+                for _ in 0..TIMINGS {
+                    let t = Instant::now();
+                    single.fit(x, u, self.projection(), None, &FieldParams::default())?;
+                    fastest = fastest.min(t.elapsed().as_secs_f64());
+                }
+                Ok(fastest)
             })
             .transpose()?;
         let (nupe, ncpe) = self.score(&fit.policy)?;
@@ -244,8 +259,10 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         });
     }
     let mut md = format!(
-        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row).\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
-        seeds.len()
+        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row). Defaults: seconds are the fastest of {} timings of the selection (the final fit included), and the cost is that over the fastest of {} plain fits (fields and fit) with the chosen parameters.\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
+        seeds.len(),
+        TIMINGS,
+        TIMINGS
     );
     for r in &rows {
         let ccl = CCL_BEST
