@@ -198,17 +198,14 @@ impl TryFrom<StoredPolicy> for Policy {
 }
 
 /// What every local fit of one policy shares: the fields, the standardised training
-/// states, the per-sample targets, and the ridge.
+/// states and the per-sample targets (each solve takes its own ridge,
+/// [`LocalProblems::solve_expanded`]).
 pub(crate) struct LocalProblems<'a> {
     pub(crate) fields: &'a ReceptiveFields,
     /// Standardised states, row-major `N x n`.
     pub(crate) zs: &'a [f64],
     pub(crate) targets: &'a Targets,
     pub(crate) q: usize,
-    /// Not read: each solve takes its ridge ([`LocalProblems::solve_expanded`]); the field
-    /// stays so that the selection code's literal still builds.
-    #[allow(dead_code)]
-    pub(crate) ridge: f64,
 }
 
 /// The checked training data of a fit, row-major.
@@ -636,7 +633,7 @@ fn fit_local_shared(
     let set_refs: Vec<&Targets> = sets.iter().collect();
     // Each sample appears in many local models: standardise it once.
     let zs = fields.standardise_rows(&first.xs);
-    let problems = LocalProblems { fields, zs: &zs, targets: &sets[0], q, ridge: 0.0 };
+    let problems = LocalProblems { fields, zs: &zs, targets: &sets[0], q };
     let p = fields.dim() + 1;
     let k = fields.len();
     let fit_one = |ws: &mut Workspace, m: usize| -> Result<SharedModel> {
@@ -1252,7 +1249,7 @@ mod tests {
             .unwrap();
         let tg = targets(&data.us, 3, &data.projection);
         let zs = f.standardise_rows(&data.xs);
-        let problems = LocalProblems { fields: &f, zs: &zs, targets: &tg, q: 3, ridge: 0.0 };
+        let problems = LocalProblems { fields: &f, zs: &zs, targets: &tg, q: 3 };
         let mut ws = Workspace::new(3, 3);
         let (idx, w) = table.model(1);
         problems.assemble(&mut ws, 1, idx, w);

@@ -669,8 +669,7 @@ impl<'a> Validation<'a> {
         let (q, d) = (self.data.q, self.fields.dim());
         let p = d + 1;
         let zs = self.fields.standardise_rows(&self.data.xs);
-        let problems =
-            LocalProblems { fields: self.fields, zs: &zs, targets: self.targets, q, ridge: 0.0 };
+        let problems = LocalProblems { fields: self.fields, zs: &zs, targets: self.targets, q };
         let k = self.fields.len();
         // Only the scored samples are predicted and summed (with per-fold fields, a fifth
         // of them).
