@@ -17,13 +17,11 @@ fn learns_one_lambda_per_group_with_errors() {
     let data = simulate(dir.path());
     for method in ["al-newton", "eigen", "spherical-lm"] {
         let model = dir.path().join(format!("{method}.json"));
-        let stdout = stdout_ok(
-            nullspace()
-                .args(["learn-constraint", "--data"])
-                .arg(&data)
-                .args(["--rows", "3", "--method", method, "--seed", "1", "--out"])
-                .arg(&model),
-        );
+        let stdout = stdout_ok(&mut learn_with(
+            &data,
+            &model,
+            &["--rows", "3", "--method", method, "--seed", "1"],
+        ));
         assert!(stdout.contains("nPPE") && stdout.contains("identifiability"), "{stdout}");
         let json = read_json(&model);
         assert_eq!(json["method"], method);
@@ -48,30 +46,14 @@ fn automatic_rows_and_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let data = simulate(dir.path());
     let model = dir.path().join("m.json");
-    let stdout = stdout_ok(
-        nullspace().args(["learn-constraint", "--data"]).arg(&data).arg("--out").arg(&model),
-    );
+    let stdout = stdout_ok(&mut learn_with(&data, &model, &[]));
     assert!(stdout.contains("3 rows (chosen"), "{stdout}");
-    run_err(
-        nullspace()
-            .args(["learn-constraint", "--data"])
-            .arg(&data)
-            .args(["--method", "newton", "--out"])
-            .arg(&model),
-        "newton",
-    );
+    run_err(&mut learn_with(&data, &model, &["--method", "newton"]), "newton");
     run_err(
         nullspace().args(["learn-constraint", "--data", "/nonexistent.npz", "--out"]).arg(&model),
         "/nonexistent.npz",
     );
-    run_err(
-        nullspace()
-            .args(["learn-constraint", "--data"])
-            .arg(&data)
-            .args(["--rows", "9", "--out"])
-            .arg(&model),
-        "s = 9",
-    );
+    run_err(&mut learn_with(&data, &model, &["--rows", "9"]), "s = 9");
 }
 
 #[test]
@@ -92,8 +74,13 @@ fn an_output_path_that_would_overwrite_the_data_is_refused() {
 
 /// `learn-constraint --rows 3` on `data`, writing `model`.
 pub(crate) fn learn(data: &std::path::Path, model: &std::path::Path) -> Command {
+    learn_with(data, model, &["--rows", "3"])
+}
+
+/// `nullspace learn-constraint --data DATA OPTIONS --out MODEL`.
+fn learn_with(data: &std::path::Path, model: &std::path::Path, options: &[&str]) -> Command {
     let mut cmd = nullspace();
-    cmd.args(["learn-constraint", "--data"]).arg(data).args(["--rows", "3", "--out"]).arg(model);
+    cmd.args(["learn-constraint", "--data"]).arg(data).args(options).arg("--out").arg(model);
     cmd
 }
 
