@@ -121,6 +121,10 @@ pub struct Learner {
     /// Exactly this many k-means centres (no coverage pass) in place of
     /// `samples_per_model`: the global model's size is its number of centres.
     pub models: Option<usize>,
+    /// LWCPL in two layers (`crate::nupe::Layers`): a wide layer first, then the
+    /// settings above on what it leaves of `u`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wide_layer: Option<crate::nupe::WideLayer>,
 }
 
 impl Learner {
@@ -153,6 +157,7 @@ impl Default for Learner {
             paper_ccl_ridge: None,
             model: PolicyModel::LocalLinear,
             models: None,
+            wide_layer: None,
         }
     }
 }
@@ -333,7 +338,13 @@ pub fn run_trial(
         timing.solves += fit.timing.solves;
     }
     let t2 = Instant::now();
-    let cpl_pred = cpl.policy.predict(test.x.view())?;
+    let cpl_pred = match learner.wide_layer {
+        Some(wide) => {
+            let fine = crate::nupe::Fine { learner, fields: &fields, table: &table };
+            wide.fit(x, u, projectors.view(), fine, seed)?.predict(test.x.view())?
+        }
+        None => cpl.policy.predict(test.x.view())?,
+    };
     let ccl_pred = ccl.policy.predict(test.x.view())?;
     let ccl_paper_pred = ccl_paper.map(|f| f.policy.predict(test.x.view())).transpose()?;
     timing.predict = t2.elapsed().as_secs_f64();
