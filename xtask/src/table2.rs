@@ -77,6 +77,25 @@ pub struct Args {
     /// 0 leaves the row out).
     #[arg(long, default_value_t = PAPER_CCL_RIDGE)]
     pub paper_ccl_ridge: f64,
+    /// LWCPL in two layers (`h,ridge` of the wide layer, then the tuned one on what it
+    /// leaves; docs/policy.md), in place of one (writes `table2_layers.{json,md}`).
+    #[arg(long, value_name = "h,ridge", value_parser = parse_wide_layer,
+          conflicts_with_all = ["sweep", "select", "nupe_study"])]
+    pub wide_layer: Option<crate::nupe::WideLayer>,
+}
+
+/// `h,ridge` of `--wide-layer`: two positive numbers.
+fn parse_wide_layer(s: &str) -> Result<crate::nupe::WideLayer, String> {
+    let values: Vec<f64> = s
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match values[..] {
+        [width, ridge] if width > 0.0 && ridge >= 0.0 && width.is_finite() && ridge.is_finite() => {
+            Ok(crate::nupe::WideLayer { width, ridge })
+        }
+        _ => Err(format!("expected h,ridge with h > 0 and ridge >= 0, got {s:?}")),
+    }
 }
 
 /// The ridge of "LWCCL as in the paper": the paper's LWCCL errors (nUPE ~100, nCPE
@@ -95,6 +114,7 @@ impl Args {
             width: self.width.unwrap_or(d.width),
             samples_per_model: self.samples_per_model.unwrap_or(d.samples_per_model),
             select: self.select,
+            wide_layer: self.wide_layer,
             ..d
         }
     }
@@ -565,12 +585,13 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         mean(&|t| t.solves),
         mean(&|t| t.predict),
     ));
-    let name = match (o.quick, a.select) {
-        (true, false) => "table2_quick",
+    let name = match (a.select, a.wide_layer.is_some()) {
+        (true, _) => "table2_selected",
+        (false, true) => "table2_layers",
         (false, false) => "table2",
-        (true, true) => "table2_selected_quick",
-        (false, true) => "table2_selected",
     };
+    let name = if o.quick { format!("{name}_quick") } else { name.to_string() };
+    let name = name.as_str();
     write_json(&o.out, name, &rows)?;
     write_json(&o.out, &format!("{name}_trials"), &all)?;
     write_markdown(&o.out, name, &md)?;
