@@ -1027,9 +1027,15 @@ impl Policy {
         }
     }
 
-    /// `pî` at every row of `x` (`N x n`), as an `N x q` matrix.
+    /// `pî` at every row of `x` (`N x n`), as an `N x q` matrix: [`Policy::predict_into`]
+    /// row by row, with the same values bit for bit and the same first error.
+    ///
+    /// The distance scan runs over all rows at once (tiles of consecutive states share
+    /// their list of reachable centre blocks); it emits each
+    /// row's models in the order of the one-state scan, so the sums are the same.
     pub fn predict(&self, x: MatRef<'_, f64>) -> Result<Mat<f64>> {
         let d = self.fields.dim();
+        let q = self.actions;
         if x.ncols() != d {
             return Err(Error::DimensionMismatch {
                 what: "states x columns",
@@ -1037,23 +1043,52 @@ impl Policy {
                 found: x.ncols(),
             });
         }
-        let mut out = Mat::zeros(x.nrows(), self.actions);
-        let mut xi = vec![0.0; d];
-        let mut yi = vec![0.0; self.actions];
-        for i in 0..x.nrows() {
+        // The rows before the first non-finite entry are predicted first: an error of one
+        // of them comes before the non-finite one, as row by row.
+        let mut raw = Vec::with_capacity(x.nrows() * d);
+        let mut non_finite = None;
+        'rows: for i in 0..x.nrows() {
             for j in 0..d {
-                xi[j] = x[(i, j)];
+                if !x[(i, j)].is_finite() {
+                    non_finite = Some(Error::NonFinite { what: "state", row: i, col: j });
+                    break 'rows;
+                }
             }
-            self.predict_into(&xi, &mut yi).map_err(|e| match e {
-                Error::NonFinite { what, col, .. } => Error::NonFinite { what, row: i, col },
-                Error::StateTooFar { .. } => Error::StateTooFar { row: i },
-                e => e,
-            })?;
-            for (a, v) in yi.iter().enumerate() {
+            raw.extend((0..d).map(|j| x[(i, j)]));
+        }
+        let rows = raw.len() / d;
+        let zs = self.fields.standardise_rows(&raw);
+        let inv2 = -0.5 / (self.fields.width * self.fields.width);
+        let mut sums = vec![0.0; rows * q];
+        let mut wsum = vec![0.0; rows];
+        self.fields.scan_many(&zs, self.fields.radius2(), |i, m, v| {
+            let w = (inv2 * v).exp();
+            wsum[i] += w;
+            self.accumulate(m, &zs[i * d..(i + 1) * d], w, &mut sums[i * q..(i + 1) * q]);
+        });
+        let mut out = Mat::zeros(x.nrows(), q);
+        for i in 0..rows {
+            let row = &mut sums[i * q..(i + 1) * q];
+            if wsum[i] == 0.0 {
+                // No model within the cut-off: the fallback of the one-state prediction.
+                self.predict_into(&raw[i * d..(i + 1) * d], row).map_err(|e| match e {
+                    Error::StateTooFar { .. } => Error::StateTooFar { row: i },
+                    e => e,
+                })?;
+            } else {
+                row.iter_mut().for_each(|o| *o /= wsum[i]);
+                if !row.iter().all(|o| o.is_finite()) {
+                    return Err(Error::StateTooFar { row: i });
+                }
+            }
+            for (a, v) in row.iter().enumerate() {
                 out[(i, a)] = *v;
             }
         }
-        Ok(out)
+        match non_finite {
+            Some(e) => Err(e),
+            None => Ok(out),
+        }
     }
 
     /// Serialises the policy: the container header (magic, format version, CRC-32,
@@ -1270,6 +1305,35 @@ mod tests {
         assert!(lower_only.iter().all(|v| v.is_finite()));
         let bits = |v: &[f64]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&lower_only), bits(&symmetric));
+    }
+
+    /// `predict` (one scan over all rows) equals `predict_into` row by row bit for bit,
+    /// with rows far from every centre (the fallback) among them, and reports the first
+    /// failing row as row by row does.
+    #[test]
+    fn predicting_many_rows_equals_one_row_at_a_time() {
+        let p = small();
+        let x = Mat::from_fn(90, 2, |i, j| match i {
+            17 => 40.0 * (j as f64 + 1.0),
+            _ => ((i * (j + 5)) as f64 * 0.29).cos() * 1.3,
+        });
+        let all = p.predict(x.as_ref()).unwrap();
+        let mut out = [0.0; 2];
+        for i in 0..90 {
+            p.predict_into(&[x[(i, 0)], x[(i, 1)]], &mut out).unwrap();
+            for a in 0..2 {
+                assert_eq!(all[(i, a)].to_bits(), out[a].to_bits(), "row {i}");
+            }
+        }
+        let mut bad = x.clone();
+        bad[(30, 1)] = f64::NAN;
+        bad[(50, 0)] = 1e300;
+        assert!(matches!(
+            p.predict(bad.as_ref()),
+            Err(Error::NonFinite { what: "state", row: 30, col: 1 })
+        ));
+        bad[(20, 0)] = -1e300;
+        assert!(matches!(p.predict(bad.as_ref()), Err(Error::StateTooFar { row: 20 })));
     }
 
     #[test]
