@@ -708,14 +708,14 @@ fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f
         centres.extend_from_slice(&z[worst * d..(worst + 1) * d]);
         let cnew = &centres[c0..c0 + d];
         // Only samples closer to the new centre than their current nearest one change:
-        // the tree skips the subtrees whose largest `near` is below their distance (same
+        // the tree skips the subtrees whose largest `near` is below their box's distance (same
         // `dist2`, so the same values as a full pass over the samples).
         let (samples, bound) = sample_tree.get_or_insert_with(|| {
             let tree = KdTree::build(z, d);
             let bound = tree.maxima(near);
             (tree, bound)
         });
-        samples.lower(z, d, cnew, near, bound, &mut |i, v| heap.push((total_key(v), i)));
+        samples.lower(cnew, near, bound, &mut |i, v| heap.push((total_key(v), i)));
         added += 1;
     }
     added

@@ -16,22 +16,73 @@ enum Node {
     Split { dim: usize, value: f64, left: usize, right: usize },
 }
 
-/// The tree: node array plus a permutation of the centre indices.
+/// The tree: node array plus a permutation of the point indices, the points in that
+/// order, and each node's bounding box.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct KdTree {
     nodes: Vec<Node>,
     order: Vec<usize>,
+    /// The points in leaf order (row-major), so that a leaf reads contiguous memory.
+    sorted: Vec<f64>,
+    /// Per node, the lower then the upper corner of its points' bounding box (`2 d`).
+    boxes: Vec<f64>,
+    d: usize,
 }
 
 impl KdTree {
     /// Builds the tree over `centres` (row-major, `K x d`).
     pub(crate) fn build(centres: &[f64], d: usize) -> Self {
         let k = centres.len() / d.max(1);
-        let mut tree = KdTree { nodes: Vec::new(), order: (0..k).collect() };
+        let mut tree = KdTree {
+            nodes: Vec::new(),
+            order: (0..k).collect(),
+            sorted: Vec::new(),
+            boxes: Vec::new(),
+            d,
+        };
         if k > 0 {
             tree.build_node(centres, d, 0, k);
         }
+        tree.sorted =
+            tree.order.iter().flat_map(|&i| centres[i * d..(i + 1) * d].to_vec()).collect();
+        let mut boxes = vec![0.0; tree.nodes.len() * 2 * d];
+        for id in 0..tree.nodes.len() {
+            let (start, end) = tree.span(id);
+            let (lo, hi) = boxes[id * 2 * d..(id + 1) * 2 * d].split_at_mut(d);
+            lo.fill(f64::INFINITY);
+            hi.fill(f64::NEG_INFINITY);
+            for p in tree.sorted[start * d..end * d].chunks_exact(d) {
+                for j in 0..d {
+                    lo[j] = lo[j].min(p[j]);
+                    hi[j] = hi[j].max(p[j]);
+                }
+            }
+        }
+        tree.boxes = boxes;
         tree
+    }
+
+    /// The slots `start..end` of node `id`'s points (a node's points are contiguous in
+    /// leaf order: the leftmost leaf's start to the rightmost leaf's end).
+    fn span(&self, id: usize) -> (usize, usize) {
+        match self.nodes[id] {
+            Node::Leaf { start, end } => (start, end),
+            Node::Split { left, right, .. } => (self.span(left).0, self.span(right).1),
+        }
+    }
+
+    /// Squared distance from `z` to node `id`'s bounding box: a lower bound on the squared
+    /// distance to each of its points.
+    #[inline]
+    fn gap2(&self, id: usize, z: &[f64]) -> f64 {
+        let d = self.d;
+        let (lo, hi) = self.boxes[id * 2 * d..(id + 1) * 2 * d].split_at(d);
+        let mut g2 = 0.0;
+        for j in 0..d {
+            let g = (lo[j] - z[j]).max(z[j] - hi[j]).max(0.0);
+            g2 += g * g;
+        }
+        g2
     }
 
     fn build_node(&mut self, c: &[f64], d: usize, start: usize, end: usize) -> usize {
@@ -95,39 +146,42 @@ impl KdTree {
     /// Lowers `near[i]` to `|z - p_i|^2` for every point that is closer to `z` than
     /// `near[i]`, calling `f(i, v)` for each, where `bound` holds per node an upper bound
     /// on `near` over its points ([`KdTree::maxima`]; kept valid here). A subtree is
-    /// skipped when its splitting plane is farther from `z` than its bound: no point of it
+    /// skipped when its bounding box is farther from `z` than its bound: no point of it
     /// can change (the margin covers the rounding of the distances, so the result is that
     /// of a full pass bit for bit).
     pub(crate) fn lower(
         &self,
-        points: &[f64],
-        d: usize,
         z: &[f64],
         near: &mut [f64],
         bound: &mut [f64],
         f: &mut impl FnMut(usize, f64),
     ) {
-        if !self.nodes.is_empty() {
-            self.lower_node(0, points, d, z, near, bound, f);
+        if !self.nodes.is_empty() && !self.beyond(0, z, bound) {
+            self.lower_node(0, z, near, bound, f);
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Whether no point of node `id` can come closer to `z` than its bound.
+    #[inline]
+    fn beyond(&self, id: usize, z: &[f64], bound: &[f64]) -> bool {
+        self.gap2(id, z) > bound[id] * (1.0 + 1e-9)
+    }
+
     fn lower_node(
         &self,
         id: usize,
-        points: &[f64],
-        d: usize,
         z: &[f64],
         near: &mut [f64],
         bound: &mut [f64],
         f: &mut impl FnMut(usize, f64),
     ) -> f64 {
+        let d = self.d;
         let v = match self.nodes[id] {
             Node::Leaf { start, end } => {
                 let mut top = 0.0f64;
-                for &i in &self.order[start..end] {
-                    let v = crate::kmeans::dist2(z, &points[i * d..(i + 1) * d]);
+                let points = self.sorted[start * d..end * d].chunks_exact(d);
+                for (&i, p) in self.order[start..end].iter().zip(points) {
+                    let v = crate::kmeans::dist2(z, p);
                     if v < near[i] {
                         near[i] = v;
                         f(i, v);
@@ -139,11 +193,15 @@ impl KdTree {
             Node::Split { dim, value, left, right } => {
                 let diff = z[dim] - value;
                 let (first, second) = if diff < 0.0 { (left, right) } else { (right, left) };
-                let a = self.lower_node(first, points, d, z, near, bound, f);
-                let b = if diff * diff > bound[second] * (1.0 + 1e-9) {
+                let a = if self.beyond(first, z, bound) {
+                    bound[first]
+                } else {
+                    self.lower_node(first, z, near, bound, f)
+                };
+                let b = if self.beyond(second, z, bound) {
                     bound[second]
                 } else {
-                    self.lower_node(second, points, d, z, near, bound, f)
+                    self.lower_node(second, z, near, bound, f)
                 };
                 a.max(b)
             }
@@ -172,7 +230,7 @@ mod tests {
         for _ in 0..50 {
             let z: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
             let mut changed = Vec::new();
-            tree.lower(&c, d, &z, &mut near, &mut bound, &mut |i, v| changed.push((i, v)));
+            tree.lower(&z, &mut near, &mut bound, &mut |i, v| changed.push((i, v)));
             changed.sort_by_key(|&(i, _)| i);
             let mut expect = Vec::new();
             for (i, w) in want.iter_mut().enumerate() {
