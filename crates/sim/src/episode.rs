@@ -396,10 +396,15 @@ fn attempt_episode(
         let a = surface.constraint_matrix(&f);
         let jxy = f.wiping_jacobian();
         let stacked = [a[0], a[1], a[2], jxy[0], jxy[1]];
-        let sigma = ws.cond.min_singular_value(&stacked);
-        stats.min_singular_value = stats.min_singular_value.min(sigma);
-        if sigma < cfg.min_singular_value {
-            return Ok(Err(Rejection::NearSingularity));
+        // Only a step that may lower the running minimum needs the value: the others
+        // change neither the statistic nor the outcome (the minimum so far passed the
+        // threshold).
+        if !Conditioning::exceeds(&stacked, stats.min_singular_value) {
+            let sigma = ws.cond.min_singular_value(&stacked);
+            stats.min_singular_value = stats.min_singular_value.min(sigma);
+            if sigma < cfg.min_singular_value {
+                return Ok(Err(Rejection::NearSingularity));
+            }
         }
         let Ok(parts) = surface.decompose(&f, cfg.task_gain, &pi) else {
             return Ok(Err(Rejection::NearSingularity));

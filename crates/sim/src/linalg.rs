@@ -181,6 +181,49 @@ impl Conditioning {
         Self { gram: Mat::zeros(5, 5), eig: faer::diag::Diag::zeros(5), buf: MemBuffer::new(req) }
     }
 
+    /// Whether [`Self::min_singular_value`] of `rows` would certainly return more than
+    /// `floor` (a finite value), decided without the eigendecomposition: a Cholesky
+    /// factorisation of `G - t I` (`G` the same Gram matrix) succeeds, with `t` above
+    /// `floor^2` by a margin (`1e-9` relative plus `1e-12 trace(G)`) that covers the rounding
+    /// of both the factorisation and the eigenvalue solver (each within about `1e-14
+    /// trace(G)`). `false` says nothing: the caller computes the value.
+    pub(crate) fn exceeds(rows: &[[f64; DOF]; 5], floor: f64) -> bool {
+        if !floor.is_finite() {
+            return false;
+        }
+        let mut g = [[0.0; 5]; 5];
+        let mut trace = 0.0;
+        for i in 0..5 {
+            for j in 0..=i {
+                g[i][j] = dot(&rows[i], &rows[j]);
+            }
+            trace += g[i][i];
+        }
+        let t = floor * floor * (1.0 + 1e-9) + 1e-12 * trace;
+        for (i, row) in g.iter_mut().enumerate() {
+            row[i] -= t;
+        }
+        for j in 0..5 {
+            let mut pivot = g[j][j];
+            for k in 0..j {
+                pivot -= g[j][k] * g[j][k];
+            }
+            if !(pivot > 0.0) {
+                return false;
+            }
+            let l = pivot.sqrt();
+            g[j][j] = l;
+            for i in j + 1..5 {
+                let mut v = g[i][j];
+                for k in 0..j {
+                    v -= g[i][k] * g[j][k];
+                }
+                g[i][j] = v / l;
+            }
+        }
+        true
+    }
+
     pub(crate) fn min_singular_value(&mut self, rows: &[[f64; DOF]; 5]) -> f64 {
         for i in 0..5 {
             for j in 0..5 {
@@ -265,6 +308,23 @@ mod tests {
         assert!((s - 0.5).abs() < 1e-12, "{s}");
         m[4] = m[3];
         assert!(Conditioning::new().min_singular_value(&m) < 1e-7);
+    }
+
+    proptest! {
+        /// `exceeds` never claims more than the eigenvalue solver gives, and claims it
+        /// whenever the value is clearly above the floor.
+        #[test]
+        fn exceeds_is_a_certified_lower_bound(v in proptest::collection::vec(-1.0f64..1.0, 5 * DOF), f in 0.0f64..1.2) {
+            let m = mat::<5>(&v);
+            let s = Conditioning::new().min_singular_value(&m);
+            if Conditioning::exceeds(&m, f) {
+                prop_assert!(s > f, "sigma {s} floor {f}");
+            }
+            if s > 1.001 * f + 1e-5 {
+                prop_assert!(Conditioning::exceeds(&m, f), "sigma {s} floor {f}");
+            }
+            prop_assert!(!Conditioning::exceeds(&m, f64::INFINITY));
+        }
     }
 
     #[test]
