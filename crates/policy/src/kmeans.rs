@@ -176,7 +176,8 @@ fn seed_plus_plus(points: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> V
     centres.extend_from_slice(&points[first * d..(first + 1) * d]);
     let point_lanes = to_lanes(points, d);
     let mut nearest = vec![f64::INFINITY; n];
-    lower_nearest(&point_lanes, d, &centres[0..d], &mut nearest);
+    let mut blocks = PointBlocks::of(points, d);
+    blocks.lower(&point_lanes, &centres[0..d], &mut nearest);
     for c in 1..k {
         let total: f64 = nearest.iter().sum();
         let pick = if total > 0.0 {
@@ -196,35 +197,82 @@ fn seed_plus_plus(points: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> V
             rng.random_range(0..n)
         };
         centres.extend_from_slice(&points[pick * d..(pick + 1) * d]);
-        lower_nearest(&point_lanes, d, &centres[c * d..(c + 1) * d], &mut nearest);
+        blocks.lower(&point_lanes, &centres[c * d..(c + 1) * d], &mut nearest);
     }
     centres
 }
 
-/// `nearest[i] = min(nearest[i], |p_i - c|^2)` over the points in lane layout.
-fn lower_nearest(point_lanes: &[f64], d: usize, c: &[f64], nearest: &mut [f64]) {
-    struct Lower<'a> {
-        lanes: &'a [f64],
-        d: usize,
-        c: &'a [f64],
-        nearest: &'a mut [f64],
-    }
-    impl pulp::WithSimd for Lower<'_> {
-        type Output = ();
-        #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _simd: S) {
-            let Self { lanes, d, c, nearest } = self;
-            for (b, near) in nearest.chunks_mut(LANES).enumerate() {
-                let acc = block_dist2(lanes, d, b, c);
-                for (v, a) in near.iter_mut().zip(acc) {
-                    if a < *v {
-                        *v = a;
-                    }
+/// The lane blocks of the points with, per block, its bounding box and the largest
+/// `nearest` of its points: a new centre farther from the box than that cannot lower any
+/// of them, so the block is skipped. Consecutive points (along a trajectory) lie close
+/// together, so once a few dozen centres are placed most blocks are skipped.
+struct PointBlocks {
+    /// Per block, the lower then the upper corner (`2 d` values).
+    boxes: Vec<f64>,
+    /// Per block, the largest `nearest` of its points.
+    top: Vec<f64>,
+    d: usize,
+}
+
+impl PointBlocks {
+    fn of(points: &[f64], d: usize) -> Self {
+        let nb = (points.len() / d).div_ceil(LANES);
+        let mut boxes = vec![0.0; nb * 2 * d];
+        for (bx, block) in boxes.chunks_exact_mut(2 * d).zip(points.chunks(LANES * d)) {
+            let (lo, hi) = bx.split_at_mut(d);
+            lo.fill(f64::INFINITY);
+            hi.fill(f64::NEG_INFINITY);
+            for p in block.chunks_exact(d) {
+                for j in 0..d {
+                    lo[j] = lo[j].min(p[j]);
+                    hi[j] = hi[j].max(p[j]);
                 }
             }
         }
+        Self { boxes, top: vec![f64::INFINITY; nb], d }
     }
-    pulp::Arch::new().dispatch(Lower { lanes: point_lanes, d, c, nearest });
+
+    /// `nearest[i] = min(nearest[i], |p_i - c|^2)` over the points in lane layout, the
+    /// values of a full pass bit for bit: a block is skipped only when its box distance,
+    /// a lower bound on every distance the pass computes for it (the margin covers the
+    /// rounding), exceeds its largest `nearest`.
+    fn lower(&mut self, point_lanes: &[f64], c: &[f64], nearest: &mut [f64]) {
+        struct Lower<'a> {
+            blocks: &'a mut PointBlocks,
+            lanes: &'a [f64],
+            c: &'a [f64],
+            nearest: &'a mut [f64],
+        }
+        impl pulp::WithSimd for Lower<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _simd: S) {
+                let Self { blocks, lanes, c, nearest } = self;
+                let d = blocks.d;
+                for (b, near) in nearest.chunks_mut(LANES).enumerate() {
+                    let (lo, hi) = blocks.boxes[b * 2 * d..(b + 1) * 2 * d].split_at(d);
+                    let mut gap2 = 0.0;
+                    for j in 0..d {
+                        let g = (lo[j] - c[j]).max(c[j] - hi[j]).max(0.0);
+                        gap2 += g * g;
+                    }
+                    if gap2 > blocks.top[b] * (1.0 + 1e-9) {
+                        continue;
+                    }
+                    let acc = block_dist2(lanes, d, b, c);
+                    let mut top = 0.0f64;
+                    for (v, a) in near.iter_mut().zip(acc) {
+                        if a < *v {
+                            *v = a;
+                        }
+                        top = top.max(*v);
+                    }
+                    blocks.top[b] = top;
+                }
+            }
+        }
+        pulp::Arch::new().dispatch(Lower { blocks: self, lanes: point_lanes, c, nearest });
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -362,18 +410,14 @@ fn lloyd_hamerly(points: &[f64], d: usize, params: &KMeansParams, rng: &mut ChaC
             st.upper += moved[st.label];
             st.lower -= if st.label == m1i { m2 } else { m1 };
         }
-        // Half the distance from each centre to its nearest other centre.
-        for c in 0..k {
-            let mut best = f64::INFINITY;
-            for o in 0..k {
-                if o != c {
-                    best =
-                        best.min(dist2(&centres[c * d..(c + 1) * d], &centres[o * d..(o + 1) * d]));
-                }
-            }
-            half_sep[c] = 0.5 * best.sqrt();
-        }
+        // Half the distance from each centre to its nearest other centre: the second
+        // nearest of all centres, the first being the centre itself at distance 0 (or a
+        // duplicate of it, also at 0), by the lane scan.
         fill_lanes(&centres, d, &mut centre_lanes);
+        for c in 0..k {
+            let (_, _, second) = scan(&centres[c * d..(c + 1) * d], &centre_lanes, k, d);
+            half_sep[c] = 0.5 * second;
+        }
         let changed: usize = if params.parallel {
             states
                 .par_iter_mut()
@@ -563,8 +607,20 @@ mod tests {
         // k-means++ against a straightforward scalar version of the same draws.
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let (n, d, k) = (1000, 9, 40);
-        let pts: Vec<f64> = (0..n * d).map(|_| rng.random::<f64>()).collect();
-        let got = seed_plus_plus(&pts, d, k, &mut ChaCha8Rng::seed_from_u64(1));
+        let uniform: Vec<f64> = (0..n * d).map(|_| rng.random::<f64>()).collect();
+        // A random walk: consecutive points are close, so the block pruning skips most
+        // blocks once some centres are placed.
+        let mut walk = vec![0.0; n * d];
+        for i in d..n * d {
+            walk[i] = walk[i - d] + 0.05 * (rng.random::<f64>() - 0.5);
+        }
+        for pts in [uniform, walk] {
+            seeding_matches_the_scalar_version(&pts, n, d, k);
+        }
+    }
+
+    fn seeding_matches_the_scalar_version(pts: &[f64], n: usize, d: usize, k: usize) {
+        let got = seed_plus_plus(pts, d, k, &mut ChaCha8Rng::seed_from_u64(1));
         let mut r = ChaCha8Rng::seed_from_u64(1);
         let first = r.random_range(0..n);
         let mut want = pts[first * d..(first + 1) * d].to_vec();
