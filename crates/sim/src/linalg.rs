@@ -208,7 +208,7 @@ impl Conditioning {
             for k in 0..j {
                 pivot -= g[j][k] * g[j][k];
             }
-            if !(pivot > 0.0) {
+            if pivot.is_nan() || pivot <= 0.0 {
                 return false;
             }
             let l = pivot.sqrt();
