@@ -98,6 +98,106 @@ pub(crate) fn check_finite(array: &str, values: &[f64]) -> Result<(), Error> {
     }
 }
 
+/// The shapes of a data set's arrays, checked against each other by [`Shapes::check`]
+/// (the shape rules of [`Dataset::validate`], which a streamed read applies to the
+/// headers of a file before reading any values).
+#[derive(Clone, Debug)]
+pub(crate) struct Shapes {
+    pub(crate) x: [usize; 2],
+    pub(crate) u: [usize; 2],
+    pub(crate) jacobian: Option<[usize; 3]>,
+    pub(crate) t: Option<usize>,
+    pub(crate) optional: [(&'static str, Option<[usize; 2]>); 5],
+    pub(crate) group: Option<usize>,
+    pub(crate) lambda: Option<[usize; 3]>,
+}
+
+impl Shapes {
+    pub(crate) fn check(&self) -> Result<(), Error> {
+        let n = self.x[0];
+        let q = self.u[1];
+        // Zero-width arrays describe no state, action or task at all; refusing them here
+        // spares every consumer a division by, or a chunking of, zero.
+        if self.x[1] == 0 {
+            return Err(shape_err("x", "n >= 1".into(), &self.x));
+        }
+        if q == 0 {
+            return Err(shape_err("u", "q >= 1".into(), &self.u));
+        }
+        if self.u[0] != n {
+            return Err(shape_err("u", format!("(N, q) with N = {n} (rows of `x`)"), &self.u));
+        }
+        if let Some(jacobian) = &self.jacobian {
+            if jacobian[1] == 0 {
+                return Err(shape_err("jacobian", "t >= 1".into(), jacobian));
+            }
+            if jacobian[0] != n || jacobian[2] != q {
+                return Err(shape_err(
+                    "jacobian",
+                    format!("(N, t, q) with N = {n} (rows of `x`), q = {q} (columns of `u`)"),
+                    jacobian,
+                ));
+            }
+        }
+        if let Some(stamps) = self.t {
+            if stamps != n {
+                return Err(shape_err("t", format!("(N,) = ({n},)"), &[stamps]));
+            }
+        }
+        for (name, m) in &self.optional {
+            if let Some(m) = m {
+                if *m != [n, q] {
+                    return Err(shape_err(name, format!("(N, q) = ({n}, {q})"), m));
+                }
+            }
+        }
+        if let Some(g) = self.group {
+            if g != n {
+                return Err(shape_err("group", format!("(N,) = ({n},)"), &[g]));
+            }
+        }
+        if let Some(l) = &self.lambda {
+            let t = self.jacobian.map_or(l[2], |j| j[1]);
+            if l[2] != t {
+                return Err(shape_err(
+                    "lambda",
+                    format!("(G, s, t) with t = {t} (rows of `jacobian`)"),
+                    l,
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Refuses negative group ids (`offset`: the sample of `g[0]`); returns the largest id
+/// and the sample where it first occurs (`None` for no ids).
+pub(crate) fn check_group_ids(g: &[i64], offset: usize) -> Result<Option<(i64, usize)>, Error> {
+    let mut max: Option<(i64, usize)> = None;
+    for (index, &v) in g.iter().enumerate() {
+        if v < 0 {
+            return Err(Error::InvalidGroup {
+                index: index + offset,
+                value: v as f64,
+                reason: "group ids are 0-based and must not be negative",
+            });
+        }
+        if max.is_none_or(|(m, _)| v > m) {
+            max = Some((v, index + offset));
+        }
+    }
+    Ok(max)
+}
+
+/// The error of a group id `value` (first at sample `index`) beyond the matrices of `lambda`.
+pub(crate) fn no_lambda_entry(index: usize, value: i64) -> Error {
+    Error::InvalidGroup {
+        index,
+        value: value as f64,
+        reason: "no `lambda` entry for this group (lambda has too few matrices)",
+    }
+}
+
 impl Dataset {
     /// A data set of the required arrays only, with default metadata.
     ///
@@ -279,80 +379,27 @@ impl Dataset {
     /// # Errors
     /// [`Error::ArrayShape`], [`Error::InvalidGroup`] or [`Error::NonFinite`], naming the array.
     pub fn validate(&self) -> Result<(), Error> {
+        let optional = self.optional_matrices().map(|(name, m)| (name, m.map(Matrix::shape)));
+        Shapes {
+            x: self.x.shape(),
+            u: self.u.shape(),
+            jacobian: self.jacobian.as_ref().map(Stack::shape),
+            t: self.t.as_ref().map(Vec::len),
+            optional,
+            group: self.group.as_ref().map(Vec::len),
+            lambda: self.lambda.as_ref().map(Stack::shape),
+        }
+        .check()?;
         let n = self.len();
-        let q = self.u.cols();
-        // Zero-width arrays describe no state, action or task at all; refusing them here
-        // spares every consumer a division by, or a chunking of, zero.
-        if self.x.cols() == 0 {
-            return Err(shape_err("x", "n >= 1".into(), &self.x.shape()));
-        }
-        if q == 0 {
-            return Err(shape_err("u", "q >= 1".into(), &self.u.shape()));
-        }
-        if self.u.rows() != n {
-            return Err(shape_err(
-                "u",
-                format!("(N, q) with N = {n} (rows of `x`)"),
-                &self.u.shape(),
-            ));
-        }
-        if let Some(jacobian) = &self.jacobian {
-            if jacobian.rows() == 0 {
-                return Err(shape_err("jacobian", "t >= 1".into(), &jacobian.shape()));
-            }
-            if jacobian.len() != n || jacobian.cols() != q {
-                return Err(shape_err(
-                    "jacobian",
-                    format!("(N, t, q) with N = {n} (rows of `x`), q = {q} (columns of `u`)"),
-                    &jacobian.shape(),
-                ));
-            }
-        }
-        if let Some(stamps) = &self.t {
-            if stamps.len() != n {
-                return Err(shape_err("t", format!("(N,) = ({n},)"), &[stamps.len()]));
-            }
-        }
-        for (name, m) in self.optional_matrices() {
-            if let Some(m) = m {
-                if m.shape() != [n, q] {
-                    return Err(shape_err(name, format!("(N, q) = ({n}, {q})"), &m.shape()));
-                }
-            }
-        }
-        let mut max_group = 0;
-        if let Some(g) = &self.group {
-            if g.len() != n {
-                return Err(shape_err("group", format!("(N,) = ({n},)"), &[g.len()]));
-            }
-            for (index, &v) in g.iter().enumerate() {
-                if v < 0 {
-                    return Err(Error::InvalidGroup {
-                        index,
-                        value: v as f64,
-                        reason: "group ids are 0-based and must not be negative",
-                    });
-                }
-                max_group = max_group.max(v);
-            }
-        }
+        let max_group = match &self.group {
+            Some(g) => check_group_ids(g, 0)?.map_or(0, |(max, _)| max),
+            None => 0,
+        };
         if let Some(l) = &self.lambda {
-            let t = self.jacobian.as_ref().map_or(l.cols(), Stack::rows);
-            if l.cols() != t {
-                return Err(shape_err(
-                    "lambda",
-                    format!("(G, s, t) with t = {t} (rows of `jacobian`)"),
-                    &l.shape(),
-                ));
-            }
             if n > 0 && (l.len() as u64) <= max_group as u64 {
                 let index =
                     self.group.as_ref().and_then(|g| g.iter().position(|&v| v == max_group));
-                return Err(Error::InvalidGroup {
-                    index: index.unwrap_or(0),
-                    value: max_group as f64,
-                    reason: "no `lambda` entry for this group (lambda has too few matrices)",
-                });
+                return Err(no_lambda_entry(index.unwrap_or(0), max_group));
             }
             check_finite("lambda", l.as_slice())?;
         }

@@ -53,6 +53,7 @@ mod dataset;
 mod derivative;
 mod error;
 pub mod npz;
+pub mod stream;
 
 use std::path::Path;
 

@@ -6,25 +6,25 @@ use npyz::npz::{NpzArchive, NpzWriter};
 use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
 use npyz::zip::{CompressionMethod, DateTime};
-use npyz::{DType, NpyFile, NpyHeader, Order, TypeChar, WriterBuilder};
+use npyz::{DType, NpyHeader, Order, TypeChar, WriterBuilder};
 
 use crate::array::{Matrix, Stack};
 use crate::dataset::{Dataset, Metadata};
 use crate::error::{Error, Shape};
 
 /// Values of one array converted to the widest type of its kind.
-enum Values {
+pub(crate) enum Values {
     Float(Vec<f64>),
     Int(Vec<i64>),
     Bytes(Vec<u8>),
 }
 
-struct RawArray {
-    shape: Vec<usize>,
-    values: Values,
+pub(crate) struct RawArray {
+    pub(crate) shape: Vec<usize>,
+    pub(crate) values: Values,
 }
 
-fn npz_err(array: &str, message: impl std::fmt::Display) -> Error {
+pub(crate) fn npz_err(array: &str, message: impl std::fmt::Display) -> Error {
     Error::Npz { array: Some(array.to_string()), message: message.to_string() }
 }
 
@@ -80,7 +80,191 @@ fn unsupported_dtype(array: &str, dtype: &DType) -> Error {
     }
 }
 
-fn read_member<R: Read + Seek>(
+/// The element type of a member, as this crate reads it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Elem {
+    F64,
+    F32,
+    I64,
+    I32,
+    I16,
+    I8,
+    U8,
+    U16,
+    U32,
+    U64,
+}
+
+impl Elem {
+    pub(crate) fn size(self) -> usize {
+        match self {
+            Elem::F64 | Elem::I64 | Elem::U64 => 8,
+            Elem::F32 | Elem::I32 | Elem::U32 => 4,
+            Elem::I16 | Elem::U16 => 2,
+            Elem::I8 | Elem::U8 => 1,
+        }
+    }
+}
+
+/// What the `.npy` header of a member says.
+#[derive(Clone, Debug)]
+pub(crate) struct Header {
+    pub(crate) shape: Vec<usize>,
+    /// `None` for a dtype this crate does not read (refused after the length check).
+    elem: Option<Elem>,
+    big_endian: bool,
+    /// Bytes per element as the header states them.
+    item_bytes: u64,
+    count: u64,
+    pub(crate) order: Order,
+    dtype: DType,
+}
+
+impl Header {
+    /// Parses the header at the start of `bytes` (which may hold more: the data). Returns
+    /// the header and its length in bytes.
+    pub(crate) fn parse(array: &str, bytes: &[u8]) -> Result<(Header, usize), Error> {
+        precheck_header(array, bytes)?;
+        let mut data: &[u8] = bytes;
+        let header = NpyHeader::from_reader(&mut data).map_err(|e| npz_err(array, e))?;
+        let used = bytes.len() - data.len();
+        let dtype = header.dtype();
+        let (kind, big_endian) = match &dtype {
+            DType::Plain(ts) if !header.uses_pickled_array() => (
+                (ts.type_char(), ts.num_bytes().unwrap_or(0)),
+                ts.endianness() == npyz::Endianness::Big,
+            ),
+            _ => ((TypeChar::Object, 0), false),
+        };
+        let mut shape = Vec::with_capacity(header.shape().len());
+        for &d in header.shape() {
+            shape.push(
+                usize::try_from(d).map_err(|_| npz_err(array, "shape does not fit in memory"))?,
+            );
+        }
+        if kind.0 == TypeChar::Object {
+            // Pickled objects and structured (record) dtypes: refuse by dtype, before the
+            // length check would blame a (meaningless) size of 0 bytes per element.
+            return Err(unsupported_dtype(array, &dtype));
+        }
+        let elem = match kind {
+            (TypeChar::Float, 8) => Some(Elem::F64),
+            (TypeChar::Float, 4) => Some(Elem::F32),
+            (TypeChar::Int, 8) => Some(Elem::I64),
+            (TypeChar::Int, 4) => Some(Elem::I32),
+            (TypeChar::Int, 2) => Some(Elem::I16),
+            (TypeChar::Int, 1) => Some(Elem::I8),
+            (TypeChar::Uint, 1) => Some(Elem::U8),
+            (TypeChar::Uint, 2) => Some(Elem::U16),
+            (TypeChar::Uint, 4) => Some(Elem::U32),
+            (TypeChar::Uint, 8) => Some(Elem::U64),
+            _ => None,
+        };
+        let header = Header {
+            shape,
+            elem,
+            big_endian,
+            item_bytes: kind.1 as u64,
+            count: header.len(),
+            order: header.order(),
+            dtype,
+        };
+        Ok((header, used))
+    }
+
+    /// Checks that the member holds `data_bytes` after its header, as many as the shape
+    /// and dtype need (before anything is allocated for them), and that the dtype is one
+    /// this crate reads.
+    pub(crate) fn check_payload(&self, array: &str, data_bytes: u64) -> Result<Elem, Error> {
+        let needed = self.count.checked_mul(self.item_bytes);
+        if needed != Some(data_bytes) {
+            return Err(npz_err(
+                array,
+                format!(
+                    "holds {data_bytes} data bytes, but shape {} of dtype {} needs {}",
+                    Shape(self.shape.clone()),
+                    descr(&self.dtype),
+                    needed.map_or("more than 2^64".to_string(), |n| n.to_string()),
+                ),
+            ));
+        }
+        self.elem.ok_or_else(|| unsupported_dtype(array, &self.dtype))
+    }
+
+    /// Whether the values must be reordered from column-major.
+    pub(crate) fn fortran(&self) -> bool {
+        self.order == Order::Fortran && self.shape.len() > 1
+    }
+
+    pub(crate) fn big_endian(&self) -> bool {
+        self.big_endian
+    }
+}
+
+/// Decodes whole elements of `elem` from `bytes` (a multiple of its size).
+pub(crate) fn decode(
+    array: &str,
+    elem: Elem,
+    big_endian: bool,
+    bytes: &[u8],
+) -> Result<Values, Error> {
+    macro_rules! ints {
+        ($t:ty) => {
+            Values::Int(
+                bytes
+                    .chunks_exact(std::mem::size_of::<$t>())
+                    .map(|c| {
+                        let mut a = [0u8; std::mem::size_of::<$t>()];
+                        a.copy_from_slice(c);
+                        i64::from(if big_endian {
+                            <$t>::from_be_bytes(a)
+                        } else {
+                            <$t>::from_le_bytes(a)
+                        })
+                    })
+                    .collect(),
+            )
+        };
+    }
+    debug_assert!(bytes.len() % elem.size() == 0);
+    Ok(match elem {
+        Elem::F64 => Values::Float(decode_f64(bytes, big_endian)),
+        Elem::F32 => Values::Float(
+            bytes
+                .chunks_exact(4)
+                .map(|c| {
+                    let a = [c[0], c[1], c[2], c[3]];
+                    f64::from(if big_endian {
+                        f32::from_be_bytes(a)
+                    } else {
+                        f32::from_le_bytes(a)
+                    })
+                })
+                .collect(),
+        ),
+        Elem::I64 => ints!(i64),
+        Elem::I32 => ints!(i32),
+        Elem::I16 => ints!(i16),
+        Elem::I8 => ints!(i8),
+        Elem::U8 => Values::Bytes(bytes.to_vec()),
+        Elem::U16 => ints!(u16),
+        Elem::U32 => ints!(u32),
+        Elem::U64 => {
+            let mut out = Vec::with_capacity(bytes.len() / 8);
+            for c in bytes.chunks_exact(8) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(c);
+                let x = if big_endian { u64::from_be_bytes(a) } else { u64::from_le_bytes(a) };
+                out.push(
+                    i64::try_from(x).map_err(|_| npz_err(array, "uint64 value exceeds int64"))?,
+                );
+            }
+            Values::Int(out)
+        }
+    })
+}
+
+pub(crate) fn read_member<R: Read + Seek>(
     archive: &mut NpzArchive<R>,
     archive_len: usize,
     array: &str,
@@ -95,79 +279,20 @@ fn read_member<R: Read + Seek>(
         Err(ZipError::FileNotFound) => return Ok(None),
         Err(e) => return Err(npz_err(array, e)),
     }
-    precheck_header(array, &bytes)?;
-    let mut data: &[u8] = &bytes;
-    let header = NpyHeader::from_reader(&mut data).map_err(|e| npz_err(array, e))?;
-    let dtype = header.dtype();
-    let (kind, big_endian) = match &dtype {
-        DType::Plain(ts) if !header.uses_pickled_array() => (
-            (ts.type_char(), ts.num_bytes().unwrap_or(0)),
-            ts.endianness() == npyz::Endianness::Big,
-        ),
-        _ => ((TypeChar::Object, 0), false),
-    };
-    let mut shape = Vec::with_capacity(header.shape().len());
-    for &d in header.shape() {
-        shape.push(usize::try_from(d).map_err(|_| npz_err(array, "shape does not fit in memory"))?);
-    }
-    if kind.0 == TypeChar::Object {
-        // Pickled objects and structured (record) dtypes: refuse by dtype, before the
-        // length check below would blame a (meaningless) size of 0 bytes per element.
-        return Err(unsupported_dtype(array, &dtype));
-    }
-    let count = header.len();
-    // Check the payload length before npyz preallocates `count` elements.
-    let needed = count.checked_mul(kind.1 as u64);
-    if needed != Some(data.len() as u64) {
-        return Err(npz_err(
-            array,
-            format!(
-                "holds {} data bytes, but shape {} of dtype {} needs {}",
-                data.len(),
-                Shape(shape.clone()),
-                descr(&dtype),
-                needed.map_or("more than 2^64".to_string(), |n| n.to_string()),
-            ),
-        ));
-    }
-    let order = header.order();
-    let file = NpyFile::with_header(header, data);
-    let io = |e: io::Error| npz_err(array, e);
-    let values = match kind {
-        // The common case, decoded straight from the bytes (npyz reads element by element).
-        (TypeChar::Float, 8) => Values::Float(decode_f64(file.into_inner(), big_endian)),
-        (TypeChar::Float, 4) => {
-            Values::Float(file.into_vec::<f32>().map_err(io)?.into_iter().map(f64::from).collect())
-        }
-        (TypeChar::Int, 8) => Values::Int(file.into_vec::<i64>().map_err(io)?),
-        (TypeChar::Int, 4) => Values::Int(widen(file.into_vec::<i32>().map_err(io)?)),
-        (TypeChar::Int, 2) => Values::Int(widen(file.into_vec::<i16>().map_err(io)?)),
-        (TypeChar::Int, 1) => Values::Int(widen(file.into_vec::<i8>().map_err(io)?)),
-        (TypeChar::Uint, 1) => Values::Bytes(file.into_vec::<u8>().map_err(io)?),
-        (TypeChar::Uint, 2) => Values::Int(widen(file.into_vec::<u16>().map_err(io)?)),
-        (TypeChar::Uint, 4) => Values::Int(widen(file.into_vec::<u32>().map_err(io)?)),
-        (TypeChar::Uint, 8) => {
-            let v = file.into_vec::<u64>().map_err(io)?;
-            let mut out = Vec::with_capacity(v.len());
-            for x in v {
-                out.push(
-                    i64::try_from(x).map_err(|_| npz_err(array, "uint64 value exceeds int64"))?,
-                );
-            }
-            Values::Int(out)
-        }
-        _ => return Err(unsupported_dtype(array, &dtype)),
-    };
-    let values = if order == Order::Fortran && shape.len() > 1 {
+    let (header, used) = Header::parse(array, &bytes)?;
+    let data = &bytes[used..];
+    let elem = header.check_payload(array, data.len() as u64)?;
+    let values = decode(array, elem, header.big_endian, data)?;
+    let values = if header.fortran() {
         match values {
-            Values::Float(v) => Values::Float(fortran_to_c(&v, &shape)),
-            Values::Int(v) => Values::Int(fortran_to_c(&v, &shape)),
-            Values::Bytes(v) => Values::Bytes(fortran_to_c(&v, &shape)),
+            Values::Float(v) => Values::Float(fortran_to_c(&v, &header.shape)),
+            Values::Int(v) => Values::Int(fortran_to_c(&v, &header.shape)),
+            Values::Bytes(v) => Values::Bytes(fortran_to_c(&v, &header.shape)),
         }
     } else {
         values
     };
-    Ok(Some(RawArray { shape, values }))
+    Ok(Some(RawArray { shape: header.shape, values }))
 }
 
 /// float64 values from their bytes (length already checked to be a multiple of 8).
@@ -179,10 +304,6 @@ fn decode_f64(bytes: &[u8], big_endian: bool) -> Vec<f64> {
         out.push(if big_endian { f64::from_be_bytes(a) } else { f64::from_le_bytes(a) });
     }
     out
-}
-
-fn widen<T: Into<i64>>(v: Vec<T>) -> Vec<i64> {
-    v.into_iter().map(Into::into).collect()
 }
 
 /// Reorder a column-major (Fortran) array of `shape` into row-major (C) order.
@@ -210,20 +331,33 @@ fn fortran_to_c<T: Copy>(v: &[T], shape: &[usize]) -> Vec<T> {
     out
 }
 
-fn float_values(array: &str, raw: RawArray) -> Result<(Vec<usize>, Vec<f64>), Error> {
-    match raw.values {
-        Values::Float(v) => Ok((raw.shape, v)),
+/// `values` as floats, checked finite; `offset` is the row-major flat index of the first
+/// value in its array (for the message of a non-finite value).
+pub(crate) fn floats_of(array: &str, values: Values, offset: usize) -> Result<Vec<f64>, Error> {
+    let v = match values {
+        Values::Float(v) => v,
         // Integer arrays are data too (e.g. a state saved as int); convert exactly when possible.
-        Values::Int(v) => Ok((raw.shape, v.into_iter().map(|x| x as f64).collect())),
-        Values::Bytes(v) => Ok((raw.shape, v.into_iter().map(f64::from).collect())),
-    }
-    .and_then(|(shape, v)| {
-        crate::dataset::check_finite(array, &v)?;
-        Ok((shape, v))
-    })
+        Values::Int(v) => v.into_iter().map(|x| x as f64).collect(),
+        Values::Bytes(v) => v.into_iter().map(f64::from).collect(),
+    };
+    crate::dataset::check_finite(array, &v).map_err(|e| match e {
+        Error::NonFinite { array, index, value } => {
+            Error::NonFinite { array, index: index + offset, value }
+        }
+        e => e,
+    })?;
+    Ok(v)
 }
 
-fn to_matrix(array: &'static str, raw: RawArray, expected: &str) -> Result<Matrix, Error> {
+fn float_values(array: &str, raw: RawArray) -> Result<(Vec<usize>, Vec<f64>), Error> {
+    Ok((raw.shape, floats_of(array, raw.values, 0)?))
+}
+
+pub(crate) fn to_matrix(
+    array: &'static str,
+    raw: RawArray,
+    expected: &str,
+) -> Result<Matrix, Error> {
     let (shape, v) = float_values(array, raw)?;
     if shape.len() != 2 {
         return Err(Error::ArrayShape {
@@ -235,7 +369,7 @@ fn to_matrix(array: &'static str, raw: RawArray, expected: &str) -> Result<Matri
     Matrix::new(shape[0], shape[1], v)
 }
 
-fn to_stack(array: &'static str, raw: RawArray, expected: &str) -> Result<Stack, Error> {
+pub(crate) fn to_stack(array: &'static str, raw: RawArray, expected: &str) -> Result<Stack, Error> {
     let (shape, v) = float_values(array, raw)?;
     if shape.len() != 3 {
         return Err(Error::ArrayShape {
@@ -247,7 +381,11 @@ fn to_stack(array: &'static str, raw: RawArray, expected: &str) -> Result<Stack,
     Stack::new(shape[0], shape[1], shape[2], v)
 }
 
-fn to_vector(array: &'static str, raw: RawArray, expected: &str) -> Result<Vec<f64>, Error> {
+pub(crate) fn to_vector(
+    array: &'static str,
+    raw: RawArray,
+    expected: &str,
+) -> Result<Vec<f64>, Error> {
     let (shape, v) = float_values(array, raw)?;
     if shape.len() != 1 {
         return Err(Error::ArrayShape {
@@ -259,7 +397,7 @@ fn to_vector(array: &'static str, raw: RawArray, expected: &str) -> Result<Vec<f
     Ok(v)
 }
 
-fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
+pub(crate) fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
     if raw.shape.len() != 1 {
         return Err(Error::ArrayShape {
             array: "group".into(),
@@ -267,7 +405,12 @@ fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
             found: Shape(raw.shape),
         });
     }
-    match raw.values {
+    groups_of(raw.values, 0)
+}
+
+/// `values` of `group` as integer ids; `offset` is the sample of the first value.
+pub(crate) fn groups_of(values: Values, offset: usize) -> Result<Vec<i64>, Error> {
+    match values {
         Values::Int(v) => Ok(v),
         Values::Bytes(v) => Ok(v.into_iter().map(i64::from).collect()),
         // MATLAB and some numpy code store labels as floats: accept exact integers.
@@ -279,13 +422,28 @@ fn to_group(raw: RawArray) -> Result<Vec<i64>, Error> {
                     Ok(x as i64)
                 } else {
                     Err(Error::InvalidGroup {
-                        index,
+                        index: index + offset,
                         value: x,
                         reason: "group ids must be integers",
                     })
                 }
             })
             .collect(),
+    }
+}
+
+/// The metadata of the member `meta` (default when absent).
+pub(crate) fn to_meta(raw: Option<RawArray>) -> Result<Metadata, Error> {
+    match raw {
+        None => Ok(Metadata::default()),
+        Some(RawArray { values: Values::Bytes(b), shape }) if shape.len() == 1 => {
+            serde_json::from_slice(&b).map_err(|e| Error::Meta { message: e.to_string() })
+        }
+        Some(raw) => Err(Error::ArrayShape {
+            array: "meta".into(),
+            expected: "(bytes,) of dtype uint8 holding UTF-8 JSON".into(),
+            found: Shape(raw.shape),
+        }),
     }
 }
 
@@ -330,19 +488,7 @@ pub fn from_npz_bytes(bytes: &[u8]) -> Result<Dataset, Error> {
     let lambda = read_member(&mut archive, bytes.len(), "lambda")?
         .map(|r| to_stack("lambda", r, "(G, s, t)"))
         .transpose()?;
-    let meta = match read_member(&mut archive, bytes.len(), "meta")? {
-        None => Metadata::default(),
-        Some(RawArray { values: Values::Bytes(b), shape }) if shape.len() == 1 => {
-            serde_json::from_slice(&b).map_err(|e| Error::Meta { message: e.to_string() })?
-        }
-        Some(raw) => {
-            return Err(Error::ArrayShape {
-                array: "meta".into(),
-                expected: "(bytes,) of dtype uint8 holding UTF-8 JSON".into(),
-                found: Shape(raw.shape),
-            })
-        }
-    };
+    let meta = to_meta(read_member(&mut archive, bytes.len(), "meta")?)?;
     let d = Dataset { x, u, jacobian, t, group, pi, ns_u, lambda, u_obs, ts_u, pi_hat, meta };
     d.validate()?;
     Ok(d)
