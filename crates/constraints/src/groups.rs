@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::fit::ConstraintReport;
 use crate::model::{ConstraintModel, ProjectorWorkspace};
 use crate::params::{ConstraintMethod, ConstraintParams};
-use crate::problem::Problem;
+use crate::stream::GroupedLearner;
 
 /// Version of the learned-constraint file written by [`GroupedConstraints::to_json`].
 /// Files without the field are the version-1 files written before it existed.
@@ -179,7 +179,7 @@ impl GroupedConstraints {
         params: &ConstraintParams,
     ) -> Result<Self> {
         params.check()?;
-        let members = members(jacobians.len(), u.nrows(), groups)?;
+        check_lengths(jacobians.len(), u.nrows(), groups)?;
         if jacobians.cols() != u.ncols() {
             return Err(Error::DimensionMismatch {
                 what: "columns of each jacobian (q, the columns of u)",
@@ -187,19 +187,10 @@ impl GroupedConstraints {
                 found: jacobians.cols(),
             });
         }
-        let mut learned = Vec::with_capacity(members.len());
-        for (group, idx) in members {
-            let problem = group_problem(jacobians, u, &idx, params.method)?;
-            let seed = nullspace_data::derive_seed(params.seed, (group as u64).wrapping_add(1));
-            let fitted = ConstraintParams { seed, ..*params }.fit(&problem)?;
-            learned.push(GroupConstraint {
-                group,
-                model: fitted.model,
-                report: Some(fitted.report),
-                scores: None,
-            });
-        }
-        Self::new(Some(params.method), learned)
+        // One code path with the streamed learner: the same chunks, the same bits.
+        let mut learner = GroupedLearner::new(jacobians.rows(), u.ncols(), params.method);
+        learner.push(jacobians, &row_major(u), groups)?;
+        learner.learn(params)
     }
 
     /// The ground-truth models `lambdas[g]` of groups `g = 0, 1, ...` (the `lambda` array
@@ -280,14 +271,25 @@ impl GroupedConstraints {
         groups: Option<&[i64]>,
         truth: &ConstraintTruth<'_>,
     ) -> Result<Vec<(i64, ConstraintScores)>> {
-        let members = members(jacobians.len(), truth.u.nrows(), groups)?;
-        members
-            .into_iter()
-            .map(|(g, idx)| {
-                let model = self.find(g).ok_or(Error::UnknownGroup { group: g, sample: idx[0] })?;
-                Ok((g, model.scores_on(jacobians, truth, &idx)?))
-            })
-            .collect()
+        let n = jacobians.len();
+        check_lengths(n, truth.u.nrows(), groups)?;
+        for (what, m) in
+            [("rows of pi", truth.pi), ("rows of ns_u", truth.ns_u), ("rows of u", truth.u)]
+        {
+            if m.nrows() != n {
+                return Err(Error::DimensionMismatch { what, expected: n, found: m.nrows() });
+            }
+        }
+        // One code path with the streamed scorer: the same sums in the same order.
+        let mut scorer = self.scorer(jacobians.rows(), jacobians.cols());
+        scorer.push(
+            jacobians,
+            groups,
+            &row_major(truth.pi),
+            &row_major(truth.ns_u),
+            &row_major(truth.u),
+        )?;
+        scorer.finish()
     }
 
     /// Stores `scores` beside the models of their groups (for the file).
@@ -383,7 +385,7 @@ impl ConstraintModel {
 }
 
 /// A per-matrix error of the model's projector, pointed at the sample it came from.
-fn at_sample(e: Error, sample: usize) -> Error {
+pub(crate) fn at_sample(e: Error, sample: usize) -> Error {
     match e {
         Error::NonFinite { what, .. } => Error::NonFinite { what, sample },
         e => e,
@@ -401,12 +403,8 @@ fn check_groups(n: usize, groups: Option<&[i64]>) -> Result<()> {
     }
 }
 
-/// The samples of each group, groups ascending, samples in order.
-fn members(
-    jacobians: usize,
-    rows: usize,
-    groups: Option<&[i64]>,
-) -> Result<Vec<(i64, Vec<usize>)>> {
+/// Checks that there is one Jacobian (and one group id) per row.
+fn check_lengths(jacobians: usize, rows: usize, groups: Option<&[i64]>) -> Result<()> {
     if rows != jacobians {
         return Err(Error::DimensionMismatch {
             what: "number of jacobians (one per row of u)",
@@ -414,42 +412,14 @@ fn members(
             found: jacobians,
         });
     }
-    check_groups(jacobians, groups)?;
-    let Some(groups) = groups else {
-        return Ok(if jacobians == 0 { Vec::new() } else { vec![(0, (0..jacobians).collect())] });
-    };
-    // One stable sort by group keeps each group's samples in order (one pass per group
-    // would be quadratic in the number of groups).
-    let mut order: Vec<usize> = (0..groups.len()).collect();
-    order.sort_by_key(|&i| groups[i]);
-    Ok(order
-        .chunk_by(|&a, &b| groups[a] == groups[b])
-        .map(|run| (groups[run[0]], run.to_vec()))
-        .collect())
+    check_groups(jacobians, groups)
 }
 
-/// The accumulated problem of the samples `idx`, in one bulk pass (the kernel works on
-/// blocks of samples).
-fn group_problem(
-    jacobians: StackRef<'_>,
-    u: MatRef<'_, f64>,
-    idx: &[usize],
-    method: ConstraintMethod,
-) -> Result<Problem> {
-    let (t, q) = (jacobians.rows(), jacobians.cols());
-    let mut problem = if method == ConstraintMethod::SphericalLm {
-        Problem::with_samples(t)
-    } else {
-        Problem::new(t)
-    }?;
-    let contiguous = idx.windows(2).all(|w| w[1] == w[0] + 1);
-    let jac: std::borrow::Cow<'_, [f64]> = match (contiguous, idx.first(), idx.last()) {
-        (true, Some(&a), Some(&b)) => jacobians.as_slice()[a * t * q..(b + 1) * t * q].into(),
-        _ => {
-            idx.iter().flat_map(|&i| jacobians.block(i).iter().copied()).collect::<Vec<_>>().into()
-        }
-    };
-    let actions: Vec<f64> = idx.iter().flat_map(|&i| (0..q).map(move |a| u[(i, a)])).collect();
-    problem.extend_row_major(q, &jac, &actions)?;
-    Ok(problem)
+/// The entries of `m`, row after row.
+fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    let mut out = Vec::with_capacity(m.nrows() * m.ncols());
+    for i in 0..m.nrows() {
+        out.extend((0..m.ncols()).map(|j| m[(i, j)]));
+    }
+    out
 }

@@ -60,6 +60,7 @@ mod model;
 mod params;
 mod problem;
 mod spherical;
+mod stream;
 
 pub use error::{Error, Result};
 pub use fit::{ConstraintFit, ConstraintReport, Identifiability};
@@ -69,3 +70,4 @@ pub use groups::{
 pub use model::{ConstraintModel, ProjectorWorkspace, ORTHONORMAL_TOLERANCE, RANK_TOLERANCE};
 pub use params::{ConstraintMethod, ConstraintParams, SphericalLmParams, ValidConstraintParams};
 pub use problem::Problem;
+pub use stream::{GroupedLearner, GroupedScorer};

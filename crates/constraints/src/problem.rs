@@ -51,7 +51,7 @@ pub struct Problem {
 }
 
 /// Samples per block of the accumulation (naive sums inside a block, compensated across).
-const CHUNK: usize = 128;
+pub(crate) const CHUNK: usize = 128;
 
 /// Samples per sub-block of the `G` kernel: 32 Jacobians of 9 x 7 are 16 KB, which stay in
 /// L1 while [`shifted_sums`] sweeps them once per column chunk.
