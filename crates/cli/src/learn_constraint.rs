@@ -6,9 +6,12 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use nullspace_constraints::{
-    ConstraintMethod, ConstraintParams, ConstraintScores, ConstraintTruth, GroupedConstraints,
+    ConstraintMethod, ConstraintParams, ConstraintScores, GroupedConstraints, GroupedLearner,
 };
-use nullspace_data::Dataset;
+use nullspace_data::stream::{Array, SampleFile, BLOCK_ROWS};
+use nullspace_data::StackRef;
+
+use crate::scale::Squares;
 
 /// Arguments of `nullspace learn-constraint`.
 #[derive(Debug, clap::Args)]
@@ -35,30 +38,57 @@ fn parse_method(s: &str) -> Result<ConstraintMethod, String> {
     s.parse::<ConstraintMethod>().map_err(|e| e.to_string())
 }
 
-/// nPPE and nPOE of every group, when the file has the ground truth `pi` and `ns_u`.
+/// nPPE and nPOE of every group, when the file has the ground truth `pi` and `ns_u`, by a
+/// second pass over the file. The outer error (reading the file) is fatal; the inner one
+/// says why the metrics were not computed.
 fn scores(
-    ds: &Dataset,
+    file: &mut SampleFile,
     learned: &GroupedConstraints,
-) -> anyhow::Result<Vec<(i64, ConstraintScores)>> {
-    let (Some(pi), Some(ns_u)) = (&ds.pi, &ds.ns_u) else { return Ok(Vec::new()) };
-    let q = ds.action_dim();
-    crate::scale::check_squares("pi", pi.as_slice(), q)?;
-    crate::scale::check_squares("ns_u", ns_u.as_slice(), q)?;
-    let truth = ConstraintTruth { pi: pi.view(), ns_u: ns_u.view(), u: ds.u.view() };
-    let scores = learned.scores(ds.jacobian()?.view(), ds.group.as_deref(), &truth)?;
-    for (g, s) in &scores {
-        crate::scale::finite_metric(
-            "nPPE",
-            &format!("`ns_u` and the learned N `pi` of group {g}"),
-            s.nppe,
-        )?;
-        crate::scale::finite_metric(
-            "nPOE",
-            &format!("`ns_u` and the learned N `ns_u` of group {g}"),
-            s.npoe,
-        )?;
+    t: usize,
+) -> anyhow::Result<anyhow::Result<Vec<(i64, ConstraintScores)>>> {
+    if !(file.has(Array::Pi) && file.has(Array::NsU)) {
+        return Ok(Ok(Vec::new()));
     }
-    Ok(scores)
+    let q = file.action_dim();
+    let reading = format!("reading {}", file.path().display());
+    let arrays = [Array::U, Array::Jacobian, Array::Group, Array::Pi, Array::NsU];
+    let mut blocks = file.blocks(&arrays, BLOCK_ROWS).context(reading.clone())?;
+    let (mut pi_sq, mut ns_sq) = (Squares::default(), Squares::default());
+    let mut scorer = learned.scorer(t, q);
+    let mut failed = None;
+    while let Some(b) = blocks.next_block().context(reading.clone())? {
+        let (Some(pi), Some(ns_u)) = (b.pi, b.ns_u) else { continue };
+        pi_sq.add(pi);
+        ns_sq.add(ns_u);
+        if failed.is_none() {
+            let jac = StackRef::new(b.jacobian, b.len, t, q)?;
+            if let Err(e) = scorer.push(jac, b.group, pi, ns_u, b.u) {
+                failed = Some(e);
+            }
+        }
+    }
+    let inner = || -> anyhow::Result<Vec<(i64, ConstraintScores)>> {
+        pi_sq.check("pi", q)?;
+        ns_sq.check("ns_u", q)?;
+        if let Some(e) = failed {
+            return Err(e.into());
+        }
+        let scores = scorer.finish()?;
+        for (g, s) in &scores {
+            crate::scale::finite_metric(
+                "nPPE",
+                &format!("`ns_u` and the learned N `pi` of group {g}"),
+                s.nppe,
+            )?;
+            crate::scale::finite_metric(
+                "nPOE",
+                &format!("`ns_u` and the learned N `ns_u` of group {g}"),
+                s.npoe,
+            )?;
+        }
+        Ok(scores)
+    };
+    Ok(inner())
 }
 
 /// What the reports say, group by group.
@@ -88,18 +118,20 @@ fn print_reports(learned: &GroupedConstraints, seconds: f64) {
     say!("{} groups learned in {seconds:.3} s", learned.groups().len());
 }
 
+/// Learns from the file in one streamed pass (`nullspace_data::stream`: an `.npz` file is
+/// never in memory whole), scores in a second, and writes the model only after both.
 pub fn run(args: Args) -> anyhow::Result<()> {
     crate::check_output(&args.out, &args.data, "json")?;
-    let ds = nullspace_data::read(&args.data)
-        .with_context(|| format!("reading {}", args.data.display()))?;
-    let file = args.data.display().to_string();
-    let jacobian =
-        ds.jacobian().with_context(|| format!("{file} (add it with `nullspace jacobians`)"))?;
-    let (t, q) = (jacobian.rows(), jacobian.cols());
-    crate::scale::check_squares("u", ds.u.as_slice(), q)
-        .and_then(|()| crate::scale::check_squares("jacobian", jacobian.as_slice(), t * q))
-        .with_context(|| file.clone())?;
-    anyhow::ensure!(!ds.is_empty(), "{file} holds no samples");
+    let reading = format!("reading {}", args.data.display());
+    let mut file = SampleFile::open(&args.data).context(reading.clone())?;
+    let name = args.data.display().to_string();
+    let Some(t) = file.task_dim() else {
+        return Err(anyhow::Error::new(nullspace_data::Error::MissingArray {
+            array: "jacobian".into(),
+        })
+        .context(format!("{name} (add it with `nullspace jacobians`)")));
+    };
+    let q = file.action_dim();
     let params = ConstraintParams {
         method: args.method,
         rows: args.rows,
@@ -108,23 +140,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     params.check().context("fit parameters")?;
     let start = std::time::Instant::now();
-    let mut learned =
-        match GroupedConstraints::learn(jacobian.view(), ds.u.view(), ds.group.as_deref(), &params)
-        {
-            // Each array's squares are finite, but `v = J u` can still overflow `M`.
-            Err(nullspace_constraints::Error::Overflow { .. }) => bail!(
-                "{file}: `jacobian` and `u`: values too large together (overflow): \
-                 M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \
-                 |jacobian| is {:.3e}, the largest |u| {:.3e}; rescale the data",
-                crate::scale::largest(jacobian.as_slice()).1,
-                crate::scale::largest(ds.u.as_slice()).1,
-            ),
-            r => r.context("learning the constraints")?,
-        };
+    let mut learner = GroupedLearner::new(t, q, args.method);
+    let (mut u_sq, mut j_sq) = (Squares::default(), Squares::default());
+    {
+        let arrays = [Array::U, Array::Jacobian, Array::Group];
+        let mut blocks = file.blocks(&arrays, BLOCK_ROWS).context(reading.clone())?;
+        while let Some(b) = blocks.next_block().context(reading.clone())? {
+            u_sq.add(b.u);
+            j_sq.add(b.jacobian);
+            let jac = StackRef::new(b.jacobian, b.len, t, q)?;
+            learner.push(jac, b.u, b.group).context("learning the constraints")?;
+        }
+    }
+    u_sq.check("u", q)
+        .and_then(|()| j_sq.check("jacobian", t * q))
+        .with_context(|| name.clone())?;
+    anyhow::ensure!(!file.is_empty(), "{name} holds no samples");
+    let mut learned = match learner.learn(&params) {
+        // Each array's squares are finite, but `v = J u` can still overflow `M`.
+        Err(nullspace_constraints::Error::Overflow { .. }) => bail!(
+            "{name}: `jacobian` and `u`: values too large together (overflow): \
+             M = sum (J u)(J u)^T exceeds the largest f64 (about 1.8e308); the largest \
+             |jacobian| is {:.3e}, the largest |u| {:.3e}; rescale the data",
+            j_sq.largest(),
+            u_sq.largest(),
+        ),
+        r => r.context("learning the constraints")?,
+    };
     let seconds = start.elapsed().as_secs_f64();
     // The metrics are an extra: ground truth that cannot be scored (a group of one
     // sample, say) is reported, not fatal, so the learned model is still written.
-    match scores(&ds, &learned) {
+    match scores(&mut file, &learned, t)? {
         Ok(s) => learned.set_scores(&s),
         Err(e) => say!("nPPE/nPOE not computed: {e:#}"),
     }

@@ -9,27 +9,61 @@
 
 use anyhow::bail;
 
+/// The sum of squares of an array and its largest `|value|`, gathered block by block
+/// (for data read in blocks); [`check_squares`] is one block.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Squares {
+    sum: f64,
+    /// Flat index and magnitude of the first largest `|value|`.
+    largest: (usize, f64),
+    seen: usize,
+}
+
+impl Squares {
+    /// Adds the next `values` of the array.
+    pub(crate) fn add(&mut self, values: &[f64]) {
+        for (i, v) in values.iter().enumerate() {
+            self.sum += v * v;
+            if v.abs() > self.largest.1 {
+                self.largest = (self.seen + i, v.abs());
+            }
+        }
+        self.seen += values.len();
+    }
+
+    /// The largest `|value|` so far (0 when empty).
+    pub(crate) fn largest(&self) -> f64 {
+        self.largest.1
+    }
+
+    /// Refuses the array `name` (one sample per `per_sample` entries) when the sum of the
+    /// squares of its entries overflows f64.
+    pub(crate) fn check(&self, name: &str, per_sample: usize) -> anyhow::Result<()> {
+        if self.sum.is_finite() {
+            return Ok(());
+        }
+        let (index, value) = self.largest;
+        bail!(
+            "`{name}`: values too large (overflow): the sum of their squares exceeds the largest \
+             f64 (about 1.8e308); the largest |{name}| is {value:.3e}, at sample {}; rescale the data",
+            index / per_sample.max(1)
+        )
+    }
+}
+
 /// The position and magnitude of the largest `|value|` (`(0, 0.0)` when empty).
 pub(crate) fn largest(values: &[f64]) -> (usize, f64) {
-    values
-        .iter()
-        .enumerate()
-        .fold((0, 0.0), |best, (i, v)| if v.abs() > best.1 { (i, v.abs()) } else { best })
+    let mut s = Squares::default();
+    s.add(values);
+    s.largest
 }
 
 /// Refuses the array `name` (one sample per `per_sample` entries) when the sum of the
 /// squares of its entries overflows f64.
 pub(crate) fn check_squares(name: &str, values: &[f64], per_sample: usize) -> anyhow::Result<()> {
-    let sum: f64 = values.iter().map(|v| v * v).sum();
-    if sum.is_finite() {
-        return Ok(());
-    }
-    let (index, value) = largest(values);
-    bail!(
-        "`{name}`: values too large (overflow): the sum of their squares exceeds the largest \
-         f64 (about 1.8e308); the largest |{name}| is {value:.3e}, at sample {}; rescale the data",
-        index / per_sample.max(1)
-    )
+    let mut s = Squares::default();
+    s.add(values);
+    s.check(name, per_sample)
 }
 
 /// A metric that came out infinite or NaN: its inputs are finite, so a squared distance

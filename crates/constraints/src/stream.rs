@@ -79,9 +79,8 @@ fn runs(n: usize, groups: Option<&[i64]>) -> impl Iterator<Item = (i64, usize, u
             return None;
         }
         let g = groups.map_or(0, |g| g[start]);
-        let end = groups.map_or(n, |gs| {
-            gs[start..].iter().position(|&x| x != g).map_or(n, |k| start + k)
-        });
+        let end = groups
+            .map_or(n, |gs| gs[start..].iter().position(|&x| x != g).map_or(n, |k| start + k));
         let run = (g, start, end);
         start = end;
         Some(run)

@@ -124,3 +124,44 @@ fn the_model_goes_through_a_unique_temporary_that_never_outlives_the_run() {
     assert_eq!(listing(dir.path()), ["blocked.json", "m.json", "m.json.tmp", "w.npz"]);
     assert_eq!(listing(&blocked), ["keep"]);
 }
+
+/// The model the library learns and scores with the whole data set in memory.
+fn in_memory(data: &std::path::Path, params: &nullspace_constraints::ConstraintParams) -> String {
+    use nullspace_constraints::{ConstraintTruth, GroupedConstraints};
+    let ds = nullspace_data::read(data).unwrap();
+    let jac = ds.jacobian.as_ref().unwrap().view();
+    let mut learned =
+        GroupedConstraints::learn(jac, ds.u.view(), ds.group.as_deref(), params).unwrap();
+    let (pi, ns_u) = (ds.pi.as_ref().unwrap(), ds.ns_u.as_ref().unwrap());
+    let truth = ConstraintTruth { pi: pi.view(), ns_u: ns_u.view(), u: ds.u.view() };
+    let scores = learned.scores(jac, ds.group.as_deref(), &truth).unwrap();
+    learned.set_scores(&scores);
+    learned.to_json().unwrap()
+}
+
+#[test]
+fn the_streamed_file_gives_the_in_memory_model_byte_for_byte() {
+    use nullspace_constraints::{ConstraintMethod, ConstraintParams};
+    let dir = tempfile::tempdir().unwrap();
+    // More samples than a block of the streamed read, so that blocks split the groups.
+    let data = dir.path().join("w.npz");
+    let args = ["--configs", "90", "--constraints", "3", "--points", "40", "--seed", "4"];
+    run_ok(&mut crate::simulate::simulate("wiping", &args, &data));
+    let bin = dir.path().join("w.bin");
+    nullspace_data::write(&bin, &nullspace_data::read(&data).unwrap()).unwrap();
+    for (method, name) in
+        [(ConstraintMethod::AlNewton, "al-newton"), (ConstraintMethod::Eigen, "eigen")]
+    {
+        let params = ConstraintParams { method, rows: Some(3), seed: 1, ..Default::default() };
+        let expected = in_memory(&data, &params);
+        for file in [&data, &bin] {
+            let model = dir.path().join("m.json");
+            run_ok(&mut learn_with(
+                file,
+                &model,
+                &["--rows", "3", "--method", name, "--seed", "1"],
+            ));
+            assert_eq!(std::fs::read_to_string(&model).unwrap(), expected, "{}", file.display());
+        }
+    }
+}

@@ -5,3 +5,4 @@ mod common;
 mod groups;
 mod learners;
 mod properties;
+mod stream;

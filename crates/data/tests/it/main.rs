@@ -7,3 +7,4 @@ mod files;
 mod mangled;
 mod npz_compat;
 mod roundtrip;
+mod stream;
