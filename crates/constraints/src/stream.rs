@@ -4,9 +4,9 @@
 //!
 //! Blocks may split a group, and groups may come in any order and interleave. The results
 //! do not depend on how the samples are cut into blocks, bit for bit: each group's samples
-//! reach its [`Problem`] in whole chunks of the accumulation kernel (the remainder is held
-//! until the next block or the end), which are the chunks one call with all of the group's
-//! samples makes; the score sums run over each group's samples in order.
+//! reach its [`Problem`] one chunk of the accumulation kernel (128 samples) per call, the
+//! remainder held until the next block or the end; the score sums run over each group's
+//! samples in order.
 
 use std::collections::BTreeMap;
 
@@ -217,15 +217,16 @@ impl GroupedLearner {
                 pending.u.clear();
             }
         }
-        // Whole chunks straight from the block, without a copy.
-        let whole = (n - k) / CHUNK * CHUNK;
-        if whole > 0 {
+        // Whole chunks straight from the block, without a copy, one call each: the
+        // kernel sums the last sample of a call on its own, so calls must end where they
+        // would whatever the blocks (on chunk boundaries and at the group's end).
+        while n - k >= CHUNK {
             pending.problem.extend_row_major(
                 q,
-                &jac[k * t * q..(k + whole) * t * q],
-                &u[k * q..(k + whole) * q],
+                &jac[k * t * q..(k + CHUNK) * t * q],
+                &u[k * q..(k + CHUNK) * q],
             )?;
-            k += whole;
+            k += CHUNK;
         }
         if k < n {
             if pending.u.capacity() == 0 {

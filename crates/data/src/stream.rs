@@ -259,6 +259,8 @@ impl SampleFile {
 
     fn open_npz(path: &Path) -> Result<SampleFile, Error> {
         let mut archive = open_archive(path)?;
+        // What a member read whole may reserve: never more than the file holds.
+        let file_len = usize::try_from(std::fs::metadata(path)?.len()).unwrap_or(usize::MAX);
         // The arrays in the order the whole-file reader converts them, with their ranks.
         let mut headers = Vec::new();
         for (array, r, expected) in [
@@ -284,10 +286,10 @@ impl SampleFile {
             rank(array, &header, r, expected)?;
             headers.push((array, Some((header, used, elem))));
         }
-        let lambda = npz::read_member(&mut archive, usize::MAX, "lambda")?
+        let lambda = npz::read_member(&mut archive, file_len, "lambda")?
             .map(|r| npz::to_stack("lambda", r, "(G, s, t)"))
             .transpose()?;
-        npz::to_meta(npz::read_member(&mut archive, usize::MAX, "meta")?)?;
+        npz::to_meta(npz::read_member(&mut archive, file_len, "meta")?)?;
         let shape_of = |name: &str| {
             headers
                 .iter()
@@ -319,7 +321,7 @@ impl SampleFile {
             };
             members[array.slot()] = Some(if header.fortran() {
                 // Column-major: a block of rows is spread over the whole member.
-                let raw = npz::read_member(&mut archive, usize::MAX, name)?
+                let raw = npz::read_member(&mut archive, file_len, name)?
                     .ok_or(Error::MissingArray { array: name.into() })?;
                 Member::Held(held(array, raw)?)
             } else {

@@ -10,7 +10,8 @@ use nullspace_data::StackRef;
 
 use crate::common::wiping;
 
-/// Three wiping sets with ids 5, 0, 2 in runs of 37, 5 and 130 samples, revisited.
+/// Three wiping sets with ids 5, 0, 2 in runs of 37, 5 and 300 samples (blocks split the
+/// last into several chunks), revisited.
 struct Mixed {
     jac: Vec<f64>,
     u: Vec<f64>,
@@ -20,7 +21,7 @@ struct Mixed {
 
 fn mixed() -> Mixed {
     let sets =
-        [(5i64, wiping(300, 11), 37usize), (0, wiping(300, 12), 5), (2, wiping(300, 13), 130)];
+        [(5i64, wiping(300, 11), 37usize), (0, wiping(300, 12), 5), (2, wiping(300, 13), 300)];
     let mut next = [0usize; 3];
     let mut m = Mixed { jac: Vec::new(), u: Vec::new(), pi: Vec::new(), groups: Vec::new() };
     while next.iter().any(|&k| k < 300) {
