@@ -226,7 +226,7 @@ pub(crate) fn decode(
             )
         };
     }
-    debug_assert!(bytes.len() % elem.size() == 0);
+    debug_assert!(bytes.len().is_multiple_of(elem.size()));
     Ok(match elem {
         Elem::F64 => Values::Float(decode_f64(bytes, big_endian)),
         Elem::F32 => Values::Float(

@@ -425,7 +425,7 @@ impl SampleFile {
                             &mut std::io::sink(),
                         )
                         .map_err(|e| npz_err(array.name(), e))?;
-                        Source::Zip { file, elem: *elem, big_endian: *big_endian }
+                        Source::Zip { file: Box::new(file), elem: *elem, big_endian: *big_endian }
                     }
                 };
                 columns.push(Column { array, width, source });
@@ -461,7 +461,7 @@ fn held(array: Array, raw: RawArray) -> Result<Held, Error> {
 }
 
 enum Source<'a> {
-    Zip { file: ZipFile<'a>, elem: Elem, big_endian: bool },
+    Zip { file: Box<ZipFile<'a>>, elem: Elem, big_endian: bool },
     Floats(&'a [f64]),
     Ints(&'a [i64]),
 }
