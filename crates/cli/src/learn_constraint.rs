@@ -1,6 +1,7 @@
 //! `nullspace learn-constraint`: learn `Lambda` of each constraint set of a data file
 //! (Section III), write the learned constraints as JSON (`docs/constraints.md`) and print the fit
-//! reports, with nPPE / nPOE (eq. 7-8) when the file holds the ground truth.
+//! reports, with nPPE / nPOE (eq. 7-8) when the file holds the ground truth. An `.npz`
+//! file is read in blocks (`nullspace_data::stream`), so its size is not bounded by memory.
 
 use std::path::PathBuf;
 
