@@ -427,3 +427,35 @@ impl GroupedScorer<'_> {
         Ok(out)
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_cover_the_block_in_order() {
+        let g = [3, 3, 0, 0, 0, 3, 1];
+        let r: Vec<_> = runs(g.len(), Some(&g)).collect();
+        assert_eq!(r, [(3, 0, 2), (0, 2, 5), (3, 5, 6), (1, 6, 7)]);
+        assert_eq!(runs(4, None).collect::<Vec<_>>(), [(0, 0, 4)]);
+        assert_eq!(runs(0, None).count(), 0);
+    }
+
+    #[test]
+    fn a_group_gets_one_call_per_chunk_whatever_the_blocks() {
+        // the pending samples of a group reach its problem only in whole chunks
+        let (t, q) = (3, 2);
+        let n = 2 * CHUNK + 9;
+        let jac: Vec<f64> = (0..n * t * q).map(|k| ((k * 7 % 11) as f64) - 5.0).collect();
+        let u: Vec<f64> = (0..n * q).map(|k| (k % 5) as f64 - 2.0).collect();
+        let mut learner = GroupedLearner::new(t, q, ConstraintMethod::Eigen);
+        for (a, b) in [(0, 5), (5, CHUNK + 3), (CHUNK + 3, n)] {
+            let block = StackRef::new(&jac[a * t * q..b * t * q], b - a, t, q).unwrap();
+            learner.push(block, &u[a * q..b * q], None).unwrap();
+            let pending = &learner.groups[&0];
+            assert_eq!(pending.problem.len() % CHUNK, 0);
+            assert_eq!(pending.problem.len() + pending.u.len() / q, b);
+        }
+    }
+}
