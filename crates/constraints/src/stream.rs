@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 
 use faer::MatRef;
 use nullspace_data::StackRef;
+use nullspace_eval::RunningError;
 
 use crate::error::{Error, Result};
 use crate::groups::{at_sample, ConstraintScores, GroupConstraint, GroupedConstraints};
@@ -273,17 +274,9 @@ struct ScoreSums {
     /// First sample of the group (for [`Error::UnknownGroup`]).
     first: usize,
     known: bool,
-    n: usize,
-    /// Welford's running mean and sum of squared deviations of each column of `u`.
-    mean: Vec<f64>,
-    m2: Vec<f64>,
-    /// `sum_n ||ns_u_n - N̂_n pi_n||^2` and `sum_n ||ns_u_n - N̂_n ns_u_n||^2`.
-    pi_err: f64,
-    ns_err: f64,
-    /// Largest `|.|` of `ns_u`, `N̂ pi` and `N̂ ns_u` (which one overflowed).
-    max_ns: f64,
-    max_npi: f64,
-    max_nns: f64,
+    /// `||ns_u_n - N̂_n pi_n||^2` and `||ns_u_n - N̂_n ns_u_n||^2`, over `var(u)`.
+    nppe: RunningError,
+    npoe: RunningError,
 }
 
 /// nPPE and nPOE (eq. 7-8) of learned constraints, gathered block by block: per group,
@@ -344,40 +337,19 @@ impl GroupedScorer<'_> {
             let sums = self.groups.entry(g).or_insert_with(|| ScoreSums {
                 first,
                 known: self.model.model_of(g).is_ok(),
-                n: 0,
-                mean: vec![0.0; q],
-                m2: vec![0.0; q],
-                pi_err: 0.0,
-                ns_err: 0.0,
-                max_ns: 0.0,
-                max_npi: 0.0,
-                max_nns: 0.0,
+                nppe: RunningError::new(q),
+                npoe: RunningError::new(q),
             });
             let Ok(model) = self.model.model_of(g) else { continue };
             for i in a..b {
-                sums.n += 1;
-                let count = sums.n as f64;
-                for (k, &x) in u[i * q..(i + 1) * q].iter().enumerate() {
-                    let delta = x - sums.mean[k];
-                    sums.mean[k] += delta / count;
-                    sums.m2[k] += delta * (x - sums.mean[k]);
-                }
                 let j = MatRef::from_row_major_slice(jacobians.block(i), t, q);
-                let ns = &ns_u[i * q..(i + 1) * q];
-                for (v, err, largest) in [
-                    (&pi[i * q..(i + 1) * q], &mut sums.pi_err, &mut sums.max_npi),
-                    (ns, &mut sums.ns_err, &mut sums.max_nns),
-                ] {
+                let (ns, u) = (&ns_u[i * q..(i + 1) * q], &u[i * q..(i + 1) * q]);
+                for (v, sum) in [(&pi[i * q..(i + 1) * q], &mut sums.nppe), (ns, &mut sums.npoe)] {
                     model
                         .project_into(j, v, &mut self.out, &mut self.ws)
                         .map_err(|e| at_sample(e, self.samples + i))?;
-                    for (a, b) in ns.iter().zip(&self.out) {
-                        let d = a - b;
-                        *err += d * d;
-                        *largest = largest.max(b.abs());
-                    }
+                    sum.push(ns, &self.out, u);
                 }
-                sums.max_ns = ns.iter().fold(sums.max_ns, |m, x| m.max(x.abs()));
             }
         }
         self.samples += n;
@@ -392,36 +364,13 @@ impl GroupedScorer<'_> {
     /// samples, `u` of zero variance, or sums that overflow, naming the argument as
     /// `nullspace_eval::nppe` and `npoe` do.
     pub fn finish(self) -> Result<Vec<(i64, ConstraintScores)>> {
-        use nullspace_eval::Error as Metric;
         let mut out = Vec::with_capacity(self.groups.len());
         for (g, s) in self.groups {
             if !s.known {
                 return Err(Error::UnknownGroup { group: g, sample: s.first });
             }
-            let normalised = |names: [&'static str; 3], err: f64, max_b: f64| -> Result<f64> {
-                if s.n < 2 {
-                    return Err(Metric::TooFewSamples { what: names[0], found: s.n }.into());
-                }
-                let var = s.m2.iter().sum::<f64>() / (s.n - 1) as f64;
-                if !var.is_finite() {
-                    return Err(Metric::Overflow { what: names[2] }.into());
-                }
-                if var == 0.0 {
-                    return Err(Metric::ZeroVariance { what: names[2] }.into());
-                }
-                let msd = err / s.n as f64;
-                if !msd.is_finite() {
-                    let what = if s.max_ns > max_b { names[0] } else { names[1] };
-                    return Err(Metric::Overflow { what }.into());
-                }
-                let value = msd / var;
-                if !value.is_finite() {
-                    return Err(Metric::Overflow { what: names[2] }.into());
-                }
-                Ok(value)
-            };
-            let nppe = normalised(["N pi", "learned N pi", "u"], s.pi_err, s.max_npi)?;
-            let npoe = normalised(["ns_u", "learned N ns_u", "u"], s.ns_err, s.max_nns)?;
+            let nppe = s.nppe.value(["N pi", "learned N pi", "u"])?;
+            let npoe = s.npoe.value(["ns_u", "learned N ns_u", "u"])?;
             out.push((g, ConstraintScores { nppe, npoe }));
         }
         Ok(out)

@@ -204,6 +204,80 @@ fn normalised(
     finite(msd / var, names[2])
 }
 
+/// [`nppe`]-style normalised error `mean ‖a_n − b_n‖² / total_variance(normaliser)` gathered
+/// sample by sample, for data that arrive in blocks (a file read in pieces). One pass: the
+/// variance by Welford's update, so the value can differ from the batch functions' two-pass
+/// variance in the last bits; the errors are theirs.
+#[derive(Debug, Clone)]
+pub struct RunningError {
+    n: usize,
+    /// Running mean and sum of squared deviations of each column of the normaliser.
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+    /// `sum_n ‖a_n − b_n‖²`.
+    squared: f64,
+    /// Largest `|.|` of `a` and of `b` (which one overflowed).
+    max_a: f64,
+    max_b: f64,
+}
+
+impl RunningError {
+    /// No samples yet, of `dim` columns.
+    pub fn new(dim: usize) -> Self {
+        Self {
+            n: 0,
+            mean: vec![0.0; dim],
+            m2: vec![0.0; dim],
+            squared: 0.0,
+            max_a: 0.0,
+            max_b: 0.0,
+        }
+    }
+
+    /// Adds one sample's `a_n`, `b_n` and normaliser row.
+    ///
+    /// # Panics
+    /// If the rows are not all of the length given to [`Self::new`] (a programming error,
+    /// not a data error).
+    pub fn push(&mut self, a: &[f64], b: &[f64], normaliser: &[f64]) {
+        assert!(a.len() == self.mean.len() && b.len() == a.len() && normaliser.len() == a.len());
+        self.n += 1;
+        let count = self.n as f64;
+        for ((mean, m2), &x) in self.mean.iter_mut().zip(&mut self.m2).zip(normaliser) {
+            let delta = x - *mean;
+            *mean += delta / count;
+            *m2 += delta * (x - *mean);
+        }
+        for (x, y) in a.iter().zip(b) {
+            let d = x - y;
+            self.squared += d * d;
+            self.max_a = self.max_a.max(x.abs());
+            self.max_b = self.max_b.max(y.abs());
+        }
+    }
+
+    /// The normalised error, with the arguments named in errors as `[a, b, normaliser]`.
+    ///
+    /// # Errors
+    /// As [`nppe`]: fewer than two samples, a normaliser of zero variance, or sums that
+    /// overflow.
+    pub fn value(&self, names: [&'static str; 3]) -> Result<f64, Error> {
+        if self.n < 2 {
+            return Err(Error::TooFewSamples { what: names[0], found: self.n });
+        }
+        let var = finite(self.m2.iter().sum::<f64>() / (self.n - 1) as f64, names[2])?;
+        if var == 0.0 {
+            return Err(Error::ZeroVariance { what: names[2] });
+        }
+        let msd = self.squared / self.n as f64;
+        if !msd.is_finite() {
+            let what = if self.max_a > self.max_b { names[0] } else { names[1] };
+            return Err(Error::Overflow { what });
+        }
+        finite(msd / var, names[2])
+    }
+}
+
 /// Normalised Unconstrained Policy Error (eq. 4): `mean ‖π_n − π̂_n‖² / var(π)`.
 pub fn nupe(pi: MatRef<'_, f64>, pi_hat: MatRef<'_, f64>) -> Result<f64, Error> {
     normalised(["pi", "pi_hat", "pi"], pi, pi_hat, pi)
@@ -367,6 +441,36 @@ pub fn policy_scores(
 mod tests {
     use super::*;
     use faer::mat;
+
+    #[test]
+    fn running_error_agrees_with_the_batch_metric_and_names_the_same_inputs() {
+        // Values far from zero, where a one-pass variance done naively would lose digits.
+        let a = Mat::from_fn(50, 3, |i, j| 1e3 + ((i * 7 + j * 3) % 11) as f64);
+        let b = Mat::from_fn(50, 3, |i, j| a[(i, j)] + 0.1 * ((i + j) % 5) as f64 - 0.2);
+        let u = Mat::from_fn(50, 3, |i, j| 1e4 + ((i * 5 + j) % 13) as f64 * 0.5);
+        let mut running = RunningError::new(3);
+        let row = |m: &Mat<f64>, i: usize| -> Vec<f64> { (0..3).map(|j| m[(i, j)]).collect() };
+        for i in 0..50 {
+            running.push(&row(&a, i), &row(&b, i), &row(&u, i));
+        }
+        let names = ["N pi", "learned N pi", "u"];
+        let batch = nppe(a.as_ref(), b.as_ref(), u.as_ref()).unwrap();
+        let streamed = running.value(names).unwrap();
+        assert!((streamed - batch).abs() <= 1e-12 * batch, "{streamed:e} against {batch:e}");
+        // The batch function's errors, for the same inputs.
+        let mut one = RunningError::new(3);
+        one.push(&row(&a, 0), &row(&b, 0), &row(&u, 0));
+        assert_eq!(one.value(names), Err(Error::TooFewSamples { what: "N pi", found: 1 }));
+        let mut flat = RunningError::new(3);
+        for i in 0..3 {
+            flat.push(&row(&a, i), &row(&b, i), &[1.0, 2.0, 3.0]);
+        }
+        assert_eq!(flat.value(names), Err(Error::ZeroVariance { what: "u" }));
+        let mut huge = RunningError::new(1);
+        huge.push(&[1e200], &[1.0], &[0.0]);
+        huge.push(&[0.0], &[0.0], &[1.0]);
+        assert_eq!(huge.value(names), Err(Error::Overflow { what: "N pi" }));
+    }
 
     #[test]
     fn policy_scores_agree_with_the_metrics_on_projected_rows() {
