@@ -76,8 +76,8 @@ pub use error::{Error, Result};
 pub use fields::{Allocation, FieldParams, FieldReport, ReceptiveFields, WeightTable, WidthRule};
 pub use kmeans::{kmeans, KMeans, KMeansParams};
 pub use policy::{
-    fit_shared, ModelReport, Policy, PolicyFit, PolicyMethod, PolicyModel, PolicyParams,
-    PolicyReport, PolicyTiming, Projection, SharedFit,
+    fit_shared, CclWeighting, ModelReport, Policy, PolicyFit, PolicyMethod, PolicyModel,
+    PolicyParams, PolicyReport, PolicyTiming, Projection, SharedFit,
 };
 pub use select::{Candidate, FoldUnit, SelectionParams, SelectionReport, SelectionRule};
 

@@ -82,6 +82,34 @@ impl PolicyModel {
     }
 }
 
+/// How the samples of a CCL fit ([`Projection::Ccl`]) are weighted. CPL's projectors do
+/// not come from the sample itself, so its samples always count equally.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CclWeighting {
+    /// Every sample counts equally: the objective of the paper and of the CCL toolbox's
+    /// `ccl_learnp_pi`.
+    #[default]
+    Uniform,
+    /// Sample `n` weighted by `||ns_u_n||^2`. CCL takes the direction `û_n` of the noisy
+    /// `ns_u_n` as the sample's constraint; noise `e` tilts it by about `|e| / ||ns_u_n||`,
+    /// so the residual at the true policy has variance about
+    /// `sigma^2 ||pi||^2 / ||ns_u_n||^2`. A sample whose motion is near the noise level has
+    /// a random direction and, unweighted, a residual of order `||pi||^2` that dominates
+    /// the fit. These weights are the inverse of that variance (for a policy of roughly
+    /// constant magnitude): the objective becomes `sum (||ns_u_n||^2 - ns_u_nᵀ pî)^2`.
+    SquaredNorm,
+}
+
+impl CclWeighting {
+    /// The weight of a sample of target `u` fitted through `projection`.
+    pub(crate) fn weight(self, u: &[f64], projection: &Projection<'_>) -> f64 {
+        match (self, projection) {
+            (CclWeighting::SquaredNorm, Projection::Ccl) => u.iter().map(|v| v * v).sum(),
+            _ => 1.0,
+        }
+    }
+}
+
 /// Parameters of one policy fit with a fixed ridge ([`PolicyParams::fit`]); choosing them
 /// from the data is [`crate::SelectionParams`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -93,6 +121,9 @@ pub struct PolicyParams {
     pub model: PolicyModel,
     /// Fit the local models on the rayon pool (results do not change).
     pub parallel: bool,
+    /// How CCL's samples are weighted (CPL ignores it).
+    #[serde(default)]
+    pub ccl_weighting: CclWeighting,
 }
 
 /// Default relative ridge of LWCPL (the sensitivity sweep in `docs/policy.md`).
@@ -106,7 +137,12 @@ pub const DEFAULT_RIDGE: f64 = DEFAULT_RIDGE_CPL;
 
 impl Default for PolicyParams {
     fn default() -> Self {
-        Self { ridge: DEFAULT_RIDGE, model: PolicyModel::LocalLinear, parallel: false }
+        Self {
+            ridge: DEFAULT_RIDGE,
+            model: PolicyModel::LocalLinear,
+            parallel: false,
+            ccl_weighting: CclWeighting::Uniform,
+        }
     }
 }
 
@@ -134,6 +170,9 @@ pub struct PolicyReport {
     pub model: PolicyModel,
     /// The relative ridge used.
     pub ridge: f64,
+    /// How CCL's samples were weighted.
+    #[serde(default)]
+    pub ccl_weighting: CclWeighting,
     /// How the ridge, width and model were chosen, when they were (by
     /// [`crate::SelectionParams::fit`]).
     pub selection: Option<SelectionReport>,
@@ -215,6 +254,7 @@ pub(crate) struct TrainingSet<'a> {
     pub(crate) q: usize,
     pub(crate) method: PolicyMethod,
     pub(crate) projection: Projection<'a>,
+    pub(crate) ccl_weighting: CclWeighting,
 }
 
 /// Samples per GEMM chunk when accumulating the normal equations.
@@ -307,7 +347,13 @@ impl Targets {
     }
 }
 
-pub(crate) fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Targets {
+/// The targets of every sample, each scaled by its [`CclWeighting::weight`].
+pub(crate) fn targets(
+    ns_u: &[f64],
+    q: usize,
+    projection: &Projection<'_>,
+    weighting: CclWeighting,
+) -> Targets {
     let n = ns_u.len() / q;
     let pg = q * (q + 1) / 2;
     let mut gram = vec![0.0; n * pg];
@@ -329,13 +375,16 @@ pub(crate) fn targets(ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Ta
             Projection::Ccl => {
                 let norm2: f64 = u.iter().map(|v| v * v).sum();
                 if norm2 > f64::MIN_POSITIVE {
+                    let w = weighting.weight(u, projection);
                     for a in 0..q {
                         for b in a..q {
-                            g[packed(a, b, q)] = u[a] * u[b] / norm2;
+                            g[packed(a, b, q)] = w * u[a] * u[b] / norm2;
                         }
                     }
                     // P ns_u = ns_u since û is parallel to ns_u.
-                    h.copy_from_slice(u);
+                    for (h, v) in h.iter_mut().zip(u) {
+                        *h = w * v;
+                    }
                 }
             }
         }
@@ -408,7 +457,7 @@ impl PolicyParams {
         let q = data.q;
         let n = data.us.len() / q;
         let t0 = Instant::now();
-        let targets = targets(&data.us, q, &data.projection);
+        let targets = targets(&data.us, q, &data.projection, data.ccl_weighting);
         let features = Features::of(table, n);
         let mut system = GlobalSystem::zeros(fields.len(), q);
         system.add_samples(&features, &targets, 0..n);
@@ -427,6 +476,7 @@ impl PolicyParams {
             method: data.method,
             model: PolicyModel::GlobalRbf,
             ridge: self.ridge,
+            ccl_weighting: self.ccl_weighting,
             selection: None,
             models,
             pairs: table.pairs(),
@@ -496,7 +546,7 @@ impl PolicyParams {
         };
         let xs = to_row_major("states x", x)?;
         let us = to_row_major("ns_u", ns_u)?;
-        Ok(TrainingSet { xs, us, q, method, projection })
+        Ok(TrainingSet { xs, us, q, method, projection, ccl_weighting: self.ccl_weighting })
     }
 
     /// One weighted least-squares fit per receptive field.
@@ -584,12 +634,14 @@ fn check_table(table: &WeightTable, fields: &ReceptiveFields, samples: usize) ->
     Ok(())
 }
 
-/// Which target set a fit's projection gives: CCL's targets depend on the data only; CPL's
-/// on its projector stack (the same stack, by address, gives the same targets).
-fn target_key(projection: &Projection<'_>) -> Option<(usize, usize)> {
-    match projection {
-        Projection::Ccl => None,
-        Projection::Cpl(p) => Some((p.as_slice().as_ptr() as usize, p.as_slice().len())),
+/// Which target set a fit gives: CCL's targets depend on the data and the weighting only;
+/// CPL's on its projector stack (the same stack, by address, gives the same targets).
+fn target_key(data: &TrainingSet<'_>) -> (CclWeighting, Option<(usize, usize)>) {
+    match data.projection {
+        Projection::Ccl => (data.ccl_weighting, None),
+        Projection::Cpl(p) => {
+            (CclWeighting::Uniform, Some((p.as_slice().as_ptr() as usize, p.as_slice().len())))
+        }
     }
 }
 
@@ -615,16 +667,16 @@ fn fit_local_shared(
         return Ok(Vec::new());
     };
     let q = first.q;
-    let mut keys: Vec<Option<(usize, usize)>> = Vec::new();
+    let mut keys: Vec<(CclWeighting, Option<(usize, usize)>)> = Vec::new();
     let mut sets: Vec<Targets> = Vec::new();
     let mut set_of = Vec::with_capacity(fits.len());
     for (data, _) in fits {
-        let key = target_key(&data.projection);
+        let key = target_key(data);
         let j = match keys.iter().position(|k| *k == key) {
             Some(j) => j,
             None => {
                 keys.push(key);
-                sets.push(targets(&data.us, q, &data.projection));
+                sets.push(targets(&data.us, q, &data.projection, data.ccl_weighting));
                 keys.len() - 1
             }
         };
@@ -696,6 +748,7 @@ fn fit_local_shared(
                 method: data.method,
                 model: PolicyModel::LocalLinear,
                 ridge: params.ridge,
+                ccl_weighting: params.ccl_weighting,
                 selection: None,
                 models,
                 pairs: table.pairs(),
@@ -1247,7 +1300,7 @@ mod tests {
         let data = PolicyParams::default()
             .training_set(x.as_ref(), u.as_ref(), Projection::Ccl, 2)
             .unwrap();
-        let tg = targets(&data.us, 3, &data.projection);
+        let tg = targets(&data.us, 3, &data.projection, data.ccl_weighting);
         let zs = f.standardise_rows(&data.xs);
         let problems = LocalProblems { fields: &f, zs: &zs, targets: &tg, q: 3 };
         let mut ws = Workspace::new(3, 3);

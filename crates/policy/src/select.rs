@@ -6,7 +6,8 @@
 //! samples the fit did not see (`R_n = N̂_n` for CPL, `P_n = û_n û_nᵀ` for CCL, whose
 //! residual is nCCE's numerator), relative to the same sum for `pî = 0`. A score near 1
 //! means the policy predicts held-out data no better than zero
-//! ([`SelectionReport::poor_fit`]).
+//! ([`SelectionReport::poor_fit`]). CCL's samples carry the weights of
+//! [`SelectionParams::ccl_weighting`] in both sums, as in the fits.
 //!
 //! Folds are constraint groups when there are several (a held-out group is a constraint the
 //! fit has not seen, as a new task would be), else samples. They are dealt from a seeded
@@ -44,8 +45,8 @@ use crate::error::{Error, Result};
 use crate::fields::{Allocation, FieldParams, ReceptiveFields, WeightTable, WidthRule};
 use crate::global::{predict_sample, Features, GlobalSystem};
 use crate::policy::{
-    LocalProblems, PolicyFit, PolicyModel, PolicyParams, Projection, Targets, TrainingSet,
-    Workspace,
+    CclWeighting, LocalProblems, PolicyFit, PolicyModel, PolicyParams, Projection, Targets,
+    TrainingSet, Workspace,
 };
 
 /// Default candidate ridges (relative to each normal matrix's mean diagonal).
@@ -103,6 +104,10 @@ pub struct SelectionParams {
     /// Cross-validation runs, each over its own deal of the folds (seeds `seed`,
     /// `seed + 1`, ...); the scores pool all of them.
     pub repeats: usize,
+    /// How CCL's samples are weighted, in the fits and in the scores (the held-out
+    /// residuals and those of predicting zero carry the same weights). The default,
+    /// [`CclWeighting::SquaredNorm`], unlike [`PolicyParams`]' (the paper's objective).
+    pub ccl_weighting: CclWeighting,
 }
 
 /// How [`SelectionParams::fit`] picks the winner from the scores.
@@ -130,6 +135,7 @@ impl Default for SelectionParams {
             rule: SelectionRule::Lowest,
             fold_fields: true,
             repeats: 1,
+            ccl_weighting: CclWeighting::SquaredNorm,
         }
     }
 }
@@ -273,7 +279,12 @@ impl SelectionParams {
                 x,
                 &self.field_params(model, width, fields, x.nrows(), ns_u.ncols()),
             )?;
-            let params = PolicyParams { ridge: self.ridges[0], model, parallel: self.parallel };
+            let params = PolicyParams {
+                ridge: self.ridges[0],
+                model,
+                parallel: self.parallel,
+                ccl_weighting: self.ccl_weighting,
+            };
             return params.fit(x, ns_u, projection, &rf);
         }
         let deals: Vec<Folds> = (0..self.repeats as u64)
@@ -284,7 +295,12 @@ impl SelectionParams {
         // Narrow fields are skipped only when there is something else to choose.
         let skip_starved = self.families().count() > 1;
         // What does not depend on the candidate: the checked data, each sample's targets.
-        let probe = PolicyParams { ridge: 0.0, parallel: self.parallel, ..Default::default() };
+        let probe = PolicyParams {
+            ridge: 0.0,
+            parallel: self.parallel,
+            ccl_weighting: self.ccl_weighting,
+            ..Default::default()
+        };
         let data = probe.training_set(x, ns_u, projection, x.ncols())?;
         let observed = Observed::of(&data);
         for model in [PolicyModel::LocalLinear, PolicyModel::GlobalRbf] {
@@ -336,7 +352,12 @@ impl SelectionParams {
         let chosen = self.choose(&candidates)?;
         let best = candidates[chosen];
         let rf = &placed[chosen / self.ridges.len()];
-        let params = PolicyParams { ridge: best.ridge, model: best.model, parallel: self.parallel };
+        let params = PolicyParams {
+            ridge: best.ridge,
+            model: best.model,
+            parallel: self.parallel,
+            ccl_weighting: self.ccl_weighting,
+        };
         let mut fit = params.fit(x, ns_u, projection, rf)?;
         fit.policy.set_selection(SelectionReport {
             folds: deals[0].folds,
@@ -566,15 +587,22 @@ impl Folds {
 struct Observed<'a> {
     data: &'a TrainingSet<'a>,
     targets: Targets,
-    /// `|ns_u_s|^2` of every sample.
+    /// `|ns_u_s|^2` of every sample, times its weight (as its targets).
     norms: Vec<f64>,
 }
 
 impl<'a> Observed<'a> {
     fn of(data: &'a TrainingSet<'a>) -> Self {
         let q = data.q;
-        let targets = crate::policy::targets(&data.us, q, &data.projection);
-        let norms = data.us.chunks_exact(q).map(|u| u.iter().map(|v| v * v).sum()).collect();
+        let targets = crate::policy::targets(&data.us, q, &data.projection, data.ccl_weighting);
+        let norms = data
+            .us
+            .chunks_exact(q)
+            .map(|u| {
+                let w = data.ccl_weighting.weight(u, &data.projection);
+                w * u.iter().map(|v| v * v).sum::<f64>()
+            })
+            .collect();
         Self { data, targets, norms }
     }
 }

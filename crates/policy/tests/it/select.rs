@@ -6,7 +6,7 @@ use faer::Mat;
 use nullspace_constraints::GroupedConstraints;
 use nullspace_eval::{policy_scores, PolicyTruth};
 use nullspace_policy::{
-    Allocation, FieldParams, PolicyModel, PolicyParams, Projection, ReceptiveFields,
+    Allocation, CclWeighting, FieldParams, PolicyModel, PolicyParams, Projection, ReceptiveFields,
     SelectionParams, SelectionRule, WidthRule,
 };
 use nullspace_sim::{generate_toy, ToyConfig, ToyPolicy};
@@ -25,15 +25,28 @@ fn toy(policy: ToyPolicy, samples: usize, seed: u64) -> nullspace_data::Dataset 
 }
 
 /// The global model against a least-squares solve of its explicit design matrix by QR:
-/// rows `(n, a)`, columns `(m, c)`, entries `beta_m(x_n) P_n[a, c]`, `P_n = û_n û_nᵀ`.
+/// rows `(n, a)`, columns `(m, c)`, entries `beta_m(x_n) P_n[a, c]`, `P_n = û_n û_nᵀ`;
+/// with CCL's `SquaredNorm` weighting, rows and targets of sample `n` times `|u_n|`.
 #[test]
 fn global_rbf_equals_least_squares_on_the_explicit_design() {
+    for ccl_weighting in [CclWeighting::Uniform, CclWeighting::SquaredNorm] {
+        global_rbf_against_qr(ccl_weighting);
+    }
+}
+
+fn global_rbf_against_qr(ccl_weighting: CclWeighting) {
     let d = toy(ToyPolicy::LimitCycle, 120, 4);
     let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
     let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
     let rf = fields(&x, 6, 1.0);
-    let params = PolicyParams { ridge: 0.0, model: PolicyModel::GlobalRbf, ..Default::default() };
+    let params = PolicyParams {
+        ridge: 0.0,
+        model: PolicyModel::GlobalRbf,
+        ccl_weighting,
+        ..Default::default()
+    };
     let policy = params.fit(x.as_ref(), u.as_ref(), Projection::Ccl, &rf).unwrap().policy;
+    assert_eq!(policy.report().ccl_weighting, ccl_weighting);
     let (n, k, q) = (d.len(), rf.len(), 2);
     let mut design = Mat::<f64>::zeros(n * q, k * q);
     let mut target = Mat::<f64>::zeros(n * q, 1);
@@ -46,11 +59,15 @@ fn global_rbf_equals_least_squares_on_the_explicit_design() {
         let total: f64 = w.iter().sum();
         let us = d.u.row(s);
         let norm2 = us[0] * us[0] + us[1] * us[1];
+        let root = match ccl_weighting {
+            CclWeighting::Uniform => 1.0,
+            CclWeighting::SquaredNorm => norm2.sqrt(),
+        };
         for a in 0..q {
-            target[(s * q + a, 0)] = us[a];
+            target[(s * q + a, 0)] = root * us[a];
             for m in 0..k {
                 for c in 0..q {
-                    design[(s * q + a, m * q + c)] = w[m] / total * us[a] * us[c] / norm2;
+                    design[(s * q + a, m * q + c)] = root * w[m] / total * us[a] * us[c] / norm2;
                 }
             }
         }
@@ -64,7 +81,7 @@ fn global_rbf_equals_least_squares_on_the_explicit_design() {
             let (ours, theirs) = (b[a * 3 + 2], solution[(m * q + a, 0)]);
             assert!(
                 (ours - theirs).abs() < 1e-7 * (1.0 + theirs.abs()),
-                "w[{m},{a}]: {ours} vs {theirs}"
+                "{ccl_weighting:?} w[{m},{a}]: {ours} vs {theirs}"
             );
         }
     }
@@ -74,7 +91,8 @@ fn global_rbf_equals_least_squares_on_the_explicit_design() {
 /// predicting the held-out group equal the selection's (which sums per-fold normal
 /// equations instead of refitting), and so do their standard errors; with
 /// `fold_fields` the brute force also places each fold's local fields on its training
-/// subset (the global model's are placed on all the data either way).
+/// subset (the global model's are placed on all the data either way). With CCL's
+/// `SquaredNorm` weighting both the refits and the residuals carry the weights `|u|^2`.
 #[test]
 fn selection_scores_equal_brute_force_refits() {
     let d = toy(ToyPolicy::Linear, 90, 8);
@@ -84,7 +102,12 @@ fn selection_scores_equal_brute_force_refits() {
     let fp = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
     let ridges = vec![1e-4, 1e-1];
     let pick = |m: &Mat<f64>, idx: &[usize]| Mat::from_fn(idx.len(), 2, |i, j| m[(idx[i], j)]);
-    for fold_fields in [false, true] {
+    for (fold_fields, ccl_weighting) in [
+        (false, CclWeighting::Uniform),
+        (true, CclWeighting::Uniform),
+        (false, CclWeighting::SquaredNorm),
+        (true, CclWeighting::SquaredNorm),
+    ] {
         for (model, local, global) in [
             (PolicyModel::LocalLinear, vec![0.8], vec![]),
             (PolicyModel::GlobalRbf, vec![], vec![0.8]),
@@ -95,6 +118,7 @@ fn selection_scores_equal_brute_force_refits() {
                 local_widths: local,
                 global_widths: global,
                 fold_fields,
+                ccl_weighting,
                 ..Default::default()
             };
             let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
@@ -112,7 +136,7 @@ fn selection_scores_equal_brute_force_refits() {
                     } else {
                         all_data_fields.clone()
                     };
-                    let params = PolicyParams { ridge, model, ..Default::default() };
+                    let params = PolicyParams { ridge, model, ccl_weighting, ..Default::default() };
                     let (xt, ut) = (pick(&x, &train), pick(&u, &train));
                     let p = params.fit(xt.as_ref(), ut.as_ref(), Projection::Ccl, &rf).unwrap();
                     let pred = p.policy.predict(pick(&x, &test).as_ref()).unwrap();
@@ -121,8 +145,12 @@ fn selection_scores_equal_brute_force_refits() {
                         let us = d.u.row(s);
                         let norm2 = us[0] * us[0] + us[1] * us[1];
                         let proj = (us[0] * pred[(i, 0)] + us[1] * pred[(i, 1)]) / norm2;
-                        residual += (0..2).map(|a| (us[a] - proj * us[a]).powi(2)).sum::<f64>();
-                        zero += norm2;
+                        let w = match ccl_weighting {
+                            CclWeighting::Uniform => 1.0,
+                            CclWeighting::SquaredNorm => norm2,
+                        };
+                        residual += w * (0..2).map(|a| (us[a] - proj * us[a]).powi(2)).sum::<f64>();
+                        zero += w * norm2;
                     }
                     per_fold.push((residual, zero));
                 }
@@ -132,7 +160,8 @@ fn selection_scores_equal_brute_force_refits() {
                 let mean = own.iter().sum::<f64>() / 3.0;
                 let se = (own.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / 2.0 / 3.0).sqrt();
                 let (score, ours_se) = (c.score.unwrap(), c.standard_error.unwrap());
-                let what = format!("{model:?} ridge {ridge} fold fields {fold_fields}");
+                let what =
+                    format!("{model:?} ridge {ridge} fold fields {fold_fields} {ccl_weighting:?}");
                 assert!((score - pooled).abs() < 1e-9, "{what}: {score} vs {pooled}");
                 assert!((ours_se - se).abs() < 1e-9, "{what}: SE {ours_se} vs {se}");
             }
@@ -203,50 +232,74 @@ fn selection_is_the_same_on_one_thread_and_two() {
     assert_eq!(run(1), run(2));
 }
 
-/// The CCL toolbox's 2-D toys (500 training and 500 test samples, noise 0.01), with our
-/// defaults, on seeds that were not used to choose the candidate lists. The toolbox's best
-/// learner scores nUPE / nCPE 7.6e-3 / 1.3e-3 (linear) and 6.5e-3 / 1.2e-3 (limit cycle)
-/// on such data (`docs/policy.md`): we must beat it on the linear policy, and the limit
-/// cycle, where we do not reliably match it, must stay within 2x.
+/// Mean test nUPE and nCPE of `params` on the CCL toolbox's 2-D toys (500 training and
+/// 500 test samples, noise 0.01) of `seeds`.
+fn toy_scores(policy: ToyPolicy, seeds: &[u64], params: &SelectionParams) -> (f64, f64) {
+    let (mut nupe, mut ncpe) = (0.0, 0.0);
+    for &seed in seeds {
+        let train = toy(policy, 500, seed);
+        let test = toy(policy, 500, seed + 1);
+        let fit = params
+            .fit(
+                train.x.view(),
+                train.u.view(),
+                Projection::Ccl,
+                train.group.as_deref(),
+                &FieldParams::default(),
+            )
+            .unwrap();
+        let truth = GroupedConstraints::from_lambdas(test.lambda.as_ref().unwrap().view()).unwrap();
+        let projectors =
+            truth.projectors(test.jacobian().unwrap().view(), test.group.as_deref()).unwrap();
+        let pred = fit.policy.predict(test.x.view()).unwrap();
+        let scores = policy_scores(
+            &PolicyTruth {
+                pi: test.pi.as_ref().unwrap().view(),
+                ns_u: test.ns_u.as_ref().unwrap().view(),
+                projectors: Some(projectors.view()),
+            },
+            pred.as_ref(),
+        )
+        .unwrap();
+        nupe += scores.nupe / seeds.len() as f64;
+        ncpe += scores.ncpe.unwrap() / seeds.len() as f64;
+    }
+    (nupe, ncpe)
+}
+
+/// The toys with our defaults, on seeds that were not used to choose them: at or below
+/// the toolbox's best learner, nUPE / nCPE 7.6e-3 / 1.3e-3 (linear) and 6.5e-3 / 1.2e-3
+/// (limit cycle) on such data (`docs/policy.md`).
 #[test]
 fn defaults_on_the_ccl_toys() {
     for (policy, nupe_max, ncpe_max) in
-        [(ToyPolicy::Linear, 7.6e-3, 1.3e-3), (ToyPolicy::LimitCycle, 1.3e-2, 2.4e-3)]
+        [(ToyPolicy::Linear, 7.6e-3, 1.3e-3), (ToyPolicy::LimitCycle, 6.5e-3, 1.2e-3)]
     {
-        let (mut nupe, mut ncpe) = (0.0, 0.0);
-        let seeds = [301u64, 303, 305];
-        for &seed in &seeds {
-            let train = toy(policy, 500, seed);
-            let test = toy(policy, 500, seed + 1);
-            let fit = SelectionParams { parallel: true, ..Default::default() }
-                .fit(
-                    train.x.view(),
-                    train.u.view(),
-                    Projection::Ccl,
-                    train.group.as_deref(),
-                    &FieldParams::default(),
-                )
-                .unwrap();
-            let truth =
-                GroupedConstraints::from_lambdas(test.lambda.as_ref().unwrap().view()).unwrap();
-            let projectors =
-                truth.projectors(test.jacobian().unwrap().view(), test.group.as_deref()).unwrap();
-            let pred = fit.policy.predict(test.x.view()).unwrap();
-            let scores = policy_scores(
-                &PolicyTruth {
-                    pi: test.pi.as_ref().unwrap().view(),
-                    ns_u: test.ns_u.as_ref().unwrap().view(),
-                    projectors: Some(projectors.view()),
-                },
-                pred.as_ref(),
-            )
-            .unwrap();
-            nupe += scores.nupe / seeds.len() as f64;
-            ncpe += scores.ncpe.unwrap() / seeds.len() as f64;
-        }
+        let params = SelectionParams { parallel: true, ..Default::default() };
+        let (nupe, ncpe) = toy_scores(policy, &[301, 303, 305], &params);
         assert!(
             nupe <= nupe_max && ncpe <= ncpe_max,
             "{policy:?}: nUPE {nupe:.2e}, nCPE {ncpe:.2e}"
         );
     }
+}
+
+/// On the noisy limit cycle, weighting CCL's samples by `|u|^2` is what lifts the limit:
+/// with every sample counted equally (the toolbox's objective), the samples whose motion
+/// is near the noise level give the fit random directions, and nUPE is at least 5x
+/// higher at the same candidates.
+#[test]
+fn weighting_by_the_squared_norm_beats_uniform_weights_on_the_noisy_limit_cycle() {
+    let seeds = [307, 309];
+    let at = |ccl_weighting| SelectionParams {
+        parallel: true,
+        ccl_weighting,
+        local_widths: vec![],
+        global_widths: vec![1.4],
+        ridges: vec![1e-5],
+        ..Default::default()
+    };
+    let (uniform, _) = toy_scores(ToyPolicy::LimitCycle, &seeds, &at(CclWeighting::Uniform));
+    let (weighted, _) = toy_scores(ToyPolicy::LimitCycle, &seeds, &at(CclWeighting::SquaredNorm));
+    assert!(weighted * 5.0 < uniform, "nUPE weighted {weighted:.2e}, uniform {uniform:.2e}");
 }
