@@ -10,8 +10,8 @@ use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstrain
 use nullspace_data::Dataset;
 use nullspace_eval::{policy_scores, PolicyTruth};
 use nullspace_policy::{
-    Candidate, FieldParams, Policy, PolicyModel, PolicyParams, Projection, ReceptiveFields,
-    SelectionParams,
+    Candidate, CclWeighting, FieldParams, Policy, PolicyModel, PolicyParams, Projection,
+    ReceptiveFields, SelectionParams,
 };
 use nullspace_sim::{generate_planar_arm, generate_toy, PlanarArmConfig, ToyConfig, ToyPolicy};
 use rayon::prelude::*;
@@ -116,14 +116,18 @@ impl Problem {
     /// The defaults: cross-validated selection; and its cost over one plain fit (fields
     /// and fit) with the chosen parameters. Each is timed [`TIMINGS`] times and the
     /// fastest kept: a fit of a toy takes a fraction of a millisecond, so a single
-    /// timing on the shared machine is mostly the other jobs' noise.
-    fn defaults(&self, seed: u64) -> anyhow::Result<Run> {
+    /// timing on the shared machine is mostly the other jobs' noise. `uniform`: the same
+    /// with CCL's samples counted equally (the toolbox's objective) instead of the
+    /// default weights.
+    fn defaults(&self, seed: u64, uniform: bool) -> anyhow::Result<Run> {
+        let ccl_weighting =
+            if uniform { CclWeighting::Uniform } else { SelectionParams::default().ccl_weighting };
         let (x, u) = (self.train.x.view(), self.train.u.view());
         let mut seconds = f64::INFINITY;
         let mut fit = None;
         for _ in 0..TIMINGS {
             let t0 = Instant::now();
-            let f = SelectionParams { seed, ..Default::default() }.fit(
+            let f = SelectionParams { seed, ccl_weighting, ..Default::default() }.fit(
                 x,
                 u,
                 self.projection(),
@@ -149,6 +153,7 @@ impl Problem {
                     } else {
                         vec![]
                     },
+                    ccl_weighting,
                     ..Default::default()
                 };
                 let mut fastest = f64::INFINITY;
@@ -164,7 +169,11 @@ impl Problem {
         Ok(Run {
             problem: self.name,
             method: self.method,
-            setting: "defaults (cross-validated)",
+            setting: if uniform {
+                "defaults, CCL samples unweighted"
+            } else {
+                "defaults (cross-validated)"
+            },
             seed,
             nupe,
             ncpe,
@@ -231,7 +240,11 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
                 2 => planar(seed, "ccl"),
                 _ => planar(seed, "cpl"),
             }?;
-            let out = vec![problem.defaults(seed)?, problem.tuned(seed)?];
+            let mut out = vec![problem.defaults(seed, false)?];
+            if problem.method == "ccl" {
+                out.push(problem.defaults(seed, true)?);
+            }
+            out.push(problem.tuned(seed)?);
             bar.inc(1);
             Ok(out)
         })
@@ -259,7 +272,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         });
     }
     let mut md = format!(
-        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row). Defaults: seconds are the fastest of {} timings of the selection (the final fit included), and the cost is that over the fastest of {} plain fits (fields and fit) with the chosen parameters.\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
+        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row). Defaults: CCL's samples weighted by |u|² (`CclWeighting::SquaredNorm`; the unweighted rows count them equally, as the CCL toolbox and the paper do); seconds are the fastest of {} timings of the selection (the final fit included), and the cost is that over the fastest of {} plain fits (fields and fit) with the chosen parameters.\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
         seeds.len(),
         TIMINGS,
         TIMINGS

@@ -960,8 +960,8 @@ const STACK_DIM: usize = 64;
 
 /// Format version of serialised policies (3: the shared container header with CRC-32, and
 /// no wall-clock times in the report; 4: the model family and the selection report; 5: the
-/// selection rule and the scores' standard errors).
-pub const FORMAT_VERSION: u32 = 5;
+/// selection rule and the scores' standard errors; 6: CCL's sample weighting).
+pub const FORMAT_VERSION: u32 = 6;
 
 /// The framing of policy files in the shared container layout of `nullspace-data`.
 const KIND: Kind = Kind { name: "nullspace policy", magic: *b"NSPOLICY", version: FORMAT_VERSION };
