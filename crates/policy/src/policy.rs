@@ -97,15 +97,29 @@ pub enum CclWeighting {
     /// a random direction and, unweighted, a residual of order `||pi||^2` that dominates
     /// the fit. These weights are the inverse of that variance (for a policy of roughly
     /// constant magnitude): the objective becomes `sum (||ns_u_n||^2 - ns_u_nᵀ pî)^2`.
+    /// The weights are divided by the largest `||ns_u_n||^2` (which changes neither the
+    /// fit, whose ridge is relative, nor the relative scores), so that weighted sums of
+    /// squares cannot overflow where the unweighted ones do not.
     SquaredNorm,
 }
 
 impl CclWeighting {
-    /// The weight of a sample of target `u` fitted through `projection`.
-    pub(crate) fn weight(self, u: &[f64], projection: &Projection<'_>) -> f64 {
+    /// The weight of every sample of the targets `ns_u` (row-major, `q` per sample)
+    /// fitted through `projection`.
+    pub(crate) fn weights(self, ns_u: &[f64], q: usize, projection: &Projection<'_>) -> Vec<f64> {
+        let n = ns_u.len() / q.max(1);
         match (self, projection) {
-            (CclWeighting::SquaredNorm, Projection::Ccl) => u.iter().map(|v| v * v).sum(),
-            _ => 1.0,
+            (CclWeighting::SquaredNorm, Projection::Ccl) => {
+                let norms: Vec<f64> =
+                    ns_u.chunks_exact(q).map(|u| u.iter().map(|v| v * v).sum()).collect();
+                let largest = norms.iter().copied().fold(0.0, f64::max);
+                if largest > 0.0 {
+                    norms.into_iter().map(|v| v / largest).collect()
+                } else {
+                    vec![1.0; n]
+                }
+            }
+            _ => vec![1.0; n],
         }
     }
 }
@@ -356,6 +370,7 @@ pub(crate) fn targets(
 ) -> Targets {
     let n = ns_u.len() / q;
     let pg = q * (q + 1) / 2;
+    let weights = weighting.weights(ns_u, q, projection);
     let mut gram = vec![0.0; n * pg];
     let mut rhs = vec![0.0; n * q];
     for s in 0..n {
@@ -375,7 +390,7 @@ pub(crate) fn targets(
             Projection::Ccl => {
                 let norm2: f64 = u.iter().map(|v| v * v).sum();
                 if norm2 > f64::MIN_POSITIVE {
-                    let w = weighting.weight(u, projection);
+                    let w = weights[s];
                     for a in 0..q {
                         for b in a..q {
                             g[packed(a, b, q)] = w * u[a] * u[b] / norm2;
@@ -1193,6 +1208,47 @@ mod tests {
             .fit(x.as_ref(), u.as_ref(), Projection::Ccl, &f)
             .map(|f| f.policy)
             .unwrap()
+    }
+
+    /// CCL's `SquaredNorm` weights are relative to the largest sample: targets whose
+    /// squares are finite give finite weighted sums however large they are, and scaling
+    /// every target scales the fitted policy by the same factor (the ridge is relative).
+    #[test]
+    fn ccl_weights_are_relative_so_large_targets_neither_overflow_nor_change_the_fit() {
+        let x = Mat::from_fn(80, 2, |i, j| ((i * (j + 3)) as f64 * 0.37).sin());
+        let u = Mat::from_fn(80, 2, |i, j| ((i + 3 * j) as f64 * 0.1).cos());
+        let big = Mat::from_fn(80, 2, |i, j| 1e120 * u[(i, j)]);
+        let p = FieldParams { allocation: Allocation::Fixed { models: 4 }, ..Default::default() };
+        let f = ReceptiveFields::allocate(x.as_ref(), &p).unwrap();
+        for model in [PolicyModel::LocalLinear, PolicyModel::GlobalRbf] {
+            let params = PolicyParams {
+                ridge: 1e-3,
+                model,
+                ccl_weighting: CclWeighting::SquaredNorm,
+                ..Default::default()
+            };
+            let fit = |u: &Mat<f64>| {
+                params.fit(x.as_ref(), u.as_ref(), Projection::Ccl, &f).unwrap().policy
+            };
+            let (small, large) = (fit(&u), fit(&big));
+            assert_eq!(large.report().ccl_weighting, CclWeighting::SquaredNorm);
+            let (a, b) = (small.predict(x.as_ref()).unwrap(), large.predict(x.as_ref()).unwrap());
+            for i in 0..80 {
+                for j in 0..2 {
+                    let (a, b) = (1e120 * a[(i, j)], b[(i, j)]);
+                    assert!(b.is_finite() && (a - b).abs() <= 1e-9 * (1e120 + a.abs()), "{a} {b}");
+                }
+            }
+        }
+        let data = PolicyParams::default()
+            .training_set(big.as_ref(), big.as_ref(), Projection::Ccl, 2)
+            .unwrap();
+        let w = CclWeighting::SquaredNorm.weights(&data.us, 2, &data.projection);
+        assert!(w.iter().all(|w| (0.0..=1.0).contains(w)) && w.contains(&1.0));
+        assert!(CclWeighting::Uniform
+            .weights(&data.us, 2, &data.projection)
+            .iter()
+            .all(|w| *w == 1.0));
     }
 
     /// Payloads that pass the checksum (to_bytes computes it) but describe an impossible

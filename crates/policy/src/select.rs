@@ -595,13 +595,12 @@ impl<'a> Observed<'a> {
     fn of(data: &'a TrainingSet<'a>) -> Self {
         let q = data.q;
         let targets = crate::policy::targets(&data.us, q, &data.projection, data.ccl_weighting);
+        let weights = data.ccl_weighting.weights(&data.us, q, &data.projection);
         let norms = data
             .us
             .chunks_exact(q)
-            .map(|u| {
-                let w = data.ccl_weighting.weight(u, &data.projection);
-                w * u.iter().map(|v| v * v).sum::<f64>()
-            })
+            .zip(weights)
+            .map(|(u, w)| w * u.iter().map(|v| v * v).sum::<f64>())
             .collect();
         Self { data, targets, norms }
     }
