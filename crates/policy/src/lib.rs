@@ -13,8 +13,11 @@
 //!   sample gets weight >= 0.7 from some model, Section V-B);
 //! * [`policy`]: one weighted least-squares fit per local model, either through each
 //!   sample's learned projector `N̂_n` (**CPL**, eq. 17, giving LWCPL) or through
-//!   `P_n = û_n û_nᵀ` (**CCL**, LWCCL); allocation-free prediction; versioned, checksummed
-//!   files.
+//!   `P_n = û_n û_nᵀ` (**CCL**, LWCCL), CCL's samples counted equally or weighted by
+//!   `|u_n|^2` ([`CclWeighting`]); allocation-free prediction; versioned, checksummed
+//!   files;
+//! * [`select`]: the ridge, width and model family chosen by cross-validation (with CCL's
+//!   samples weighted by default).
 //!
 //! The crate computes sequentially and every type is `Send + Sync`; callers parallelise
 //! (e.g. one trial per rayon task). The optional parallel paths (`parallel: true` in
