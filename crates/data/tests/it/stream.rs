@@ -157,31 +157,11 @@ fn bad_values_are_named_with_their_place_in_the_file() {
         (vec![0, 1, 2, 0], "at sample 2: no `lambda` entry"),
     ] {
         let mut d = fixture();
-        d.group = Some(groups.clone());
-        let bytes = if groups.contains(&-1) {
-            d.group = Some(vec![0, 1, 1, 0]);
-            let b = nullspace_data::to_npz_bytes(&d).unwrap();
-            let from: Vec<u8> = [0i64, 1, 1, 0].iter().flat_map(|v| v.to_le_bytes()).collect();
-            let to: Vec<u8> = groups.iter().flat_map(|v: &i64| v.to_le_bytes()).collect();
-            let pos = b.windows(from.len()).position(|w| w == from).unwrap();
-            let mut b = b;
-            b[pos..pos + to.len()].copy_from_slice(&to);
-            fix_crc(&b, "group.npy")
-        } else {
+        d.group = Some(vec![0, 1, 1, 0]);
+        if !groups.contains(&-1) {
             d.lambda = Some(nullspace_data::Stack::new(2, 1, 2, vec![1.0, 0.0, 0.0, 1.0]).unwrap());
-            let b = nullspace_data::to_npz_bytes(&{
-                let mut ok = d.clone();
-                ok.group = Some(vec![0, 1, 1, 0]);
-                ok
-            })
-            .unwrap();
-            let from: Vec<u8> = [0i64, 1, 1, 0].iter().flat_map(|v| v.to_le_bytes()).collect();
-            let to: Vec<u8> = groups.iter().flat_map(|v: &i64| v.to_le_bytes()).collect();
-            let pos = b.windows(from.len()).position(|w| w == from).unwrap();
-            let mut b = b;
-            b[pos..pos + to.len()].copy_from_slice(&to);
-            fix_crc(&b, "group.npy")
-        };
+        }
+        let bytes = with_groups(nullspace_data::to_npz_bytes(&d).unwrap(), &groups);
         std::fs::write(&path, bytes).unwrap();
         let whole = problem(&read(&path).unwrap_err());
         assert!(whole.contains(message), "{whole}");
@@ -189,6 +169,16 @@ fn bad_values_are_named_with_their_place_in_the_file() {
             assert_eq!(problem(&pass(&path, rows).unwrap_err()), whole, "{message}, {rows}");
         }
     }
+}
+
+/// An npz whose `group` is `[0, 1, 1, 0]`, with those values overwritten by `groups` (the
+/// writer refuses invalid groups, a reader must still name them).
+fn with_groups(mut bytes: Vec<u8>, groups: &[i64]) -> Vec<u8> {
+    let from: Vec<u8> = [0i64, 1, 1, 0].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let to: Vec<u8> = groups.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let pos = bytes.windows(from.len()).position(|w| w == from).unwrap();
+    bytes[pos..pos + to.len()].copy_from_slice(&to);
+    fix_crc(&bytes, "group.npy")
 }
 
 /// `bytes` with the CRC-32 of the stored member `name` recomputed, in its local header and
