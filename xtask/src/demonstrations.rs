@@ -31,8 +31,8 @@ use nullspace_data::Dataset;
 use nullspace_kinematics::Chain;
 use nullspace_policy::{Policy, PolicyParams, Projection, ReceptiveFields};
 use nullspace_sim::{
-    generate_demonstrations, rollout, surface_basis, ControllerError, DemonstrationConfig,
-    Demonstrations, FnController, PathMetrics, RolloutConfig, RolloutStart, DOF,
+    generate_demonstrations, rollout, surface_basis, DemonstrationConfig, Demonstrations,
+    LearnedController, PathMetrics, RolloutConfig, RolloutStart,
 };
 use plotters::prelude::*;
 use rayon::prelude::*;
@@ -371,20 +371,10 @@ fn rollouts(
             let x = demos.dataset.x.row(d.first_sample);
             let start =
                 RolloutStart::from_state(&chain, x, d.surface.normal, Some(d.surface.point))?;
-            let controller = FnController {
-                policy: |x: &[f64]| -> Result<[f64; DOF], ControllerError> {
-                    let mut out = [0.0; DOF];
-                    policy.predict_into(x, &mut out)?;
-                    Ok(out)
-                },
-                projector: |_x: &[f64],
-                            j: &[f64],
-                            v: &[f64; DOF]|
-                 -> Result<[f64; DOF], ControllerError> {
-                    let mut out = [0.0; DOF];
-                    let jm = MatRef::from_row_major_slice(j, nullspace_sim::TASK_ROWS, DOF);
-                    model.project_into(jm, v, &mut out, &mut ProjectorWorkspace::new())?;
-                    Ok(out)
+            let controller = LearnedController {
+                policy: |x: &[f64], out: &mut [f64]| policy.predict_into(x, out),
+                projector: |j: MatRef<'_, f64>, v: &[f64], out: &mut [f64]| {
+                    model.project_into(j, v, out, &mut ProjectorWorkspace::new())
                 },
             };
             let r = rollout(&chain, &start, &controller, &config).with_context(|| {

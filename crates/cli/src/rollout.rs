@@ -18,8 +18,8 @@ use nullspace_data::Dataset;
 use nullspace_kinematics::{Chain, Jacobians};
 use nullspace_policy::Policy;
 use nullspace_sim::{
-    path_metrics, rollout, ControllerError, FnController, PathMetrics, RolloutConfig, RolloutStart,
-    DOF, STATE_DIM, TASK_ROWS,
+    path_metrics, rollout, LearnedController, PathMetrics, RolloutConfig, RolloutStart, DOF,
+    STATE_DIM, TASK_ROWS,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -188,20 +188,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rows: anyhow::Result<Vec<Row>> = jobs
         .par_iter()
         .map(|(s, end, g, model, start)| {
-            let controller = FnController {
-                policy: |x: &[f64]| -> Result<[f64; DOF], ControllerError> {
-                    let mut out = [0.0; DOF];
-                    policy.predict_into(x, &mut out)?;
-                    Ok(out)
-                },
-                projector: |_x: &[f64],
-                            j: &[f64],
-                            v: &[f64; DOF]|
-                 -> Result<[f64; DOF], ControllerError> {
-                    let mut out = [0.0; DOF];
-                    let jm = MatRef::from_row_major_slice(j, TASK_ROWS, DOF);
-                    model.project_into(jm, v, &mut out, &mut ProjectorWorkspace::new())?;
-                    Ok(out)
+            let controller = LearnedController {
+                policy: |x: &[f64], out: &mut [f64]| policy.predict_into(x, out),
+                projector: |j: MatRef<'_, f64>, v: &[f64], out: &mut [f64]| {
+                    model.project_into(j, v, out, &mut ProjectorWorkspace::new())
                 },
             };
             let r = rollout(&chain, start, &controller, &config)

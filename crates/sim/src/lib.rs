@@ -80,8 +80,8 @@ pub use reaching::{
 };
 pub use residual::{add_residual, ResidualConfig};
 pub use rollout::{
-    path_metrics, rollout, Controller, ControllerError, FnController, PathMetrics, Rollout,
-    RolloutConfig, RolloutStart,
+    path_metrics, rollout, Controller, ControllerError, FnController, LearnedController,
+    PathMetrics, Rollout, RolloutConfig, RolloutStart,
 };
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};
 pub use toys::{

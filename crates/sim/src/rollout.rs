@@ -20,6 +20,7 @@
 //! # Reference
 //! Armesto et al., ICRA 2017, Section V-C and Fig. 9.
 
+use faer::MatRef;
 use nullspace_kinematics::{Chain, Jacobians};
 use serde::{Deserialize, Serialize};
 
@@ -35,8 +36,8 @@ pub type ControllerError = Box<dyn std::error::Error + Send + Sync>;
 
 /// What a rollout runs: the learned policy `pî(x)` and the learned projector `N̂(x)`.
 ///
-/// Implement it over the learners' types (the CLI and the xtask do), or wrap two closures
-/// in [`FnController`].
+/// Wrap the learners' in-place calls in [`LearnedController`] (the CLI and the xtask do),
+/// two closures in [`FnController`], or implement it.
 pub trait Controller {
     /// `pî(x)` at the state `x = [q; p_ts]` (length 9).
     ///
@@ -82,6 +83,44 @@ where
         v: &[f64; DOF],
     ) -> Result<[f64; DOF], ControllerError> {
         (self.projector)(x, jacobian, v)
+    }
+}
+
+/// A [`Controller`] from the learners' in-place calls: `policy(x, out)` as
+/// `nullspace_policy::Policy::predict_into` takes it, and `projector(J, v, out)` as
+/// `nullspace_constraints`' `project_into` does, with `J` the `9 x 7` frame Jacobian.
+/// Their errors become [`ControllerError`]s.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnedController<P, N> {
+    /// Writes `pî(x)` into `out`.
+    pub policy: P,
+    /// Writes `N̂ v` at the frame Jacobian `J` into `out`.
+    pub projector: N,
+}
+
+impl<P, N, E, F> Controller for LearnedController<P, N>
+where
+    P: Fn(&[f64], &mut [f64]) -> Result<(), E>,
+    N: Fn(MatRef<'_, f64>, &[f64], &mut [f64]) -> Result<(), F>,
+    E: Into<ControllerError>,
+    F: Into<ControllerError>,
+{
+    fn policy(&self, x: &[f64]) -> Result<[f64; DOF], ControllerError> {
+        let mut out = [0.0; DOF];
+        (self.policy)(x, &mut out).map_err(Into::into)?;
+        Ok(out)
+    }
+
+    fn project(
+        &self,
+        _x: &[f64],
+        jacobian: &[f64],
+        v: &[f64; DOF],
+    ) -> Result<[f64; DOF], ControllerError> {
+        let mut out = [0.0; DOF];
+        let j = MatRef::from_row_major_slice(jacobian, TASK_ROWS, DOF);
+        (self.projector)(j, v, &mut out).map_err(Into::into)?;
+        Ok(out)
     }
 }
 
@@ -614,6 +653,48 @@ mod tests {
     }
 
     #[test]
+    fn a_learned_controller_is_its_closures_on_the_row_major_jacobian() {
+        let chain = Chain::lwr4();
+        let q = [0.0, -0.6, 0.0, 1.45, 0.0, -1.1, 0.0];
+        let x = [q.as_slice(), &[0.04, 0.0]].concat();
+        let start = RolloutStart::from_state(&chain, &x, [0.0, 0.0, 1.0], None).unwrap();
+        // The same arithmetic in both: the same rollout, step by step.
+        let drift = |x: &[f64]| [0, 1, 2, 3, 4, 5, 6].map(|k| 0.05 * (x[k] + k as f64).sin());
+        let off_first_row = |j: &[f64], v: &[f64], out: &mut [f64]| {
+            let row = &j[..DOF];
+            let inner = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+            let along = inner(row, v) / inner(row, row);
+            for (o, (v, r)) in out.iter_mut().zip(v.iter().zip(row)) {
+                *o = v - along * r;
+            }
+        };
+        let closures = FnController {
+            policy: |x: &[f64]| Ok(drift(x)),
+            projector: |_x: &[f64], j: &[f64], v: &[f64; DOF]| {
+                let mut out = [0.0; DOF];
+                off_first_row(j, v, &mut out);
+                Ok(out)
+            },
+        };
+        let learned = LearnedController {
+            policy: |x: &[f64], out: &mut [f64]| {
+                out.copy_from_slice(&drift(x));
+                Ok::<(), std::io::Error>(())
+            },
+            projector: |j: MatRef<'_, f64>, v: &[f64], out: &mut [f64]| {
+                let row_major: Vec<f64> =
+                    (0..j.nrows()).flat_map(|r| (0..j.ncols()).map(move |c| j[(r, c)])).collect();
+                off_first_row(&row_major, v, out);
+                Ok::<(), std::io::Error>(())
+            },
+        };
+        let short = RolloutConfig { duration: 0.2, ..RolloutConfig::default() };
+        let a = rollout(&chain, &start, &closures, &short).unwrap();
+        let b = rollout(&chain, &start, &learned, &short).unwrap();
+        assert!(a.q.len() > 10 && a.q == b.q, "{} steps against {}", a.q.len(), b.q.len());
+    }
+
+    #[test]
     fn bad_inputs_are_named() {
         let chain = Chain::lwr4();
         let q = [0.0, -0.6, 0.0, 1.45, 0.0, -1.1, 0.0];
@@ -653,6 +734,16 @@ mod tests {
             projector: |_x: &[f64], _j: &[f64], v: &[f64; DOF]| Ok(*v),
         };
         let e = rollout(&chain, &start, &failing, &RolloutConfig::default()).unwrap_err();
+        assert!(matches!(e, Error::Controller { what: "policy", step: 0, .. }), "{e}");
+        assert!(e.to_string().contains("no model here"), "{e}");
+        // A learner's error reaches the rollout's.
+        let failing_learner = LearnedController {
+            policy: |_x: &[f64], _out: &mut [f64]| Err(std::io::Error::other("no model here")),
+            projector: |_j: MatRef<'_, f64>, _v: &[f64], _out: &mut [f64]| {
+                Ok::<(), std::io::Error>(())
+            },
+        };
+        let e = rollout(&chain, &start, &failing_learner, &RolloutConfig::default()).unwrap_err();
         assert!(matches!(e, Error::Controller { what: "policy", step: 0, .. }), "{e}");
         assert!(e.to_string().contains("no model here"), "{e}");
         let nan_projector = FnController {
