@@ -371,10 +371,12 @@ fn rollouts(
             let x = demos.dataset.x.row(d.first_sample);
             let start =
                 RolloutStart::from_state(&chain, x, d.surface.normal, Some(d.surface.point))?;
+            // One workspace per rollout, not one per step.
+            let ws = std::cell::RefCell::new(ProjectorWorkspace::new());
             let controller = LearnedController {
                 policy: |x: &[f64], out: &mut [f64]| policy.predict_into(x, out),
                 projector: |j: MatRef<'_, f64>, v: &[f64], out: &mut [f64]| {
-                    model.project_into(j, v, out, &mut ProjectorWorkspace::new())
+                    model.project_into(j, v, out, &mut ws.borrow_mut())
                 },
             };
             let r = rollout(&chain, &start, &controller, &config).with_context(|| {

@@ -62,12 +62,8 @@ impl WideLayer {
         let wide_fields = ReceptiveFields::allocate(x, &wide_fields)?;
         let cpl = |ridge| PolicyParams { ridge, ..Default::default() };
         let wide = cpl(self.ridge).fit(x, u, Projection::Cpl(projectors), &wide_fields)?.policy;
-        let seen = wide.predict(x)?;
-        let q = u.ncols();
-        let residual = Mat::from_fn(u.nrows(), q, |n, a| {
-            let projector = projectors.matrix(n);
-            u[(n, a)] - (0..q).map(|b| projector[(a, b)] * seen[(n, b)]).sum::<f64>()
-        });
+        let seen = nullspace_eval::project(projectors, wide.predict(x)?.as_ref())?;
+        let residual = u - &seen;
         let fine = cpl(fine.learner.ridge)
             .fit_with_weights(
                 x,

@@ -188,10 +188,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rows: anyhow::Result<Vec<Row>> = jobs
         .par_iter()
         .map(|(s, end, g, model, start)| {
+            // One workspace per rollout, not one per step.
+            let ws = std::cell::RefCell::new(ProjectorWorkspace::new());
             let controller = LearnedController {
                 policy: |x: &[f64], out: &mut [f64]| policy.predict_into(x, out),
                 projector: |j: MatRef<'_, f64>, v: &[f64], out: &mut [f64]| {
-                    model.project_into(j, v, out, &mut ProjectorWorkspace::new())
+                    model.project_into(j, v, out, &mut ws.borrow_mut())
                 },
             };
             let r = rollout(&chain, start, &controller, &config)
