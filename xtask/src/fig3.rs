@@ -57,24 +57,8 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     let pi = ds.pi.as_ref().context("simulated data without pi")?.as_slice();
     let jac = ds.jacobian()?.as_slice();
     // observations under each end-effector constraint
-    let data: Vec<(usize, Vec<f64>)> = (1..=ROWS.len())
-        .map(|s| -> anyhow::Result<(usize, Vec<f64>)> {
-            let lam = Mat::from_fn(s, t, |i, j| if j == ROWS[i] { 1.0 } else { 0.0 });
-            let truth = ConstraintModel::new(lam)?;
-            let mut ws = ProjectorWorkspace::new();
-            let mut u = vec![0.0; n * q];
-            for k in 0..n {
-                let j = MatRef::from_row_major_slice(&jac[k * t * q..(k + 1) * t * q], t, q);
-                truth.project_into(
-                    j,
-                    &pi[k * q..(k + 1) * q],
-                    &mut u[k * q..(k + 1) * q],
-                    &mut ws,
-                )?;
-            }
-            Ok((s, u))
-        })
-        .collect::<anyhow::Result<_>>()?;
+    let data: Vec<(usize, Vec<f64>)> =
+        (1..=ROWS.len()).map(|s| Ok((s, observations(ds, s)?))).collect::<anyhow::Result<_>>()?;
     let tasks: Vec<(ConstraintMethod, usize, usize)> = ConstraintMethod::ALL
         .iter()
         .flat_map(|&m| {
@@ -157,6 +141,22 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `u = N_s pi` for every sample of `ds` under the first `s` rows of [`ROWS`].
+fn observations(ds: &nullspace_data::Dataset, s: usize) -> anyhow::Result<Vec<f64>> {
+    let (t, q, n) = (ds.jacobian()?.rows(), ds.jacobian()?.cols(), ds.len());
+    let pi = ds.pi.as_ref().context("simulated data without pi")?.as_slice();
+    let jac = ds.jacobian()?.as_slice();
+    let lam = Mat::from_fn(s, t, |i, j| if j == ROWS[i] { 1.0 } else { 0.0 });
+    let truth = ConstraintModel::new(lam)?;
+    let mut ws = ProjectorWorkspace::new();
+    let mut u = vec![0.0; n * q];
+    for k in 0..n {
+        let j = MatRef::from_row_major_slice(&jac[k * t * q..(k + 1) * t * q], t, q);
+        truth.project_into(j, &pi[k * q..(k + 1) * q], &mut u[k * q..(k + 1) * q], &mut ws)?;
+    }
+    Ok(u)
+}
+
 fn plot(points: &[Point]) -> anyhow::Result<String> {
     let mut svg = String::new();
     {
@@ -221,4 +221,36 @@ fn plot(points: &[Point]) -> anyhow::Result<String> {
         root.present().map_err(plot_err)?;
     }
     Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four end-effector rows leave a direction that the wiping motions reach only at about
+    /// 1e-10 of the strongest: the whitened solve alone stops near log10 nPPE -18, the
+    /// refinement in task coordinates (see `nullspace_constraints`' `refine`) takes both
+    /// solvers to round-off.
+    #[test]
+    fn weakly_reached_rows_are_refined_to_round_off() -> anyhow::Result<()> {
+        let sim = nullspace_sim::generate(&nullspace_sim::WipingConfig::default(), 5, 1, 1)?;
+        let ds = &sim.dataset;
+        let (t, q, n) = (9, ds.jacobian()?.cols(), ds.len());
+        let jac = ds.jacobian()?.as_slice();
+        let pi = ds.pi.as_ref().context("pi")?.as_slice();
+        let u = observations(ds, 4)?;
+        let problem = Problem::from_row_major(t, q, jac, &u, false)?;
+        for method in [ConstraintMethod::AlNewton, ConstraintMethod::Eigen] {
+            let params = ConstraintParams { method, rows: Some(4), ..Default::default() };
+            let fitted = params.fit(&problem)?;
+            let r = &fitted.report;
+            assert!(r.identifiability.unique, "{method:?}: {}", r.identifiability.note);
+            assert!(r.identifiability.weakest_reach < 1e-8, "{}", r.identifiability.weakest_reach);
+            assert!(r.refinement_steps > 0, "{method:?} was not refined");
+            let set = Set { jacobians: jac, u: &u, pi, ns_u: &u, n };
+            let (nppe, _) = errors(&fitted.model, &set, t, q)?;
+            assert!(nppe.log10() < -25.0, "{method:?}: log10 nPPE = {}", nppe.log10());
+        }
+        Ok(())
+    }
 }

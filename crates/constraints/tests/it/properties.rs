@@ -90,9 +90,9 @@ proptest! {
     /// scaled by `alpha` in 1e-3 .. 1e-2 along a task direction `d` (the first constraint
     /// row, or a mix of it with another position direction). AL-Newton and the closed form
     /// agree, satisfy the KKT conditions of the generalised problem to its rounding, and
-    /// recover the constraint to log10 nPPE < -23 (measured -24.0 to -28.5). Below alpha = 1e-3 this constraint row,
-    /// which is not aligned with a task axis, is not recovered to round-off (-19.4 to -20
-    /// at alpha = 2.3e-4, refined or not): see docs/constraints.md.
+    /// recover the constraint to the rounding of the sums `M` and `G` (see
+    /// docs/constraints.md). The refinement itself, at a reach of 1e-10, is tested on the
+    /// Fig. 3 data in the xtask.
     #[test]
     fn weakly_reached_constraint_is_recovered_to_round_off(log_alpha in -3.0f64..-2.0, mix in 0.0f64..1.0, seed in 0u64..1000, init in any::<u64>()) {
         let alpha = 10f64.powf(log_alpha);
@@ -128,7 +128,13 @@ proptest! {
             // the Ky Fan floor comes from the EVD of the whitened M_r, rounded to eps / g_min
             let gap_floor = 100.0 * f64::EPSILON / r.identifiability.weakest_reach;
             prop_assert!(r.optimality_gap.abs() < gap_floor, "gap = {} > {gap_floor}", r.optimality_gap);
-            prop_assert!(err < -23.0, "log10 nPPE = {err} at alpha = {alpha:e}, mix = {mix}");
+            // The floor is the rounding of the sums M and G themselves, not the solver: the
+            // same samples summed in reverse order move log10 nPPE by up to 4 decades, while
+            // the true constraint scores -27 to -29 here. Those rounding errors are whitened
+            // by g_min^{-1} (as above), so nPPE, a square, is bounded by about
+            // (eps / g_min)^2: 6000 random fits stayed 0.9 decades or more below it.
+            let nppe_floor = 2.0 * (f64::EPSILON / r.identifiability.weakest_reach).log10() + 0.5;
+            prop_assert!(err < nppe_floor, "log10 nPPE = {err} > {nppe_floor} at alpha = {alpha:e}, mix = {mix}");
         }
         let diff = (row_projector(a.model.lambda()) - row_projector(e.model.lambda())).norm_max();
         prop_assert!(diff < 1e-10, "AL-Newton and closed form differ by {diff}");
