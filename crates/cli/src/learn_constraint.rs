@@ -116,7 +116,10 @@ fn print_reports(learned: &GroupedConstraints, seconds: f64) {
             );
         }
     }
-    say!("{} groups learned in {seconds:.3} s", learned.groups().len());
+    say!(
+        "{} groups learned in {seconds:.3} s (one pass over the file, reading included)",
+        learned.groups().len()
+    );
 }
 
 /// Learns from the file in one streamed pass (`nullspace_data::stream`: an `.npz` file is
