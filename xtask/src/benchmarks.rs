@@ -45,10 +45,10 @@ struct Run {
 }
 
 /// A problem's training set, its test set, and the projection the learner fits through.
-struct Problem {
+pub(crate) struct Problem {
     name: &'static str,
     method: &'static str,
-    train: Dataset,
+    pub(crate) train: Dataset,
     test: Dataset,
     /// CPL: the learned projectors of the training samples.
     projectors: Option<nullspace_data::Stack>,
@@ -63,12 +63,16 @@ fn true_projectors(test: &Dataset) -> anyhow::Result<nullspace_data::Stack> {
 }
 
 fn toy(policy: ToyPolicy, name: &'static str, seed: u64) -> anyhow::Result<Problem> {
-    let cfg = ToyConfig { policy, ..Default::default() };
-    let test = generate_toy(&cfg, derive_seed(seed, 2))?;
+    toy_with(&ToyConfig { policy, ..Default::default() }, name, seed)
+}
+
+/// A toy problem from `cfg` (the test set's noise-free targets score it).
+pub(crate) fn toy_with(cfg: &ToyConfig, name: &'static str, seed: u64) -> anyhow::Result<Problem> {
+    let test = generate_toy(cfg, derive_seed(seed, 2))?;
     Ok(Problem {
         name,
         method: "ccl",
-        train: generate_toy(&cfg, derive_seed(seed, 1))?,
+        train: generate_toy(cfg, derive_seed(seed, 1))?,
         test_projectors: true_projectors(&test)?,
         test,
         projectors: None,
@@ -102,7 +106,7 @@ impl Problem {
     }
 
     /// nUPE and nCPE of `policy` on the test set (true projectors).
-    fn score(&self, policy: &Policy) -> anyhow::Result<(f64, f64)> {
+    pub(crate) fn score(&self, policy: &Policy) -> anyhow::Result<(f64, f64)> {
         let pred = policy.predict(self.test.x.view())?;
         let t = PolicyTruth {
             pi: self.test.pi.as_ref().context("pi")?.view(),

@@ -16,6 +16,7 @@ mod residual;
 mod scaling;
 mod table1;
 mod table2;
+mod weighting;
 
 #[derive(Debug, Parser)]
 #[command(name = "xtask", about = "Reproduce the experiments of Armesto et al. (ICRA 2017)")]
@@ -43,6 +44,8 @@ enum Command {
     /// The field's benchmarks (CCL's 2-D toys, a planar arm) with our default policy
     /// learners, beside the CCL toolbox's figures.
     ReproduceBenchmarks(common::Options),
+    /// CCL's sample weights (uniform, |u|^2) against additive and proportional noise.
+    ReproduceWeighting(common::Options),
     /// Constraint and policy errors against a residual task part in u, raw and separated (SPEC 9, 12).
     ReproduceResidual(common::Options),
     /// How run time and peak memory grow with samples and local models (issue 14).
@@ -63,6 +66,7 @@ fn main() -> anyhow::Result<()> {
         Command::ReproduceDemonstrations(o) => common::in_pool(&o, || demonstrations::run(&o)),
         Command::PlotWiping(o) => common::in_pool(&o, || plot_wiping::run(&o)),
         Command::ReproduceBenchmarks(o) => common::in_pool(&o, || benchmarks::run(&o)),
+        Command::ReproduceWeighting(o) => common::in_pool(&o, || weighting::run(&o)),
         Command::ReproduceResidual(o) => common::in_pool(&o, || residual::run(&o)),
         Command::ReproduceScaling(o) => common::in_pool(&o, || scaling::run(&o)),
         Command::ScalingPoint(a) => scaling::point(&a),

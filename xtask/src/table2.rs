@@ -24,8 +24,8 @@ use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstrain
 use nullspace_data::{Dataset, Split, Stack};
 use nullspace_eval::{PolicyScores, PolicyTruth};
 use nullspace_policy::{
-    fit_shared, Allocation, Candidate, FieldParams, KMeansParams, PolicyModel, PolicyParams,
-    Projection, ReceptiveFields, SelectionParams, SharedFit, WidthRule,
+    fit_shared, Allocation, Candidate, CclWeighting, FieldParams, KMeansParams, PolicyModel,
+    PolicyParams, Projection, ReceptiveFields, SelectionParams, SharedFit, WidthRule,
 };
 use nullspace_sim::{generate, WipingConfig};
 use rand::{Rng, SeedableRng};
@@ -138,6 +138,8 @@ pub struct Learner {
     pub paper_ccl_ridge: Option<f64>,
     /// The model family of both learners.
     pub model: PolicyModel,
+    /// How LWCCL weights its samples (the tuned fits; the selection uses its own default).
+    pub ccl_weighting: CclWeighting,
     /// Exactly this many k-means centres (no coverage pass) in place of
     /// `samples_per_model`: the global model's size is its number of centres.
     pub models: Option<usize>,
@@ -176,6 +178,7 @@ impl Default for Learner {
             select: false,
             paper_ccl_ridge: None,
             model: PolicyModel::LocalLinear,
+            ccl_weighting: CclWeighting::Uniform,
             models: None,
             wide_layer: None,
         }
@@ -317,7 +320,12 @@ pub fn run_trial(
     timing.fields = tf.elapsed().as_secs_f64();
     let model = learner.model;
     let cpl_params = PolicyParams { ridge: learner.ridge, model, ..Default::default() };
-    let ccl_params = PolicyParams { ridge: learner.ridge_ccl, model, ..Default::default() };
+    let ccl_params = PolicyParams {
+        ridge: learner.ridge_ccl,
+        model,
+        ccl_weighting: learner.ccl_weighting,
+        ..Default::default()
+    };
     let tw = Instant::now();
     let table = fields.weights(train.x.view())?;
     timing.weights = tw.elapsed().as_secs_f64();

@@ -11,7 +11,9 @@ use anyhow::{bail, ensure, Context};
 use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Dataset, Matrix};
 use nullspace_eval::PolicyTruth;
-use nullspace_policy::{FieldParams, Policy, PolicyModel, Projection, SelectionParams};
+use nullspace_policy::{
+    CclWeighting, FieldParams, Policy, PolicyModel, Projection, SelectionParams,
+};
 
 /// The two policy learners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -29,6 +31,16 @@ pub enum ModelArg {
     LocalLinear,
     /// A jointly fitted model on normalised RBF features.
     GlobalRbf,
+}
+
+/// How CCL weights its samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CclWeightsArg {
+    /// By |u|^2: the inverse variance of a sample's residual when the noise has a fixed level.
+    SquaredNorm,
+    /// Every sample equally (the paper's and the CCL toolbox's objective): better when the
+    /// noise grows with the motion.
+    Uniform,
 }
 
 /// Arguments of `nullspace learn-policy`.
@@ -73,6 +85,11 @@ pub struct LearnArgs {
     /// else over samples).
     #[arg(long, default_value_t = nullspace_policy::select::DEFAULT_FOLDS)]
     pub folds: usize,
+    /// How CCL weights its samples (CPL ignores it): squared-norm suits noise of a fixed
+    /// level, uniform noise proportional to the motion (docs/results/weighting.md: each is
+    /// 4-100x better than the other on the noise it suits).
+    #[arg(long, value_enum, default_value_t = CclWeightsArg::SquaredNorm)]
+    pub ccl_weights: CclWeightsArg,
     /// Seed of k-means.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -189,6 +206,15 @@ pub fn learn(args: LearnArgs) -> anyhow::Result<()> {
         fr.min_max_weight,
         r.pairs
     );
+    if args.method == Learner::Ccl {
+        say!(
+            "CCL's samples {}",
+            match r.ccl_weighting {
+                CclWeighting::SquaredNorm => "weighted by |u|^2 (--ccl-weights squared-norm)",
+                CclWeighting::Uniform => "counted equally (--ccl-weights uniform)",
+            }
+        );
+    }
     let worst = r.models.iter().map(|m| m.condition_estimate).fold(0.0, f64::max);
     let mut samples: Vec<usize> = r.models.iter().map(|m| m.samples).collect();
     let mut effective: Vec<f64> = r.models.iter().map(|m| m.effective_samples).collect();
@@ -217,6 +243,10 @@ fn selection_params(args: &LearnArgs) -> SelectionParams {
         folds: args.folds,
         seed: args.seed,
         parallel: true,
+        ccl_weighting: match args.ccl_weights {
+            CclWeightsArg::SquaredNorm => CclWeighting::SquaredNorm,
+            CclWeightsArg::Uniform => CclWeighting::Uniform,
+        },
         ..SelectionParams::fixing(args.ridge, args.width, model)
     }
 }

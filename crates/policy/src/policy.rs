@@ -100,6 +100,12 @@ pub enum CclWeighting {
     /// The weights are divided by the largest `||ns_u_n||^2` (which changes neither the
     /// fit, whose ridge is relative, nor the relative scores), so that weighted sums of
     /// squares cannot overflow where the unweighted ones do not.
+    ///
+    /// That reasoning needs noise of a fixed level `sigma`. Noise proportional to the
+    /// motion tilts every `û_n` by about the same angle, and these weights then only let
+    /// the fast samples outvote the slow ones: use [`CclWeighting::Uniform`] there
+    /// (`docs/results/weighting.md`: 4-12x worse than uniform on the toys with 10-20%
+    /// proportional noise).
     SquaredNorm,
 }
 

@@ -119,6 +119,31 @@ fn cpl_learns_the_toy_policy_and_beats_ccl() {
 }
 
 #[test]
+fn ccl_weights_reach_the_fit_and_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.npz");
+    nullspace_data::write(&train, &toy(300, 0)).unwrap();
+    let fixed = ["--models", "20", "--width", "0.5", "--ridge", "1e-8"];
+    let mut bytes = Vec::new();
+    for (weights, said) in [("squared-norm", "weighted by |u|^2"), ("uniform", "counted equally")] {
+        let pol = dir.path().join(format!("{weights}.bin"));
+        let out = stdout_ok(&mut learn_ccl(
+            &train,
+            &pol,
+            &[&fixed[..], &["--ccl-weights", weights]].concat(),
+        ));
+        assert!(out.contains(said), "{weights}: {out}");
+        bytes.push(std::fs::read(&pol).unwrap());
+    }
+    // the default is squared-norm, and the two weightings give different fits
+    let pol = dir.path().join("default.bin");
+    let out = stdout_ok(&mut learn_ccl(&train, &pol, &fixed));
+    assert!(out.contains("weighted by |u|^2"), "{out}");
+    assert_eq!(std::fs::read(&pol).unwrap(), bytes[0]);
+    assert_ne!(bytes[0], bytes[1]);
+}
+
+#[test]
 fn learn_policy_errors_are_clear() {
     let dir = tempfile::tempdir().unwrap();
     let train = dir.path().join("train.npz");
