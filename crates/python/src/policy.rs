@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use nullspace_policy::{FieldParams, PolicyModel, Projection, SelectionParams};
+use nullspace_policy::{CclWeighting, FieldParams, PolicyModel, Projection, SelectionParams};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -104,6 +104,7 @@ fn fit_policy(
     group: Option<&[i64]>,
     models: Option<usize>,
     choices: (Option<f64>, Option<f64>, Option<PolicyModel>),
+    ccl_weighting: CclWeighting,
     seed: u64,
 ) -> Result<nullspace_policy::Policy, nullspace_policy::Error> {
     let field_params =
@@ -113,8 +114,12 @@ fn fit_policy(
         Learner::Ccl => Projection::Ccl,
     };
     let (ridge, width, model) = choices;
-    let selection =
-        SelectionParams { seed, parallel: true, ..SelectionParams::fixing(ridge, width, model) };
+    let selection = SelectionParams {
+        seed,
+        parallel: true,
+        ccl_weighting,
+        ..SelectionParams::fixing(ridge, width, model)
+    };
     Ok(selection.fit(x, u, projection, group, &field_params)?.policy)
 }
 
@@ -125,7 +130,10 @@ fn fit_policy(
 /// `sum_n ||u_n - N̂_n pi_hat(x_n)||^2` with the learned projectors `N̂_n` of
 /// `constraints`, a `ConstraintModel` or the path of its JSON file, at `jacobian` (N, t, q)
 /// and `group`) or `"ccl"` (constraint-consistent learning, Howard et al. 2009: minimises
-/// `sum_n ||u_n - P_n pi_hat(x_n)||^2`, `P_n = u_n u_n^T / ||u_n||^2`). Local models:
+/// `sum_n w_n ||u_n - P_n pi_hat(x_n)||^2`, `P_n = u_n u_n^T / ||u_n||^2`, with
+/// `ccl_weights` `"squared-norm"` (`w_n = ||u_n||^2`, for noise of a fixed level) or
+/// `"uniform"` (`w_n = 1`, the paper's objective, for noise that grows with the motion),
+/// as `--ccl-weights` of `nullspace learn-policy`). Local models:
 /// `models` k-means centres (`None`: the coverage rule of Section V-B), receptive-field
 /// width `width` standard deviations of each state dimension, ridge `ridge` relative to
 /// each normal matrix, `model` `"local-linear"` (eq. 18-19) or `"global-rbf"` (normalised
@@ -133,7 +141,7 @@ fn fit_policy(
 /// 5-fold cross-validation of the held-out residual (over the groups when there are
 /// several), and `policy.report["selection"]` says what was chosen. k-means seed `seed`.
 #[pyfunction]
-#[pyo3(signature = (x, u, method="cpl", constraints=None, jacobian=None, group=None, models=None, width=None, ridge=None, seed=0, model=None))]
+#[pyo3(signature = (x, u, method="cpl", constraints=None, jacobian=None, group=None, models=None, width=None, ridge=None, seed=0, model=None, ccl_weights="squared-norm"))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn learn_policy(
     py: Python<'_>,
@@ -148,6 +156,7 @@ pub(crate) fn learn_policy(
     ridge: Option<f64>,
     seed: u64,
     model: Option<&str>,
+    ccl_weights: &str,
 ) -> PyResult<Policy> {
     // Outside this range h^2 or 1/h^2 of the weights (eq. 19) under- or overflows.
     if let Some(width) = width.filter(|w| !(1e-150..=1e150).contains(w)) {
@@ -163,6 +172,15 @@ pub(crate) fn learn_policy(
         Some(other) => {
             return Err(PyValueError::new_err(format!(
                 "model={other:?}: expected \"local-linear\", \"global-rbf\" or None"
+            )))
+        }
+    };
+    let ccl_weighting = match ccl_weights {
+        "squared-norm" => CclWeighting::SquaredNorm,
+        "uniform" => CclWeighting::Uniform,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "ccl_weights={other:?}: expected \"squared-norm\" or \"uniform\""
             )))
         }
     };
@@ -213,7 +231,8 @@ pub(crate) fn learn_policy(
     let (xv, uv) = (x.view(), u.view());
     let inner = py
         .detach(|| {
-            fit_policy(xv, uv, &learner, group.as_deref(), models, (ridge, width, model), seed)
+            let choices = (ridge, width, model);
+            fit_policy(xv, uv, &learner, group.as_deref(), models, choices, ccl_weighting, seed)
         })
         .or_value_error("fitting the policy")?;
     py.check_signals()?;

@@ -86,6 +86,23 @@ def test_learn_policy_and_predict_equal_the_cli(cli, wiping, wiping_file, tmp_pa
     assert same(ns.Policy.load(policy_file).predict(wiping["x"]), ns.read(predicted)["pi_hat"])
 
 
+@pytest.mark.parametrize("weights", ["squared-norm", "uniform"])
+def test_ccl_weights_equal_the_cli(cli, wiping, wiping_file, tmp_path, weights):
+    policy_file = tmp_path / "policy.bin"
+    run(cli, "learn-policy", "--data", wiping_file, "--method", "ccl", "--ccl-weights", weights,
+        "--ridge", "1e-3", "--width", "0.6", "--model", "local-linear", "--out", policy_file)
+    policy = ns.learn_policy(wiping["x"], wiping["u"], method="ccl", ridge=1e-3, width=0.6,
+                             model="local-linear", ccl_weights=weights)
+    ours = tmp_path / "ours.bin"
+    policy.save(ours)
+    assert ours.read_bytes() == policy_file.read_bytes()
+
+
+def test_ccl_weights_are_checked(wiping):
+    with pytest.raises(ValueError, match="ccl_weights"):
+        ns.learn_policy(wiping["x"], wiping["u"], method="ccl", ccl_weights="squared")
+
+
 def test_metrics_equal_the_cli_report(cli, wiping, wiping_file, tmp_path):
     """nPPE / nPOE as `learn-constraint` stores them, nUPE / nCPE / nCCE as `predict` prints."""
     out = tmp_path / "model.json"

@@ -148,12 +148,15 @@ def learn_policy(
     ridge: Optional[float] = None,
     seed: int = 0,
     model: Optional[Literal["local-linear", "global-rbf"]] = None,
+    ccl_weights: Literal["squared-norm", "uniform"] = "squared-norm",
 ) -> Policy:
     """Learns the unconstrained policy (Section IV).
 
     ``"cpl"`` minimises ``sum_n ||u_n - N̂_n pi_hat(x_n)||^2`` (eq. 17) with the projectors
-    of ``constraints`` at ``jacobian``; ``"ccl"`` minimises ``sum_n ||u_n - P_n pi_hat(x_n)||^2``
-    with ``P_n = u_n u_n^T / ||u_n||^2``. ``width``, ``ridge`` and ``model`` left ``None``
+    of ``constraints`` at ``jacobian``; ``"ccl"`` minimises
+    ``sum_n w_n ||u_n - P_n pi_hat(x_n)||^2`` with ``P_n = u_n u_n^T / ||u_n||^2`` and
+    ``w_n = ||u_n||^2`` (``ccl_weights="squared-norm"``, for noise of a fixed level) or 1
+    (``"uniform"``, the paper's objective, for noise that grows with the motion). ``width``, ``ridge`` and ``model`` left ``None``
     are chosen by 5-fold cross-validation of the held-out residual (over the groups when
     there are several), as ``nullspace learn-policy`` does; ``report["selection"]`` holds
     every candidate's score and the choice.
