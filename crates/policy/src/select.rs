@@ -70,6 +70,8 @@ pub const DEFAULT_MAX_GLOBAL_DIM: usize = 200;
 /// summed into the scores.
 const MODELS_PER_BLOCK: usize = 64;
 
+/// Default [`SelectionParams::race`] factor.
+pub const DEFAULT_RACE: Option<f64> = Some(5.0);
 /// A validation score above this is reported as a poor fit.
 pub const POOR_FIT: f64 = 0.5;
 
@@ -108,6 +110,13 @@ pub struct SelectionParams {
     /// residuals and those of predicting zero carry the same weights). The default,
     /// [`CclWeighting::SquaredNorm`], unlike [`PolicyParams`]' (the paper's objective).
     pub ccl_weighting: CclWeighting,
+    /// Race the candidates over the first deal's folds: after each fold but the last, a
+    /// candidate whose score over the folds seen so far exceeds `factor` times the lowest
+    /// such score is dropped (its score becomes `None`), so only the leaders are scored on
+    /// every fold. `None`: every candidate on every fold. The survivors' scores are those
+    /// of the full cross-validation, to the bit.
+    #[serde(default)]
+    pub race: Option<f64>,
 }
 
 /// How [`SelectionParams::fit`] picks the winner from the scores.
@@ -136,6 +145,7 @@ impl Default for SelectionParams {
             fold_fields: true,
             repeats: 1,
             ccl_weighting: CclWeighting::SquaredNorm,
+            race: DEFAULT_RACE,
         }
     }
 }
@@ -162,7 +172,8 @@ pub struct Candidate {
     pub models: usize,
     /// Held-out residual relative to predicting zero; `None` when the candidate was not
     /// fitted: a singular system without a ridge, or local fields so narrow that most
-    /// models rest on fewer effective samples than their `n + 1` coefficients per action.
+    /// models rest on fewer effective samples than their `n + 1` coefficients per action;
+    /// or when it fell out of the race ([`SelectionParams::race`]) before the last fold.
     pub score: Option<f64>,
     /// Standard error of the score: the standard deviation over folds (of every repeat)
     /// of each fold's own relative residual, over the square root of their number.
@@ -230,6 +241,9 @@ impl SelectionParams {
         if self.repeats == 0 {
             return invalid("repeats", "must be >= 1".into());
         }
+        if let Some(f) = self.race.filter(|f| !(*f >= 1.0 && f.is_finite())) {
+            return invalid("race", format!("the factor must be finite and >= 1, got {f}"));
+        }
         if self.ridges.is_empty() {
             return invalid("ridges", "no candidate ridge".into());
         }
@@ -290,8 +304,6 @@ impl SelectionParams {
         let deals: Vec<Folds> = (0..self.repeats as u64)
             .map(|r| Folds::deal(x.nrows(), groups, self.folds, self.seed.wrapping_add(r)))
             .collect::<Result<_>>()?;
-        let mut candidates = Vec::new();
-        let mut placed = Vec::new();
         // Narrow fields are skipped only when there is something else to choose.
         let skip_starved = self.families().count() > 1;
         // What does not depend on the candidate: the checked data, each sample's targets.
@@ -303,38 +315,54 @@ impl SelectionParams {
         };
         let data = probe.training_set(x, ns_u, projection, x.ncols())?;
         let observed = Observed::of(&data);
+        let mut families = Vec::new();
         for model in [PolicyModel::LocalLinear, PolicyModel::GlobalRbf] {
-            let widths = self.widths(model);
+            let widths = self.widths(model).to_vec();
             if widths.is_empty() {
                 continue;
             }
-            let all = self.place(model, widths, fields, x, ns_u.ncols())?;
-            let starved: Vec<bool> = all
-                .iter()
-                .map(|rf| {
-                    model == PolicyModel::LocalLinear
-                        && skip_starved
-                        && Validation::new(&observed, rf, &deals[0]).starved()
-                })
-                .collect();
-            // Per width, per ridge: every fold's residuals, or `None`.
-            let mut tallies: Vec<Vec<Option<Tally>>> = starved
-                .iter()
-                .map(|&s| vec![(!s).then(Tally::default); self.ridges.len()])
-                .collect();
-            for deal in &deals {
-                if self.fold_fields && model == PolicyModel::LocalLinear {
-                    self.fold_field_residuals(&observed, model, fields, deal, &mut tallies)?;
-                } else {
-                    for (rf, tally) in all.iter().zip(tallies.iter_mut()) {
-                        if tally.iter().all(Option::is_none) {
-                            continue;
-                        }
-                        let v = Validation::new(&observed, rf, deal);
-                        add(tally, v.residuals(model, &self.ridges, self.parallel), None);
-                    }
+            let all = self.place(model, &widths, fields, x, ns_u.ncols())?;
+            let per_fold = self.fold_fields && model == PolicyModel::LocalLinear;
+            let mut tables = Vec::new();
+            let mut tallies = Vec::new();
+            for rf in &all {
+                let local = model == PolicyModel::LocalLinear;
+                let table =
+                    (!per_fold || (local && skip_starved)).then(|| rf.weights_row_major(&data.xs));
+                let starved = local
+                    && skip_starved
+                    && table
+                        .as_ref()
+                        .is_some_and(|t| Validation::new(&observed, rf, t, &deals[0]).starved());
+                tallies.push(vec![(!starved).then(Tally::default); self.ridges.len()]);
+                // Per-fold fields score with their own tables.
+                tables.push(if per_fold { None } else { table });
+            }
+            let cache = all.iter().map(|_| None).collect();
+            families.push(Family { model, widths, all, tables, tallies, cache });
+        }
+        // The first deal fold by fold when racing (dropping the candidates that fall
+        // behind after each fold), else whole; then the other deals whole.
+        let racing = self.race.is_some() && deals[0].folds > 1;
+        let mut stages: Vec<(usize, Option<u32>)> = if racing {
+            (0..deals[0].folds as u32).map(|f| (0, Some(f))).collect()
+        } else {
+            vec![(0, None)]
+        };
+        stages.extend((1..deals.len()).map(|d| (d, None)));
+        for (d, fold) in stages {
+            for family in &mut families {
+                self.evaluate(&observed, fields, family, &deals[d], d == 0, fold)?;
+            }
+            if let (Some(factor), true, Some(f)) = (self.race, d == 0, fold) {
+                if (f as usize) + 1 < deals[0].folds {
+                    race(&mut families, factor);
                 }
             }
+        }
+        let mut candidates = Vec::new();
+        let mut placed = Vec::new();
+        for Family { model, widths, all, tallies, .. } in families {
             for ((&width, rf), tally) in widths.iter().zip(&all).zip(tallies) {
                 for (&ridge, t) in self.ridges.iter().zip(tally) {
                     candidates.push(Candidate {
@@ -428,26 +456,72 @@ impl SelectionParams {
         ))
     }
 
-    /// Adds to `tallies` (per width, per ridge) the residuals of every fold of `deal`,
-    /// each fold scored with receptive fields placed on its training folds only.
+    /// Adds to a family's tallies the residuals of `deal`'s fold `fold` (`None`: every
+    /// fold), for the candidates still in the race. `first`: `deal` is the first deal,
+    /// whose global systems are kept between its folds.
+    fn evaluate(
+        &self,
+        observed: &Observed<'_>,
+        fields: &FieldParams,
+        family: &mut Family,
+        deal: &Folds,
+        first: bool,
+        fold: Option<u32>,
+    ) -> Result<()> {
+        let Family { model, widths, all, tables, tallies, cache } = family;
+        let model = *model;
+        if self.fold_fields && model == PolicyModel::LocalLinear {
+            return self.fold_field_residuals(observed, model, fields, widths, deal, fold, tallies);
+        }
+        for (w, tally) in tallies.iter_mut().enumerate() {
+            let (rf, Some(table)) = (&all[w], tables[w].as_ref()) else { continue };
+            let mut v = Validation::new(observed, rf, table, deal);
+            let kept = match (model, first) {
+                (PolicyModel::GlobalRbf, true) if tally.iter().any(Option::is_some) => {
+                    // Every fold's system, for this fold and the later ones.
+                    Some(&*cache[w].get_or_insert_with(|| v.global_cache()))
+                }
+                _ => None,
+            };
+            v.evaluated = fold;
+            score_live(tally, &self.ridges, fold.map(|f| f as usize), |ridges| {
+                v.residuals(model, ridges, self.parallel, kept)
+            });
+        }
+        Ok(())
+    }
+
+    /// Adds to `tallies` (per width, per ridge) the residuals of `deal`'s fold `fold`
+    /// (`None`: every fold), each fold scored with receptive fields placed on its training
+    /// folds only; only the widths and ridges still in the race are placed and scored.
+    #[allow(clippy::too_many_arguments)]
     fn fold_field_residuals(
         &self,
         observed: &Observed<'_>,
         model: PolicyModel,
         fields: &FieldParams,
+        widths: &[f64],
         deal: &Folds,
+        fold: Option<u32>,
         tallies: &mut [Vec<Option<Tally>>],
     ) -> Result<()> {
         let data = observed.data;
         let n = observed.norms.len();
         let d = data.xs.len() / n.max(1);
-        for f in 0..deal.folds as u32 {
+        for f in (0..deal.folds as u32).filter(|f| fold.is_none_or(|o| o == *f)) {
+            let live: Vec<usize> =
+                (0..widths.len()).filter(|&w| tallies[w].iter().any(Option::is_some)).collect();
+            if live.is_empty() {
+                return Ok(());
+            }
             let train: Vec<usize> = (0..n).filter(|&s| deal.of[s] != f).collect();
             let xt = faer::Mat::from_fn(train.len(), d, |i, j| data.xs[train[i] * d + j]);
+            // One k-means run serves every width, so placing only the widths still in the
+            // race gives them the fields they would have among all.
+            let racing: Vec<f64> = live.iter().map(|&w| widths[w]).collect();
             // Too few training samples for the fields (more models than samples): the
             // family cannot be scored on this fold.
-            let Ok(per_width) = self.place(model, self.widths(model), fields, xt.as_ref(), data.q)
-            else {
+            let Ok(per_width) = self.place(model, &racing, fields, xt.as_ref(), data.q) else {
                 tallies.iter_mut().flatten().for_each(|t| *t = None);
                 return Ok(());
             };
@@ -456,13 +530,13 @@ impl SelectionParams {
                 folds: 2,
                 unit: deal.unit,
             };
-            for (rf, tally) in per_width.iter().zip(tallies.iter_mut()) {
-                if tally.iter().all(Option::is_none) {
-                    continue;
-                }
-                let mut v = Validation::new(observed, rf, &split);
+            for (rf, &w) in per_width.iter().zip(&live) {
+                let table = rf.weights_row_major(&data.xs);
+                let mut v = Validation::new(observed, rf, &table, &split);
                 v.evaluated = Some(1);
-                add(tally, v.residuals(model, &self.ridges, self.parallel), Some(1));
+                score_live(&mut tallies[w], &self.ridges, Some(1), |ridges| {
+                    v.residuals(model, ridges, self.parallel, None)
+                });
             }
         }
         Ok(())
@@ -493,16 +567,60 @@ impl SelectionParams {
     }
 }
 
-/// Adds one deal's per-ridge fold residuals to a width's tallies: every fold, or only
-/// fold `only`; a ridge without residuals (a singular system) loses its tally.
-fn add(tally: &mut [Option<Tally>], residuals: Vec<Option<Vec<(f64, f64)>>>, only: Option<usize>) {
-    for (t, r) in tally.iter_mut().zip(residuals) {
-        match (t.as_mut(), r) {
-            (Some(t), Some(r)) => match only {
-                Some(f) => t.folds.push(r[f]),
-                None => t.folds.extend(r),
+/// Scores the ridges of one width still in the race (`residuals` of those ridges, per
+/// ridge per fold) and adds every fold, or only fold `only`, to their tallies; a ridge
+/// without residuals (a singular system) loses its tally.
+fn score_live(
+    tally: &mut [Option<Tally>],
+    ridges: &[f64],
+    only: Option<usize>,
+    residuals: impl FnOnce(&[f64]) -> Vec<Option<Vec<(f64, f64)>>>,
+) {
+    let live: Vec<usize> = (0..ridges.len()).filter(|&r| tally[r].is_some()).collect();
+    if live.is_empty() {
+        return;
+    }
+    let racing: Vec<f64> = live.iter().map(|&r| ridges[r]).collect();
+    for (&r, res) in live.iter().zip(residuals(&racing)) {
+        let t = &mut tally[r];
+        match (t.as_mut(), res) {
+            (Some(t), Some(res)) => match only {
+                Some(f) => t.folds.push(res[f]),
+                None => t.folds.extend(res),
             },
             _ => *t = None,
+        }
+    }
+}
+
+/// One family's candidates during the selection.
+struct Family {
+    model: PolicyModel,
+    widths: Vec<f64>,
+    /// Per width, the fields on all the data.
+    all: Vec<ReceptiveFields>,
+    /// Per width, the weights of `all` (`None` where the family scores fields placed per
+    /// fold).
+    tables: Vec<Option<WeightTable>>,
+    /// Per width, per ridge: the folds scored so far, or `None` (not fitted, or out of the
+    /// race).
+    tallies: Vec<Vec<Option<Tally>>>,
+    /// Per width, the global model's features and fold systems of the first deal.
+    cache: Vec<Option<GlobalCache>>,
+}
+
+/// Drops every candidate whose score over the folds seen so far exceeds `factor` times
+/// the lowest such score.
+fn race(families: &mut [Family], factor: f64) {
+    let scores =
+        || families.iter().flat_map(|f| f.tallies.iter().flatten().flatten().map(Tally::score));
+    let best = scores().filter(|s| s.is_finite()).fold(f64::INFINITY, f64::min);
+    if !best.is_finite() {
+        return;
+    }
+    for t in families.iter_mut().flat_map(|f| f.tallies.iter_mut().flatten()) {
+        if t.as_ref().is_some_and(|t| t.score() > factor * best) {
+            *t = None;
         }
     }
 }
@@ -613,14 +731,25 @@ struct Validation<'a> {
     folds: &'a Folds,
     targets: &'a Targets,
     norms: &'a [f64],
-    table: WeightTable,
+    /// The weights of `fields` at every sample.
+    table: &'a WeightTable,
     /// The only held-out fold scored (`None`: every fold).
     evaluated: Option<u32>,
 }
 
+/// The global model's normalised features and the normal equations of every fold.
+struct GlobalCache {
+    features: Features,
+    systems: Vec<GlobalSystem>,
+}
+
 impl<'a> Validation<'a> {
-    fn new(observed: &'a Observed<'a>, fields: &'a ReceptiveFields, folds: &'a Folds) -> Self {
-        let table = fields.weights_row_major(&observed.data.xs);
+    fn new(
+        observed: &'a Observed<'a>,
+        fields: &'a ReceptiveFields,
+        table: &'a WeightTable,
+        folds: &'a Folds,
+    ) -> Self {
         let Observed { data, targets, norms } = observed;
         Self { data, fields, folds, targets, norms, table, evaluated: None }
     }
@@ -631,16 +760,21 @@ impl<'a> Validation<'a> {
     }
 
     /// Per ridge, `(held-out residual, held-out residual of predicting zero)` of every
-    /// fold (zeros for folds not scored); `None` where a fold's system is singular.
+    /// fold (zeros for folds not scored); `None` where a fold's system is singular. The
+    /// global model's systems come from `cache` when given.
     fn residuals(
         &self,
         model: PolicyModel,
         ridges: &[f64],
         parallel: bool,
+        cache: Option<&GlobalCache>,
     ) -> Vec<Option<Vec<(f64, f64)>>> {
         let per_fold = match model {
             PolicyModel::LocalLinear => self.local_residuals(ridges, parallel),
-            PolicyModel::GlobalRbf => self.global_residuals(ridges),
+            PolicyModel::GlobalRbf => match cache {
+                Some(c) => self.global_residuals(ridges, c),
+                None => self.global_residuals(ridges, &self.global_cache()),
+            },
         };
         let mut zero = vec![0.0; self.folds.folds];
         for (s, &f) in self.folds.of.iter().enumerate() {
@@ -858,15 +992,14 @@ impl<'a> Validation<'a> {
         Ok(out)
     }
 
-    /// Held-out residual sums of the global RBF model, per fold, at every ridge.
-    fn global_residuals(&self, ridges: &[f64]) -> Vec<Option<Vec<f64>>> {
+    /// The global model's features and the system of every fold that trains a scored
+    /// fold's model (the others are zero).
+    fn global_cache(&self) -> GlobalCache {
         let q = self.data.q;
         let n = self.norms.len();
-        let nf = self.folds.folds;
-        let features = Features::of(&self.table, n);
+        let features = Features::of(self.table, n);
         let k = self.fields.len();
-        // Each fold's system (only the folds that train a scored fold's model).
-        let systems: Vec<GlobalSystem> = (0..nf)
+        let systems = (0..self.folds.folds)
             .map(|f| {
                 let mut s = GlobalSystem::zeros(k, q);
                 if self.trains(f as u32) {
@@ -876,6 +1009,17 @@ impl<'a> Validation<'a> {
                 s
             })
             .collect();
+        GlobalCache { features, systems }
+    }
+
+    /// Held-out residual sums of the global RBF model, per fold, at every ridge, from the
+    /// fold systems of `cache`.
+    fn global_residuals(&self, ridges: &[f64], cache: &GlobalCache) -> Vec<Option<Vec<f64>>> {
+        let q = self.data.q;
+        let n = self.norms.len();
+        let nf = self.folds.folds;
+        let k = self.fields.len();
+        let GlobalCache { features, systems } = cache;
         let mut sums: Vec<Option<Vec<f64>>> = vec![Some(vec![0.0; nf]); ridges.len()];
         let mut prediction = vec![0.0; q];
         for f in (0..nf).filter(|f| self.scores(*f as u32)) {
@@ -896,7 +1040,7 @@ impl<'a> Validation<'a> {
                 };
                 let mut e = 0.0;
                 for s in (0..n).filter(|s| self.folds.of[*s] == f as u32) {
-                    predict_sample(&features, &w, q, s, &mut prediction);
+                    predict_sample(features, &w, q, s, &mut prediction);
                     e += self.targets.residual(s, q, self.norms[s], &prediction);
                 }
                 if let Some(per_fold) = sums[r].as_mut() {
@@ -942,6 +1086,8 @@ mod tests {
             SelectionParams { ridges: vec![f64::NAN], ..Default::default() },
             SelectionParams { local_widths: vec![0.0], ..Default::default() },
             SelectionParams { local_widths: vec![], global_widths: vec![], ..Default::default() },
+            SelectionParams { race: Some(0.5), ..Default::default() },
+            SelectionParams { race: Some(f64::NAN), ..Default::default() },
         ];
         for (i, p) in bad.iter().enumerate() {
             assert!(matches!(p.check(), Err(Error::InvalidParameter { .. })), "case {i}");

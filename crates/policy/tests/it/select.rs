@@ -93,8 +93,16 @@ fn global_rbf_against_qr(ccl_weighting: CclWeighting) {
 /// `fold_fields` the brute force also places each fold's local fields on its training
 /// subset (the global model's are placed on all the data either way). With CCL's
 /// `SquaredNorm` weighting both the refits and the residuals carry the weights `|u|^2`.
+/// Raced (`race: Some(1.0)`, only the leaders after each fold go on), the survivors'
+/// scores are the same brute-force ones, and the others have none.
 #[test]
 fn selection_scores_equal_brute_force_refits() {
+    for race in [None, Some(1.0)] {
+        selection_scores_against_brute_force(race);
+    }
+}
+
+fn selection_scores_against_brute_force(race: Option<f64>) {
     let d = toy(ToyPolicy::Linear, 90, 8);
     let groups: Vec<i64> = (0..90).map(|i| i / 30).collect();
     let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
@@ -119,12 +127,16 @@ fn selection_scores_equal_brute_force_refits() {
                 global_widths: global,
                 fold_fields,
                 ccl_weighting,
+                race,
                 ..Default::default()
             };
             let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
             let report = fit.policy.report().selection.clone().unwrap();
             let all_data_fields = fit.policy.fields().clone();
             for (c, &ridge) in report.candidates.iter().zip(&ridges) {
+                if race.is_some() && c.score.is_none() {
+                    continue;
+                }
                 let mut per_fold = Vec::new();
                 for g in 0..3 {
                     let train: Vec<usize> = (0..90).filter(|i| groups[*i] != g).collect();
@@ -167,7 +179,7 @@ fn selection_scores_equal_brute_force_refits() {
             }
             // The chosen candidate scores lowest.
             let best = report.best().score.unwrap();
-            assert!(report.candidates.iter().all(|c| c.score.unwrap() >= best));
+            assert!(report.candidates.iter().all(|c| c.score.is_none_or(|s| s >= best)));
         }
     }
 }
@@ -302,4 +314,50 @@ fn weighting_by_the_squared_norm_beats_uniform_weights_on_the_noisy_limit_cycle(
     let (uniform, _) = toy_scores(ToyPolicy::LimitCycle, &seeds, &at(CclWeighting::Uniform));
     let (weighted, _) = toy_scores(ToyPolicy::LimitCycle, &seeds, &at(CclWeighting::SquaredNorm));
     assert!(weighted * 5.0 < uniform, "nUPE weighted {weighted:.2e}, uniform {uniform:.2e}");
+}
+
+/// The race only drops candidates: the survivors' scores and standard errors are the full
+/// cross-validation's to the bit (fold by fold in the same order), a dropped candidate has
+/// none, and the winner is the lowest survivor; on folds of samples and of groups, with
+/// local fields per fold and on all the data, and over two deals. A factor of 1 keeps
+/// only the leaders after each fold, so it must drop some; a large factor none.
+#[test]
+fn racing_keeps_the_survivors_scores_to_the_bit() {
+    let d = toy(ToyPolicy::LimitCycle, 240, 5);
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let groups: Vec<i64> = (0..240).map(|i| i / 12).collect();
+    let fp = FieldParams::default();
+    for (grouped, fold_fields, repeats) in
+        [(false, true, 1), (true, true, 1), (true, false, 1), (false, true, 2)]
+    {
+        let g = grouped.then_some(groups.as_slice());
+        let at = |race| SelectionParams { fold_fields, repeats, race, ..Default::default() };
+        let full = at(None).fit(x.as_ref(), u.as_ref(), Projection::Ccl, g, &fp).unwrap();
+        let full = full.policy.report().selection.clone().unwrap();
+        assert!(full.candidates.iter().filter(|c| c.score.is_some()).count() > 20);
+        for (factor, drops) in [(1.0, true), (3.0, false), (1e300, false)] {
+            let raced = at(Some(factor)).fit(x.as_ref(), u.as_ref(), Projection::Ccl, g, &fp);
+            let raced = raced.unwrap().policy.report().selection.clone().unwrap();
+            let what = format!("grouped {grouped} fold fields {fold_fields} x{repeats} {factor}");
+            let mut dropped = 0;
+            for (r, f) in raced.candidates.iter().zip(&full.candidates) {
+                match r.score {
+                    Some(s) => {
+                        assert_eq!(s.to_bits(), f.score.unwrap().to_bits(), "{what}");
+                        let (a, b) = (r.standard_error.unwrap(), f.standard_error.unwrap());
+                        assert_eq!(a.to_bits(), b.to_bits(), "{what}");
+                    }
+                    None => dropped += usize::from(f.score.is_some()),
+                }
+            }
+            if drops {
+                assert!(dropped > 0, "{what}: nothing dropped");
+            } else if factor > 1e100 {
+                assert_eq!(dropped, 0, "{what}");
+            }
+            let best = raced.best().score.unwrap();
+            assert!(raced.candidates.iter().all(|c| c.score.is_none_or(|s| s >= best)), "{what}");
+        }
+    }
 }
