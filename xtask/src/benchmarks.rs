@@ -6,6 +6,7 @@
 use std::time::Instant;
 
 use anyhow::Context;
+use cpu_time::ThreadTime;
 use nullspace_constraints::{ConstraintMethod, ConstraintParams, GroupedConstraints};
 use nullspace_data::Dataset;
 use nullspace_eval::{policy_scores, PolicyTruth};
@@ -27,6 +28,20 @@ const CCL_BEST: [(&str, f64, f64); 2] =
 /// Timings of the selection and of the plain fit; the fastest is reported.
 const TIMINGS: usize = 3;
 
+/// `f`'s last result, and its fastest wall-clock and thread CPU seconds over [`TIMINGS`]
+/// runs. Both fits run on the calling thread (`parallel: false`), so its CPU time is
+/// their whole work, without the time slices other jobs of the shared machine take.
+fn timed<T>(mut f: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<(T, f64, f64)> {
+    let (mut wall, mut cpu, mut out) = (f64::INFINITY, f64::INFINITY, None);
+    for _ in 0..TIMINGS {
+        let (t0, c0) = (Instant::now(), ThreadTime::try_now()?);
+        out = Some(f()?);
+        cpu = cpu.min(c0.try_elapsed()?.as_secs_f64());
+        wall = wall.min(t0.elapsed().as_secs_f64());
+    }
+    Ok((out.context("no timing")?, wall, cpu))
+}
+
 /// One problem, one seed, one learner setting.
 #[derive(Debug, Clone, Serialize)]
 struct Run {
@@ -40,7 +55,10 @@ struct Run {
     chosen: Option<Candidate>,
     /// Seconds of the fit (selection included).
     seconds: f64,
-    /// The same over one plain fit with the chosen parameters.
+    /// Thread CPU seconds of the same (defaults only).
+    cpu_seconds: Option<f64>,
+    /// The selection's thread CPU time over that of one plain fit with the chosen
+    /// parameters.
     cost_ratio: Option<f64>,
 }
 
@@ -123,21 +141,15 @@ impl Problem {
         let ccl_weighting =
             if uniform { CclWeighting::Uniform } else { SelectionParams::default().ccl_weighting };
         let (x, u) = (self.train.x.view(), self.train.u.view());
-        let mut seconds = f64::INFINITY;
-        let mut fit = None;
-        for _ in 0..TIMINGS {
-            let t0 = Instant::now();
-            let f = SelectionParams { seed, ccl_weighting, ..Default::default() }.fit(
+        let (fit, seconds, cpu) = timed(|| {
+            Ok(SelectionParams { seed, ccl_weighting, ..Default::default() }.fit(
                 x,
                 u,
                 self.projection(),
                 self.train.group.as_deref(),
                 &FieldParams::default(),
-            )?;
-            seconds = seconds.min(t0.elapsed().as_secs_f64());
-            fit = Some(f);
-        }
-        let fit = fit.context("no timing")?;
+            )?)
+        })?;
         let chosen = fit.policy.report().selection.as_ref().map(|s| *s.best());
         let plain = chosen
             .map(|c| -> anyhow::Result<f64> {
@@ -156,13 +168,9 @@ impl Problem {
                     ccl_weighting,
                     ..Default::default()
                 };
-                let mut fastest = f64::INFINITY;
-                for _ in 0..TIMINGS {
-                    let t = Instant::now();
-                    single.fit(x, u, self.projection(), None, &FieldParams::default())?;
-                    fastest = fastest.min(t.elapsed().as_secs_f64());
-                }
-                Ok(fastest)
+                let fit =
+                    || Ok(single.fit(x, u, self.projection(), None, &FieldParams::default())?);
+                Ok(timed(fit)?.2)
             })
             .transpose()?;
         let (nupe, ncpe) = self.score(&fit.policy)?;
@@ -179,7 +187,8 @@ impl Problem {
             ncpe,
             chosen,
             seconds,
-            cost_ratio: plain.map(|p| seconds / p),
+            cpu_seconds: Some(cpu),
+            cost_ratio: plain.map(|p| cpu / p),
         })
     }
 
@@ -209,6 +218,7 @@ impl Problem {
             ncpe,
             chosen: None,
             seconds,
+            cpu_seconds: None,
             cost_ratio: None,
         })
     }
@@ -272,7 +282,7 @@ pub fn run(o: &Options) -> anyhow::Result<()> {
         });
     }
     let mut md = format!(
-        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row). Defaults: CCL's samples weighted by |u|² (`CclWeighting::SquaredNorm`; the unweighted rows count them equally, as the CCL toolbox and the paper do); seconds are the fastest of {} timings of the selection (the final fit included), and the cost is that over the fastest of {} plain fits (fields and fit) with the chosen parameters.\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
+        "## The field's benchmarks with our defaults\n\n{} seeds per problem (test sets of their own seeds); mean ± std. CCL 2-D toys: 500 training and 500 test samples, noise 0.01, one random 1-D constraint per sample, LWCCL (`--method ccl`). Planar arm: 20 trajectories x 40 points, one task-space constraint direction per trajectory; CPL through constraints learned per trajectory (AL-Newton, 1 row). Defaults: CCL's samples weighted by |u|² (`CclWeighting::SquaredNorm`; the unweighted rows count them equally, as the CCL toolbox and the paper do); seconds are the fastest of {} wall-clock timings of the selection (the final fit included), and the cost is its fastest thread CPU time over that of {} plain fits (fields and fit) with the chosen parameters (CPU time: on the shared machine wall clock counts other jobs' time slices against the longer timings only).\n\n| problem | method | setting | nUPE | nCPE | seconds per fit | selection cost / one fit | CCL toolbox best (nUPE / nCPE) |\n|---|---|---|---|---|---|---|---|\n",
         seeds.len(),
         TIMINGS,
         TIMINGS

@@ -18,6 +18,7 @@
 //! final set covers every training sample with weight at least `threshold` by
 //! construction. [`Allocation::Fixed`] uses exactly the k-means centres.
 
+use std::cell::OnceCell;
 use std::collections::BinaryHeap;
 
 use faer::MatRef;
@@ -426,11 +427,16 @@ impl ReceptiveFields {
         let km = KMeansParams { clusters: k0, ..params.kmeans.clone() };
         km.check(n)?;
         let run = kmeans_row_major(&z, d, &km);
-        let place = |rule: WidthRule| Self::finish(&z, d, &offset, &scale, &run, rule, params);
+        // The coverage passes of all widths search the same samples: one tree serves them.
+        let tree = OnceCell::new();
+        let place =
+            |rule: WidthRule| Self::finish(&z, d, &offset, &scale, &run, rule, params, &tree);
         Ok(widths.iter().map(|&rule| place(rule)).collect())
     }
 
-    /// The fields of one width from a k-means run on the standardised states `z`.
+    /// The fields of one width from a k-means run on the standardised states `z`; `tree`
+    /// is the k-d tree over `z` of the coverage pass, built by the first that needs it.
+    #[allow(clippy::too_many_arguments)]
     fn finish(
         z: &[f64],
         d: usize,
@@ -439,6 +445,7 @@ impl ReceptiveFields {
         run: &crate::kmeans::Run,
         rule: WidthRule,
         params: &FieldParams,
+        tree: &OnceCell<KdTree>,
     ) -> Self {
         let k0 = run.centres.len() / d;
         let mut centres = run.centres.clone();
@@ -457,7 +464,7 @@ impl ReceptiveFields {
         if let Allocation::Coverage { threshold, .. } = params.allocation {
             // w >= threshold  <=>  |z - c|^2 <= 2 h^2 ln(1/threshold).
             let limit = 2.0 * width * width * (1.0 / threshold).ln();
-            added = cover(z, d, &mut centres, &mut near, limit);
+            added = cover(z, d, &mut centres, &mut near, limit, tree);
         }
         let dmax = near.iter().copied().fold(0.0, f64::max);
         let report = FieldReport {
@@ -684,17 +691,25 @@ fn width_is_usable(h: f64) -> bool {
 
 /// The coverage pass: while some sample's squared distance to its nearest centre (`near`)
 /// exceeds `limit`, adds a centre at the farthest such sample (the last one on ties) and
-/// lowers `near`. Returns the number of centres added.
-fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f64) -> usize {
+/// lowers `near`. Returns the number of centres added. `tree` is the k-d tree over the
+/// samples `z` (built here on the first insertion if it is not yet).
+fn cover(
+    z: &[f64],
+    d: usize,
+    centres: &mut Vec<f64>,
+    near: &mut [f64],
+    limit: f64,
+    tree: &OnceCell<KdTree>,
+) -> usize {
     // Max-heap of (near, index) with lazy deletion: `near` only decreases, an entry is
     // current iff its key equals the sample's `near`; ties pop the largest index, which is
     // what `Iterator::max_by` returns.
     let mut heap: BinaryHeap<(i64, usize)> =
         near.iter().enumerate().map(|(i, &v)| (total_key(v), i)).collect();
     let mut added = 0;
-    // Built on the first insertion: a k-d tree over the training samples, and per node the
-    // largest `near` of its samples.
-    let mut sample_tree: Option<(KdTree, Vec<f64>)> = None;
+    // Built on the first insertion: per node of the k-d tree over the training samples,
+    // the largest `near` of its samples.
+    let mut bound: Option<Vec<f64>> = None;
     while let Some(&(key, worst)) = heap.peek() {
         if key != total_key(near[worst]) {
             heap.pop();
@@ -710,11 +725,8 @@ fn cover(z: &[f64], d: usize, centres: &mut Vec<f64>, near: &mut [f64], limit: f
         // Only samples closer to the new centre than their current nearest one change:
         // the tree skips the subtrees whose largest `near` is below their box's distance (same
         // `dist2`, so the same values as a full pass over the samples).
-        let (samples, bound) = sample_tree.get_or_insert_with(|| {
-            let tree = KdTree::build(z, d);
-            let bound = tree.maxima(near);
-            (tree, bound)
-        });
+        let samples = tree.get_or_init(|| KdTree::build(z, d));
+        let bound = bound.get_or_insert_with(|| samples.maxima(near));
         samples.lower(cnew, near, bound, &mut |i, v| heap.push((total_key(v), i)));
         added += 1;
     }
@@ -856,7 +868,7 @@ mod tests {
             let near0: Vec<f64> = z.chunks_exact(d).map(|p| dist2(p, &start)).collect();
             let (mut c1, mut n1) = (start.clone(), near0.clone());
             let (mut c2, mut n2) = (start, near0);
-            let added = cover(&z, d, &mut c1, &mut n1, limit);
+            let added = cover(&z, d, &mut c1, &mut n1, limit, &OnceCell::new());
             full_pass(&z, d, &mut c2, &mut n2, limit);
             assert!(added > 0);
             assert_eq!(c1.len(), c2.len());

@@ -24,12 +24,23 @@
 //! ([`SelectionRule::OneStandardError`]) the most regularised candidate within one standard
 //! error of it.
 //!
+//! The candidates race over the first deal's folds ([`SelectionParams::race`], by default
+//! [`DEFAULT_RACE`]): after each fold but the last, those whose score so far is more than
+//! the factor times the lowest are dropped, and only the others are scored on the next
+//! fold. A survivor's score is its full cross-validation score to the bit; a dropped
+//! candidate has none. The factor is wide (5) because a fold of a few constraint groups
+//! is a noisy score: on the planar arm (4 trajectories per fold) a factor of 2 dropped
+//! the full cross-validation's winner on 8 of 10 seeds (`docs/policy.md`).
+//!
 //! # Cost
 //! Per family, one k-means run serves every candidate width (per fold for the local
 //! family with `fold_fields`); per width, the weights and one pass over the data that accumulates each
 //! fold's normal equations. The training system of fold `f` is the sum of the other folds'
 //! systems, so every (fold, ridge) pair costs only a small solve and a prediction of the
-//! held-out samples. The chosen candidate is then refitted on all the data by
+//! held-out samples (the global model's fold systems are kept while the race runs). The
+//! race skips the later folds' placements, weights, assemblies and solves of the
+//! candidates it drops (a family none of whose widths is left costs nothing more). The
+//! chosen candidate is then refitted on all the data by
 //! [`PolicyParams::fit`], so the result is the policy that explicit parameters would give,
 //! to the bit.
 
@@ -357,6 +368,15 @@ impl SelectionParams {
             if let (Some(factor), true, Some(f)) = (self.race, d == 0, fold) {
                 if (f as usize) + 1 < deals[0].folds {
                     race(&mut families, factor);
+                    // A width out of the race needs its weights and systems no more.
+                    for family in &mut families {
+                        for (w, tally) in family.tallies.iter().enumerate() {
+                            if tally.iter().all(Option::is_none) {
+                                family.tables[w] = None;
+                                family.cache[w] = None;
+                            }
+                        }
+                    }
                 }
             }
         }
