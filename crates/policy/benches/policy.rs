@@ -20,6 +20,11 @@
 //!
 //! CPL uses projectors from the *true* `Lambda` of each training orientation (Table II
 //! learns them with AL-Newton; the cost of the policy steps does not depend on which).
+//!
+//! `selection`: the cross-validated choice on the CCL toolbox's limit-cycle toy (500
+//! samples) with the default race, beside the full cross-validation (`race: None`, the
+//! same survivors' scores) and one plain fit with the chosen parameters (the unit of the
+//! issue's "at most 5x one fit"); the setup checks that both selections choose the same.
 
 // Index loops mirror the subscripts of the equations, as in the library.
 #![allow(clippy::needless_range_loop)]
@@ -38,10 +43,10 @@ use nullspace_constraints::GroupedConstraints;
 use nullspace_data::{Split, StackRef};
 use nullspace_policy::policy::{DEFAULT_RIDGE_CCL, DEFAULT_RIDGE_CPL};
 use nullspace_policy::{
-    fit_shared, kmeans, Allocation, FieldParams, KMeansParams, Policy, PolicyParams, Projection,
-    ReceptiveFields, SharedFit,
+    fit_shared, kmeans, Allocation, FieldParams, KMeansParams, Policy, PolicyFit, PolicyModel,
+    PolicyParams, Projection, ReceptiveFields, SelectionParams, SharedFit,
 };
-use nullspace_sim::{generate, WipingConfig};
+use nullspace_sim::{generate, generate_toy, ToyConfig, ToyPolicy, WipingConfig};
 
 const CONFIGS: usize = 25;
 const ORIENTATIONS: usize = 12;
@@ -427,5 +432,39 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The selection, raced and in full, and one fit of its choice (module docs).
+fn selection(c: &mut Criterion) {
+    let config = ToyConfig { policy: ToyPolicy::LimitCycle, ..Default::default() };
+    let train = generate_toy(&config, SEED).expect("toy data");
+    let (x, u, groups) = (train.x.view(), train.u.view(), train.group.as_deref());
+    let fp = FieldParams::default();
+    let raced = SelectionParams::default();
+    let full = SelectionParams { race: None, ..Default::default() };
+    let fit = |p: &SelectionParams| p.fit(x, u, Projection::Ccl, groups, &fp).expect("selection");
+    let (a, b) = (fit(&raced), fit(&full));
+    let best =
+        |f: &PolicyFit| *f.policy.report().selection.as_ref().expect("a selection report").best();
+    let chosen = best(&a);
+    assert_eq!(chosen, best(&b), "the race must keep the full cross-validation's winner here");
+    let is = |m| if chosen.model == m { vec![chosen.width] } else { vec![] };
+    let single = SelectionParams {
+        ridges: vec![chosen.ridge],
+        local_widths: is(PolicyModel::LocalLinear),
+        global_widths: is(PolicyModel::GlobalRbf),
+        ..Default::default()
+    };
+    let mut g = slow(c, "selection");
+    g.bench_function(BenchmarkId::new("raced", "limit_cycle_500"), |bch| {
+        bch.iter(|| fit(black_box(&raced)))
+    });
+    g.bench_function(BenchmarkId::new("full_cv", "limit_cycle_500"), |bch| {
+        bch.iter(|| fit(black_box(&full)))
+    });
+    g.bench_function(BenchmarkId::new("one_fit", "limit_cycle_500"), |bch| {
+        bch.iter(|| fit(black_box(&single)))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, selection);
 criterion_main!(benches);
