@@ -8,7 +8,7 @@
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use nullspace_kinematics::{Chain, JacobianRows, Jacobians};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/kuka_iiwa7_r800.urdf");
@@ -119,5 +119,43 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
+/// `KINEMATICS_PROFILE=<fk|fk_jacobians|fk_frame_jacobian> [KINEMATICS_PROFILE_ITERS=k]`:
+/// one target k times without criterion (and without `k`), for instruction counts under
+/// `valgrind --tool=callgrind`, which do not depend on the machine's load.
+fn profile(which: &str) {
+    let iters: usize =
+        std::env::var("KINEMATICS_PROFILE_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let qs = configurations();
+    let ours = Chain::from_urdf_file(URDF).expect("the shipped URDF loads");
+    let mut out = Jacobians::new(ours.dof());
+    let mut frame = vec![0.0; 9 * ours.dof()];
+    for k in 0..iters {
+        let q = black_box(&qs[k % qs.len()]);
+        match which {
+            "fk" => {
+                black_box(ours.forward(q).expect("valid q"));
+            }
+            "fk_jacobians" => {
+                ours.jacobians_into(q, &mut out).expect("valid q");
+                black_box(&out);
+            }
+            "fk_frame_jacobian" => {
+                let pose = ours.jacobian_into(q, JacobianRows::Frame, &mut frame).expect("valid q");
+                black_box((pose, &frame));
+            }
+            other => panic!("unknown target {other}"),
+        }
+    }
+    println!("{which}: {iters} iterations");
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    if let Ok(which) = std::env::var("KINEMATICS_PROFILE") {
+        profile(&which);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

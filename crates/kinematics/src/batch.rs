@@ -167,20 +167,21 @@ impl Chain {
     /// The rows of one sample on the revolute fast path; `None` if the chain is not `N`
     /// revolute joints.
     #[inline(always)]
-    fn rows_revolute<const N: usize>(
+    fn rows_revolute<const N: usize, S: pulp::Simd>(
         &self,
+        simd: S,
         q: &[f64],
         rows: JacobianRows,
         out: &mut [f64],
     ) -> Option<Frame> {
         let (tip, axes): (Frame, JointAxes<N>) = self.revolute_sweep::<N>(q)?;
-        axes.position(&tip.origin, &mut out[..3 * N]);
+        axes.position(simd, &tip.origin, &mut out[..3 * N]);
         match rows {
             JacobianRows::Position => {}
             JacobianRows::Geometric => axes.angular(&mut out[3 * N..6 * N]),
             JacobianRows::Frame => {
-                axes.axis_rate(&tip.axes[0], &mut out[3 * N..6 * N]);
-                axes.axis_rate(&tip.axes[1], &mut out[6 * N..9 * N]);
+                axes.axis_rate(simd, &tip.axes[0], &mut out[3 * N..6 * N]);
+                axes.axis_rate(simd, &tip.axes[1], &mut out[6 * N..9 * N]);
             }
         }
         Some(tip)
@@ -198,8 +199,8 @@ struct One<'a, const N: usize> {
 impl<const N: usize> pulp::WithSimd for One<'_, N> {
     type Output = Option<Frame>;
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Option<Frame> {
-        self.chain.rows_revolute::<N>(self.q, self.rows, self.out)
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> Option<Frame> {
+        self.chain.rows_revolute::<N, S>(simd, self.q, self.rows, self.out)
     }
 }
 
@@ -215,11 +216,11 @@ struct Batch<'a, const N: usize> {
 impl<const N: usize> pulp::WithSimd for Batch<'_, N> {
     type Output = ();
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
         let block = self.rows.rows() * N;
         for (qk, ok) in self.q.chunks_exact(N).zip(self.out.chunks_exact_mut(block)) {
             // Each sample was checked and the chain is N revolute joints: always `Some`.
-            let _ = self.chain.rows_revolute::<N>(qk, self.rows, ok);
+            let _ = self.chain.rows_revolute::<N, S>(simd, qk, self.rows, ok);
         }
     }
 }

@@ -206,13 +206,18 @@ impl Chain {
     /// [`Chain::jacobians_into`] for a chain of `N` revolute joints, or `None` if the
     /// chain is not one.
     #[inline(always)]
-    fn jacobians_revolute<const N: usize>(&self, q: &[f64], out: &mut Jacobians) -> Option<Frame> {
+    fn jacobians_revolute<const N: usize, S: pulp::Simd>(
+        &self,
+        simd: S,
+        q: &[f64],
+        out: &mut Jacobians,
+    ) -> Option<Frame> {
         let (tip, axes) = self.revolute_sweep::<N>(q)?;
-        axes.position(&tip.origin, &mut out.geometric[..3 * N]);
+        axes.position(simd, &tip.origin, &mut out.geometric[..3 * N]);
         axes.angular(&mut out.geometric[3 * N..6 * N]);
         out.frame[..3 * N].copy_from_slice(&out.geometric[..3 * N]);
-        axes.axis_rate(&tip.axes[0], &mut out.frame[3 * N..6 * N]);
-        axes.axis_rate(&tip.axes[1], &mut out.frame[6 * N..9 * N]);
+        axes.axis_rate(simd, &tip.axes[0], &mut out.frame[3 * N..6 * N]);
+        axes.axis_rate(simd, &tip.axes[1], &mut out.frame[6 * N..9 * N]);
         Some(tip)
     }
 
@@ -232,7 +237,7 @@ impl Chain {
         let q: &[f64; N] = q.try_into().ok()?;
         let (s, c) = math::sin_cos_array(q);
         let mut frame = Frame::IDENTITY;
-        let mut axes = JointAxes { z: [[0.0; N]; 3], o: [[0.0; N]; 3] };
+        let mut axes = JointAxes { z: [[0.0; PADDED]; 3], o: [[0.0; PADDED]; 3] };
         // Unrolled by hand (LLVM keeps the loop, whose body holds the branches of
         // `Frame::then`): with constant indices the frame and the joint axes stay in
         // registers instead of going through the stack on every joint.
@@ -249,7 +254,7 @@ impl Chain {
                 }
             )*};
         }
-        const { assert!(N <= 8, "joints! below unrolls eight joints") };
+        const { assert!(N <= PADDED, "joints! below unrolls eight joints") };
         joints!(0 1 2 3 4 5 6 7);
         frame.then(&self.tip_fixed);
         Some((frame, axes))
@@ -311,52 +316,90 @@ struct Revolute<'a, const N: usize> {
 impl<const N: usize> pulp::WithSimd for Revolute<'_, N> {
     type Output = Option<Frame>;
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Option<Frame> {
-        self.chain.jacobians_revolute::<N>(self.q, self.out)
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> Option<Frame> {
+        self.chain.jacobians_revolute::<N, S>(simd, self.q, self.out)
     }
 }
 
+/// Lanes of the joint rows of [`JointAxes`]: chains of up to eight joints are padded to
+/// eight, two AVX2 registers, so that every row is whole vectors with no scalar tail.
+pub(crate) const PADDED: usize = 8;
+
 /// The world axis `z_i` and origin `o_i` of each of `N` revolute joints, as rows over
-/// the joints (structure of arrays), so that each Jacobian row is one loop.
+/// the joints (structure of arrays), so that each Jacobian row is one loop. Rows are
+/// [`PADDED`] long (zero beyond joint `N`): a row of seven took a vector of four and
+/// three scalar lanes, the padded one two vectors, and the zero lanes are never written
+/// out.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct JointAxes<const N: usize> {
-    z: [[f64; N]; 3],
-    o: [[f64; N]; 3],
+    z: [[f64; PADDED]; 3],
+    o: [[f64; PADDED]; 3],
+}
+
+/// `z x d` lane by lane, as three rows: `z` the joint axes, `d(k, c)` the register `c`
+/// of coordinate `k` of the other vectors. Written with `pulp`'s vector operations:
+/// LLVM left the same loops over plain arrays scalar (four instructions per entry).
+/// Multiplies and subtractions, no fused multiply-add: the same bits on every
+/// instruction set.
+#[inline(always)]
+fn cross_rows<S: pulp::Simd>(
+    simd: S,
+    z: &[[f64; PADDED]; 3],
+    d: impl Fn(usize, usize) -> S::f64s,
+) -> [[f64; PADDED]; 3] {
+    let mut rows = [[0.0; PADDED]; 3];
+    let (zx, _) = S::as_simd_f64s(&z[0]);
+    let (zy, _) = S::as_simd_f64s(&z[1]);
+    let (zz, _) = S::as_simd_f64s(&z[2]);
+    let [r0, r1, r2] = &mut rows;
+    let (r0, _) = S::as_mut_simd_f64s(r0);
+    let (r1, _) = S::as_mut_simd_f64s(r1);
+    let (r2, _) = S::as_mut_simd_f64s(r2);
+    for (c, ((((x, y), z), (o0, o1)), o2)) in
+        zx.iter().zip(zy).zip(zz).zip(r0.iter_mut().zip(r1.iter_mut())).zip(r2).enumerate()
+    {
+        let (dx, dy, dz) = (d(0, c), d(1, c), d(2, c));
+        *o0 = simd.sub_f64s(simd.mul_f64s(*y, dz), simd.mul_f64s(*z, dy));
+        *o1 = simd.sub_f64s(simd.mul_f64s(*z, dx), simd.mul_f64s(*x, dz));
+        *o2 = simd.sub_f64s(simd.mul_f64s(*x, dy), simd.mul_f64s(*y, dx));
+    }
+    rows
+}
+
+/// Rows of [`PADDED`] lanes into `out`, `N` entries each (the padding dropped).
+#[inline(always)]
+fn put_rows<const N: usize>(out: &mut [f64], rows: &[[f64; PADDED]]) {
+    for (o, row) in out.chunks_exact_mut(N).zip(rows) {
+        o.copy_from_slice(&row[..N]);
+    }
 }
 
 impl<const N: usize> JointAxes<N> {
     /// The 3 x N position Jacobian `z_i x (p - o_i)` into `out` (length `3 N`).
     #[inline(always)]
-    pub(crate) fn position(&self, p: &[f64; 3], out: &mut [f64]) {
-        let out = &mut out[..3 * N];
-        let ([zx, zy, zz], [ox, oy, oz]) = (&self.z, &self.o);
-        for i in 0..N {
-            let (dx, dy, dz) = (p[0] - ox[i], p[1] - oy[i], p[2] - oz[i]);
-            out[i] = zy[i] * dz - zz[i] * dy;
-            out[N + i] = zz[i] * dx - zx[i] * dz;
-            out[2 * N + i] = zx[i] * dy - zy[i] * dx;
-        }
+    pub(crate) fn position<S: pulp::Simd>(&self, simd: S, p: &[f64; 3], out: &mut [f64]) {
+        let o = [
+            S::as_simd_f64s(&self.o[0]).0,
+            S::as_simd_f64s(&self.o[1]).0,
+            S::as_simd_f64s(&self.o[2]).0,
+        ];
+        let p = [simd.splat_f64s(p[0]), simd.splat_f64s(p[1]), simd.splat_f64s(p[2])];
+        let rows = cross_rows(simd, &self.z, |k, c| simd.sub_f64s(p[k], o[k][c]));
+        put_rows::<N>(&mut out[..3 * N], &rows);
     }
 
     /// The 3 x N angular Jacobian (the axes `z_i`) into `out` (length `3 N`).
     #[inline(always)]
     pub(crate) fn angular(&self, out: &mut [f64]) {
-        let out = &mut out[..3 * N];
-        for (row, z) in out.chunks_exact_mut(N).zip(&self.z) {
-            row.copy_from_slice(z);
-        }
+        put_rows::<N>(&mut out[..3 * N], &self.z);
     }
 
     /// The 3 x N rate of a tip axis `a`, `z_i x a`, into `out` (length `3 N`).
     #[inline(always)]
-    pub(crate) fn axis_rate(&self, a: &[f64; 3], out: &mut [f64]) {
-        let out = &mut out[..3 * N];
-        let [zx, zy, zz] = &self.z;
-        for i in 0..N {
-            out[i] = zy[i] * a[2] - zz[i] * a[1];
-            out[N + i] = zz[i] * a[0] - zx[i] * a[2];
-            out[2 * N + i] = zx[i] * a[1] - zy[i] * a[0];
-        }
+    pub(crate) fn axis_rate<S: pulp::Simd>(&self, simd: S, a: &[f64; 3], out: &mut [f64]) {
+        let a = [simd.splat_f64s(a[0]), simd.splat_f64s(a[1]), simd.splat_f64s(a[2])];
+        let rows = cross_rows(simd, &self.z, |k, _| a[k]);
+        put_rows::<N>(&mut out[..3 * N], &rows);
     }
 }
 

@@ -327,6 +327,18 @@ pub(crate) fn sin_cos_array<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]
     let mut s = [0.0; N];
     let mut c = [0.0; N];
     if x.iter().all(|v| v.abs() <= REDUCTION_LIMIT) {
+        if N <= 8 {
+            // Padded to eight lanes (two AVX2 registers, no scalar tail for N = 6 or 7).
+            let mut xp = [0.0; 8];
+            xp[..N].copy_from_slice(x);
+            let (mut sp, mut cp) = ([0.0; 8], [0.0; 8]);
+            for i in 0..8 {
+                (sp[i], cp[i]) = reduced_sin_cos(xp[i]);
+            }
+            s.copy_from_slice(&sp[..N]);
+            c.copy_from_slice(&cp[..N]);
+            return (s, c);
+        }
         for i in 0..N {
             (s[i], c[i]) = reduced_sin_cos(x[i]);
         }
