@@ -551,7 +551,7 @@ fn solve(
 fn informative(m: &Mat<f64>, problem: &Problem) -> bool {
     let trace = |a: &Mat<f64>| (0..a.nrows()).map(|i| a[(i, i)]).sum::<f64>();
     let n = problem.len().max(1) as f64;
-    trace(m) > UNINFORMATIVE * trace(&problem.reach()) * problem.action_energy() / n
+    trace(m) > UNINFORMATIVE * problem.reach_trace() * problem.action_energy() / n
 }
 
 /// What the report is built from besides the solution.
@@ -674,44 +674,55 @@ fn refine(
     let (s, r, t) = (lam_r.nrows(), b.ncols(), b.nrows());
     let gmax = problem.reach_eigen()?.0.last().copied().unwrap_or(1.0);
     let g = problem.reach();
-    let g_hat = Mat::from_fn(t, t, |i, j| g[(i, j)] / gmax);
-    let (w, u) = (&spectrum.w_r, &spectrum.u_r);
+    let mut w = RefineWork::new(m, &g, gmax, b, s);
+    let (wr, u) = (&spectrum.w_r, &spectrum.u_r);
     // task-orthogonal rows: eigenvectors of Y B^T B Y^T, B^T B = diag(|b_k|^2)
     let d2: Vec<f64> = (0..r).map(|k| (0..t).map(|i| b[(i, k)] * b[(i, k)]).sum()).collect();
     let k_task =
         Mat::from_fn(s, s, |i, j| (0..r).map(|k| lam_r[(i, k)] * d2[k] * lam_r[(j, k)]).sum());
     let (_, rot) = sym_eigen(k_task.as_ref())?;
-    let y = rot.transpose() * lam_r;
-    let mut l = &y * b.transpose();
+    // Y = rot^T Lambda_r, then L = Y B^T
+    let y: Vec<f64> = (0..s * r)
+        .map(|x| (0..s).map(|k| rot[(k, x / r)] * lam_r[(k, x % r)]).sum())
+        .collect();
+    mul_t_into(&y, &w.b, s, r, t, &mut w.l);
     let floor = null_tolerance * spectrum.w_max;
     let (mut steps, mut last, mut converged) = (0, f64::INFINITY, false);
     while steps < MAX_REFINEMENT_STEPS {
-        if !metric_reorthonormalise(&mut l, &g_hat) {
+        if !w.metric_reorthonormalise() {
             return Ok(None);
         }
-        let (theta, rw) = generalised_residual(&l, m, &g_hat, b);
-        let (tw, tv) = sym_eigen(theta.as_ref())?;
+        w.generalised_residual();
+        let (tw, tv) = sym_eigen(MatRef::from_row_major_slice(&w.theta, s, s))?;
         // correction in the Ritz basis of Theta: x'_ik = -(V^T R_w u_k) / (w_k - theta_i)
-        let p = tv.transpose() * &rw;
-        let mut x = Mat::<f64>::zeros(s, r);
+        let p: Vec<f64> = (0..s * r)
+            .map(|x| (0..s).map(|k| tv[(k, x / r)] * w.rw[k * r + x % r]).sum())
+            .collect();
+        let mut x = vec![0.0; s * r];
         for k in s..r {
             for i in 0..s {
-                let gap = w[k] - tw[i];
+                let gap = wr[k] - tw[i];
                 if gap <= floor {
                     continue;
                 }
-                let c = -(0..r).map(|j| p[(i, j)] * u[(j, k)]).sum::<f64>() / gap;
+                let c = -(0..r).map(|j| p[i * r + j] * u[(j, k)]).sum::<f64>() / gap;
                 for j in 0..r {
-                    x[(i, j)] += c * u[(j, k)];
+                    x[i * r + j] += c * u[(j, k)];
                 }
             }
         }
-        let delta = &tv * x * b.transpose();
-        let size = delta.norm_max() / l.norm_max();
+        // delta = V X B^T
+        let vx: Vec<f64> = (0..s * r)
+            .map(|e| (0..s).map(|k| tv[(e / r, k)] * x[k * r + e % r]).sum())
+            .collect();
+        mul_t_into(&vx, &w.b, s, r, t, &mut w.tmp);
+        let size = max_abs(&w.tmp) / max_abs(&w.l);
         if !size.is_finite() || size > 0.1 {
             return Ok(None);
         }
-        l += &delta;
+        for (l, d) in w.l.iter_mut().zip(&w.tmp) {
+            *l += d;
+        }
         steps += 1;
         // converged to round-off, or no longer contracting (the residual's own round-off)
         if size <= 4.0 * f64::EPSILON {
@@ -727,53 +738,153 @@ fn refine(
         }
         last = size;
     }
-    if !metric_reorthonormalise(&mut l, &g_hat) {
+    if !w.metric_reorthonormalise() {
         return Ok(None);
     }
-    let (theta, rw) = generalised_residual(&l, m, &g_hat, b);
-    let two_e = (0..s).map(|i| theta[(i, i)]).sum();
-    let gram = &l * &g_hat * l.transpose();
+    w.generalised_residual();
+    let two_e = (0..s).map(|i| w.theta[i * s + i]).sum();
+    // L Ĝ L^T - I
+    mul_into(&w.l, &w.g_hat, s, t, t, &mut w.tmp);
+    mul_t_into(&w.tmp, &w.l, s, t, s, &mut w.c);
     let mut violation = 0.0;
     for i in 0..s {
         for j in 0..s {
-            violation = worse(violation, gram[(i, j)] - if i == j { 1.0 } else { 0.0 });
+            violation = worse(violation, w.c[i * s + j] - if i == j { 1.0 } else { 0.0 });
         }
     }
-    if !(converged && l.norm_max().is_finite() && violation < 1e-6) {
+    if !(converged && max_abs(&w.l).is_finite() && violation < 1e-6) {
         return Ok(None);
     }
-    Ok(Some(Refined { lambda: l, steps, kkt: rw.norm_max() / spectrum.scale, two_e }))
+    let kkt = max_abs(&w.rw) / spectrum.scale;
+    let lambda = Mat::from_fn(s, t, |i, j| w.l[i * t + j]);
+    Ok(Some(Refined { lambda, steps, kkt, two_e }))
 }
 
-/// `Theta = L M L^T` and the whitened residual `(L M - Theta L Ĝ) B` of rows `L`.
-fn generalised_residual(
-    l: &Mat<f64>,
-    m: &Mat<f64>,
-    g_hat: &Mat<f64>,
-    b: &Mat<f64>,
-) -> (Mat<f64>, Mat<f64>) {
-    let lm = l * m;
-    let theta = &lm * l.transpose();
-    let residual = &lm - &theta * l * g_hat;
-    (theta, residual * b)
+/// `max |a_i|`, NaN if any entry is NaN.
+fn max_abs(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |m, &x| worse(m, x))
 }
 
-/// `L <- (I - c/2 + 3c^2/8) L` with `c = L Ĝ L^T - I`, three times: the series of
-/// `(L Ĝ L^T)^{-1/2} L` for rows already close to `Ĝ`-orthonormal. It mixes rows only by
-/// `O(|c|)`, so rows of very different task norms stay apart. False (rows unchanged from
-/// the failing pass on) when `|c|` is too large for the series.
-fn metric_reorthonormalise(l: &mut Mat<f64>, g_hat: &Mat<f64>) -> bool {
-    let s = l.nrows();
-    for _ in 0..3 {
-        let c = &*l * g_hat * l.transpose() - Mat::<f64>::identity(s, s);
-        let size = c.norm_max();
-        if size.is_nan() || size >= 0.1 {
-            return false;
+/// `out = a b` for row-major `a` (`n x k`) and `b` (`k x m`).
+fn mul_into(a: &[f64], b: &[f64], n: usize, k: usize, m: usize, out: &mut [f64]) {
+    for i in 0..n {
+        let row = &mut out[i * m..(i + 1) * m];
+        row.fill(0.0);
+        for (l, &ail) in a[i * k..(i + 1) * k].iter().enumerate() {
+            for (o, blj) in row.iter_mut().zip(&b[l * m..(l + 1) * m]) {
+                *o += ail * blj;
+            }
         }
-        let f = Mat::<f64>::identity(s, s) - &c * 0.5 + &c * &c * 0.375;
-        *l = f * &*l;
     }
-    true
+}
+
+/// `out = a b^T` for row-major `a` (`n x k`) and `b` (`m x k`).
+fn mul_t_into(a: &[f64], b: &[f64], n: usize, k: usize, m: usize, out: &mut [f64]) {
+    for i in 0..n {
+        let ai = &a[i * k..(i + 1) * k];
+        for j in 0..m {
+            out[i * m + j] = ai.iter().zip(&b[j * k..(j + 1) * k]).map(|(x, y)| x * y).sum();
+        }
+    }
+}
+
+/// The matrices of [`refine`] row-major, and its buffers: allocated once per refinement,
+/// not once per product (the faer temporaries were most of a closed-form fit's time).
+struct RefineWork {
+    s: usize,
+    t: usize,
+    r: usize,
+    /// `M`, `t x t`.
+    m: Vec<f64>,
+    /// `Ĝ = G / max eig G`, `t x t`.
+    g_hat: Vec<f64>,
+    /// The basis `B`, `t x r`.
+    b: Vec<f64>,
+    /// The rows `L`, `s x t`.
+    l: Vec<f64>,
+    /// `s x t` scratch.
+    tmp: Vec<f64>,
+    tmp2: Vec<f64>,
+    /// `L M`, `s x t`.
+    lm: Vec<f64>,
+    /// `s x s`: `Theta = L M L^T`, and `c`, `c^2` and the factor of the reorthonormalisation.
+    theta: Vec<f64>,
+    c: Vec<f64>,
+    cc: Vec<f64>,
+    f: Vec<f64>,
+    /// The whitened residual `(L M - Theta L Ĝ) B`, `s x r`.
+    rw: Vec<f64>,
+}
+
+impl RefineWork {
+    fn new(m: &Mat<f64>, g: &Mat<f64>, gmax: f64, b: &Mat<f64>, s: usize) -> Self {
+        let (t, r) = (b.nrows(), b.ncols());
+        let row_major = |a: &Mat<f64>, scale: f64| -> Vec<f64> {
+            let c = a.ncols();
+            (0..a.nrows() * c).map(|x| a[(x / c, x % c)] / scale).collect()
+        };
+        RefineWork {
+            s,
+            t,
+            r,
+            m: row_major(m, 1.0),
+            g_hat: row_major(g, gmax),
+            b: row_major(b, 1.0),
+            l: vec![0.0; s * t],
+            tmp: vec![0.0; s * t],
+            tmp2: vec![0.0; s * t],
+            lm: vec![0.0; s * t],
+            theta: vec![0.0; s * s],
+            c: vec![0.0; s * s],
+            cc: vec![0.0; s * s],
+            f: vec![0.0; s * s],
+            rw: vec![0.0; s * r],
+        }
+    }
+
+    /// `theta = L M L^T` and `rw = (L M - Theta L Ĝ) B`.
+    fn generalised_residual(&mut self) {
+        let (s, t, r) = (self.s, self.t, self.r);
+        mul_into(&self.l, &self.m, s, t, t, &mut self.lm);
+        mul_t_into(&self.lm, &self.l, s, t, s, &mut self.theta);
+        // (Theta L) Ĝ, subtracted from L M
+        mul_into(&self.theta, &self.l, s, s, t, &mut self.tmp);
+        mul_into(&self.tmp, &self.g_hat, s, t, t, &mut self.tmp2);
+        for (x, y) in self.lm.iter_mut().zip(&self.tmp2) {
+            *x -= y;
+        }
+        mul_into(&self.lm, &self.b, s, t, r, &mut self.rw);
+    }
+
+    /// `L <- (I - c/2 + 3c^2/8) L` with `c = L Ĝ L^T - I`, three times: the series of
+    /// `(L Ĝ L^T)^{-1/2} L` for rows already close to `Ĝ`-orthonormal. It mixes rows only by
+    /// `O(|c|)`, so rows of very different task norms stay apart. False (rows unchanged
+    /// from the failing pass on) when `|c|` is too large for the series.
+    fn metric_reorthonormalise(&mut self) -> bool {
+        let (s, t) = (self.s, self.t);
+        for _ in 0..3 {
+            mul_into(&self.l, &self.g_hat, s, t, t, &mut self.tmp);
+            mul_t_into(&self.tmp, &self.l, s, t, s, &mut self.c);
+            for i in 0..s {
+                self.c[i * s + i] -= 1.0;
+            }
+            let size = max_abs(&self.c);
+            if size.is_nan() || size >= 0.1 {
+                return false;
+            }
+            mul_into(&self.c, &self.c, s, s, s, &mut self.cc);
+            for i in 0..s {
+                for j in 0..s {
+                    let e = i * s + j;
+                    self.f[e] =
+                        (if i == j { 1.0 } else { 0.0 } - self.c[e] * 0.5) + self.cc[e] * 0.375;
+                }
+            }
+            mul_into(&self.f, &self.l, s, s, t, &mut self.tmp);
+            std::mem::swap(&mut self.l, &mut self.tmp);
+        }
+        true
+    }
 }
 
 /// Orthonormal rows with the span of `l`'s: each row scaled to unit norm, then modified

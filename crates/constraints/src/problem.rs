@@ -653,6 +653,11 @@ impl Problem {
         self.full(&self.g)
     }
 
+    /// `tr G`, without building `G`.
+    pub(crate) fn reach_trace(&self) -> f64 {
+        (0..self.t).map(|i| self.g[i * self.t + i]).sum()
+    }
+
     /// Whether every entry of `G` is finite (false when a sum of squares overflowed).
     pub(crate) fn reach_is_finite(&self) -> bool {
         self.g.iter().all(|x| x.is_finite())
