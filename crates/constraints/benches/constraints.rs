@@ -119,6 +119,30 @@ fn peer(jac: &[f64], u: &[f64]) {
         problem = p.ok();
     }
     let Some(problem) = problem else { return println!("build_m failed") };
+    // The floor of any one-pass accumulation: reading the same arrays once and adding
+    // every entry (eight independent sums), best of as many runs.
+    let mut read = f64::INFINITY;
+    let mut total = 0.0;
+    for _ in 0..REPEATS {
+        let start = std::time::Instant::now();
+        let mut acc = [0.0f64; 8];
+        for chunk in std::hint::black_box(jac).chunks_exact(8).chain(u.chunks_exact(8)) {
+            for (a, x) in acc.iter_mut().zip(chunk) {
+                *a += x;
+            }
+        }
+        total += acc.iter().sum::<f64>();
+        read = read.min(start.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(total);
+    println!(
+        "build_m read floor (one pass summing J and u, {:.1} MB, best of {REPEATS}): {:.3} ms ({:.1} GB/s); ours: {:.3} ms, {:.2}x the floor",
+        8.0 * (jac.len() + u.len()) as f64 / 1e6,
+        read * 1e3,
+        8.0 * (jac.len() + u.len()) as f64 / read / 1e9,
+        ours * 1e3,
+        ours / read
+    );
     match out {
         Some(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);

@@ -682,9 +682,8 @@ fn refine(
         Mat::from_fn(s, s, |i, j| (0..r).map(|k| lam_r[(i, k)] * d2[k] * lam_r[(j, k)]).sum());
     let (_, rot) = sym_eigen(k_task.as_ref())?;
     // Y = rot^T Lambda_r, then L = Y B^T
-    let y: Vec<f64> = (0..s * r)
-        .map(|x| (0..s).map(|k| rot[(k, x / r)] * lam_r[(k, x % r)]).sum())
-        .collect();
+    let y: Vec<f64> =
+        (0..s * r).map(|x| (0..s).map(|k| rot[(k, x / r)] * lam_r[(k, x % r)]).sum()).collect();
     mul_t_into(&y, &w.b, s, r, t, &mut w.l);
     let floor = null_tolerance * spectrum.w_max;
     let (mut steps, mut last, mut converged) = (0, f64::INFINITY, false);
@@ -712,9 +711,8 @@ fn refine(
             }
         }
         // delta = V X B^T
-        let vx: Vec<f64> = (0..s * r)
-            .map(|e| (0..s).map(|k| tv[(e / r, k)] * x[k * r + e % r]).sum())
-            .collect();
+        let vx: Vec<f64> =
+            (0..s * r).map(|e| (0..s).map(|k| tv[(e / r, k)] * x[k * r + e % r]).sum()).collect();
         mul_t_into(&vx, &w.b, s, r, t, &mut w.tmp);
         let size = max_abs(&w.tmp) / max_abs(&w.l);
         if !size.is_finite() || size > 0.1 {
