@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
-use crate::linalg::{dot, worse, Cholesky};
+use crate::linalg::{dot, max_abs, Cholesky};
 
 /// Outcome of one AL-Newton run on a (scaled) `r x r` matrix `M`.
 #[derive(Debug, Clone)]
@@ -353,13 +353,6 @@ fn newton_step(w: &mut Work, rho: f64, last_tau: f64) -> Option<f64> {
     Some(if tau > 1e-13 * hscale { tau } else { 0.0 })
 }
 
-/// `max |a_i|`, NaN if any entry is NaN (`f64::max` would skip it and let a NaN gradient
-/// pass the convergence tests).
-#[inline(always)]
-fn max_abs(a: &[f64]) -> f64 {
-    a.iter().fold(0.0f64, |m, &x| worse(m, x))
-}
-
 /// Weight of the gauge term (the scaled `M` has `max |M| = 1`).
 const GAUGE: f64 = 1.0;
 
@@ -479,8 +472,7 @@ mod tests {
     }
 
     fn row_major(a: &Mat<f64>) -> Vec<f64> {
-        let c = a.ncols();
-        (0..a.nrows() * c).map(|x| a[(x / c, x % c)]).collect()
+        crate::linalg::row_major(a.as_ref())
     }
 
     /// Finite differences of the Lagrangian match the analytic gradient and Hessian.

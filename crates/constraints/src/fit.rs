@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::al_newton::{self, AlSettings};
 use crate::error::{Error, Result};
-use crate::linalg::{sym_eigen, sym_eigenvalues, worse};
+use crate::linalg::{max_abs, row_major, sym_eigen, sym_eigenvalues, worse};
 use crate::model::ConstraintModel;
 use crate::params::{ConstraintMethod, ConstraintParams, ValidConstraintParams};
 use crate::problem::Problem;
@@ -694,26 +694,29 @@ fn refine(
         w.generalised_residual();
         let (tw, tv) = sym_eigen(MatRef::from_row_major_slice(&w.theta, s, s))?;
         // correction in the Ritz basis of Theta: x'_ik = -(V^T R_w u_k) / (w_k - theta_i)
-        let p: Vec<f64> = (0..s * r)
-            .map(|x| (0..s).map(|k| tv[(k, x / r)] * w.rw[k * r + x % r]).sum())
-            .collect();
-        let mut x = vec![0.0; s * r];
+        for (e, p) in w.p.iter_mut().enumerate() {
+            let (i, j) = (e / r, e % r);
+            *p = (0..s).map(|k| tv[(k, i)] * w.rw[k * r + j]).sum();
+        }
+        w.x.fill(0.0);
         for k in s..r {
             for i in 0..s {
                 let gap = wr[k] - tw[i];
                 if gap <= floor {
                     continue;
                 }
-                let c = -(0..r).map(|j| p[i * r + j] * u[(j, k)]).sum::<f64>() / gap;
+                let c = -(0..r).map(|j| w.p[i * r + j] * u[(j, k)]).sum::<f64>() / gap;
                 for j in 0..r {
-                    x[i * r + j] += c * u[(j, k)];
+                    w.x[i * r + j] += c * u[(j, k)];
                 }
             }
         }
         // delta = V X B^T
-        let vx: Vec<f64> =
-            (0..s * r).map(|e| (0..s).map(|k| tv[(e / r, k)] * x[k * r + e % r]).sum()).collect();
-        mul_t_into(&vx, &w.b, s, r, t, &mut w.tmp);
+        for (e, vx) in w.vx.iter_mut().enumerate() {
+            let (i, j) = (e / r, e % r);
+            *vx = (0..s).map(|k| tv[(i, k)] * w.x[k * r + j]).sum();
+        }
+        mul_t_into(&w.vx, &w.b, s, r, t, &mut w.tmp);
         let size = max_abs(&w.tmp) / max_abs(&w.l);
         if !size.is_finite() || size > 0.1 {
             return Ok(None);
@@ -758,11 +761,6 @@ fn refine(
     Ok(Some(Refined { lambda, steps, kkt, two_e }))
 }
 
-/// `max |a_i|`, NaN if any entry is NaN.
-fn max_abs(a: &[f64]) -> f64 {
-    a.iter().fold(0.0, |m, &x| worse(m, x))
-}
-
 /// `out = a b` for row-major `a` (`n x k`) and `b` (`k x m`).
 fn mul_into(a: &[f64], b: &[f64], n: usize, k: usize, m: usize, out: &mut [f64]) {
     for i in 0..n {
@@ -787,7 +785,7 @@ fn mul_t_into(a: &[f64], b: &[f64], n: usize, k: usize, m: usize, out: &mut [f64
 }
 
 /// The matrices of [`refine`] row-major, and its buffers: allocated once per refinement,
-/// not once per product (the faer temporaries were most of a closed-form fit's time).
+/// so that its steps allocate nothing.
 struct RefineWork {
     s: usize,
     t: usize,
@@ -803,7 +801,7 @@ struct RefineWork {
     /// `s x t` scratch.
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
-    /// `L M`, `s x t`.
+    /// `L M`, then (after [`RefineWork::generalised_residual`]) `L M - Theta L Ĝ`, `s x t`.
     lm: Vec<f64>,
     /// `s x s`: `Theta = L M L^T`, and `c`, `c^2` and the factor of the reorthonormalisation.
     theta: Vec<f64>,
@@ -812,22 +810,25 @@ struct RefineWork {
     f: Vec<f64>,
     /// The whitened residual `(L M - Theta L Ĝ) B`, `s x r`.
     rw: Vec<f64>,
+    /// `s x r`: the residual in the Ritz basis of `Theta` (`V^T R_w`), the correction `X`
+    /// there, and `V X`.
+    p: Vec<f64>,
+    x: Vec<f64>,
+    vx: Vec<f64>,
 }
 
 impl RefineWork {
     fn new(m: &Mat<f64>, g: &Mat<f64>, gmax: f64, b: &Mat<f64>, s: usize) -> Self {
         let (t, r) = (b.nrows(), b.ncols());
-        let row_major = |a: &Mat<f64>, scale: f64| -> Vec<f64> {
-            let c = a.ncols();
-            (0..a.nrows() * c).map(|x| a[(x / c, x % c)] / scale).collect()
-        };
+        let mut g_hat = row_major(g.as_ref());
+        g_hat.iter_mut().for_each(|x| *x /= gmax);
         RefineWork {
             s,
             t,
             r,
-            m: row_major(m, 1.0),
-            g_hat: row_major(g, gmax),
-            b: row_major(b, 1.0),
+            m: row_major(m.as_ref()),
+            g_hat,
+            b: row_major(b.as_ref()),
             l: vec![0.0; s * t],
             tmp: vec![0.0; s * t],
             tmp2: vec![0.0; s * t],
@@ -837,6 +838,9 @@ impl RefineWork {
             cc: vec![0.0; s * s],
             f: vec![0.0; s * s],
             rw: vec![0.0; s * r],
+            p: vec![0.0; s * r],
+            x: vec![0.0; s * r],
+            vx: vec![0.0; s * r],
         }
     }
 

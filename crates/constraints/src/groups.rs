@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::fit::ConstraintReport;
+use crate::linalg::row_major;
 use crate::model::{ConstraintModel, ProjectorWorkspace};
 use crate::params::{ConstraintMethod, ConstraintParams};
 use crate::stream::GroupedLearner;
@@ -413,13 +414,4 @@ fn check_lengths(jacobians: usize, rows: usize, groups: Option<&[i64]>) -> Resul
         });
     }
     check_groups(jacobians, groups)
-}
-
-/// The entries of `m`, row after row.
-fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(m.nrows() * m.ncols());
-    for i in 0..m.nrows() {
-        out.extend((0..m.ncols()).map(|j| m[(i, j)]));
-    }
-    out
 }

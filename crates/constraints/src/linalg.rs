@@ -273,6 +273,22 @@ pub(crate) fn worse(worst: f64, a: f64) -> f64 {
     }
 }
 
+/// `max |a_i|`, NaN if any entry is NaN (`f64::max` would skip it and let a NaN gradient
+/// pass the convergence tests).
+#[inline(always)]
+pub(crate) fn max_abs(a: &[f64]) -> f64 {
+    a.iter().fold(0.0f64, |m, &x| worse(m, x))
+}
+
+/// The entries of `m` row by row.
+pub(crate) fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    let mut out = Vec::with_capacity(m.nrows() * m.ncols());
+    for i in 0..m.nrows() {
+        out.extend((0..m.ncols()).map(|j| m[(i, j)]));
+    }
+    out
+}
+
 /// `sum a_k b_k` over the shorter length, in eight partial sums added in a fixed order (the
 /// same bits on every instruction set). The compiler may not reorder a single running sum,
 /// so that form neither vectorises nor overlaps its additions; at the AL-Newton's lengths
