@@ -235,7 +235,7 @@ mod tests {
     fn weakly_reached_rows_are_refined_to_round_off() -> anyhow::Result<()> {
         let sim = nullspace_sim::generate(&nullspace_sim::WipingConfig::default(), 5, 1, 1)?;
         let ds = &sim.dataset;
-        let (t, q, n) = (9, ds.jacobian()?.cols(), ds.len());
+        let (t, q, n) = (ds.jacobian()?.rows(), ds.jacobian()?.cols(), ds.len());
         let jac = ds.jacobian()?.as_slice();
         let pi = ds.pi.as_ref().context("pi")?.as_slice();
         let u = observations(ds, 4)?;

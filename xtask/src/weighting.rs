@@ -4,18 +4,14 @@
 //! wiping simulator's model, `pi_i + noise |pi_i| z`, then projected). Both weightings on
 //! both noise models, on the same data:
 //!
-//! - the CCL toys (500 + 500 samples, noise-free data from `generate_toy` with the noise
-//!   added here: additive 0.01 on `u`, as the toys have it, or proportional to `pi` before
-//!   the projection), each fitted by the default selection with either weighting;
+//! - the CCL toys (500 + 500 samples; `ToyNoise::Additive` 0.01 on `u`, as the toolbox's
+//!   toys have it, or `ToyNoise::Proportional` to `pi` before the constraint), each fitted
+//!   by the default selection with either weighting;
 //! - the wiping task (Table II's protocol, its first trials per Nc, the tuned LWCCL with
 //!   either weighting).
 
-use anyhow::Context;
-use nullspace_data::Matrix;
 use nullspace_policy::{CclWeighting, FieldParams, Projection, SelectionParams};
-use nullspace_sim::{ToyConfig, ToyPolicy};
-use rand::SeedableRng;
-use rand_distr::{Distribution, StandardNormal};
+use nullspace_sim::{ToyConfig, ToyNoise, ToyPolicy};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -47,7 +43,7 @@ const WEIGHTINGS: [CclWeighting; 2] = [CclWeighting::Uniform, CclWeighting::Squa
 
 #[derive(Debug, Serialize)]
 struct Row {
-    problem: &'static str,
+    problem: String,
     noise: String,
     weighting: CclWeighting,
     nupe: MeanStd,
@@ -57,35 +53,14 @@ struct Row {
     cases: usize,
 }
 
-/// The toy's training set with `noise`, from its noise-free version.
-fn noisy_training_set(policy: ToyPolicy, noise: Noise, seed: u64) -> anyhow::Result<Problem> {
-    let clean = ToyConfig { policy, noise: 0.0, ..Default::default() };
-    let mut problem = toy_with(&clean, "toy", seed)?;
-    let train = &mut problem.train;
-    let ns = train.ns_u.as_ref().context("ns_u")?.view();
-    let pi = train.pi.as_ref().context("pi")?.view();
-    let lambda = train.lambda.as_ref().context("lambda")?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(derive_seed(seed, 3));
-    let (n, q) = (ns.nrows(), ns.ncols());
-    let mut u = Vec::with_capacity(n * q);
-    for k in 0..n {
-        let mut z = [0.0; 2];
-        for v in &mut z {
-            *v = StandardNormal.sample(&mut rng);
-        }
-        match noise {
-            Noise::Additive(s) => u.extend((0..q).map(|i| ns[(k, i)] + s * z[i])),
-            Noise::Proportional(s) => {
-                // e = sigma |pi| z, projected by N = I - a aᵀ like the policy itself
-                let a = &lambda.as_slice()[k * q..(k + 1) * q];
-                let e: Vec<f64> = (0..q).map(|i| s * pi[(k, i)].abs() * z[i]).collect();
-                let ae: f64 = a.iter().zip(&e).map(|(a, e)| a * e).sum();
-                u.extend((0..q).map(|i| ns[(k, i)] + e[i] - a[i] * ae));
-            }
-        }
-    }
-    train.u = Matrix::new(n, q, u)?;
-    Ok(problem)
+/// The toy problem with `noise` in its training actions (its test set is scored on the
+/// noise-free targets).
+fn noisy_problem(policy: ToyPolicy, noise: Noise, seed: u64) -> anyhow::Result<Problem> {
+    let (noise, noise_model) = match noise {
+        Noise::Additive(s) => (s, ToyNoise::Additive),
+        Noise::Proportional(s) => (s, ToyNoise::Proportional),
+    };
+    toy_with(&ToyConfig { policy, noise, noise_model, ..Default::default() }, "toy", seed)
 }
 
 fn toy_rows(seeds: &[u64]) -> anyhow::Result<Vec<Row>> {
@@ -98,7 +73,7 @@ fn toy_rows(seeds: &[u64]) -> anyhow::Result<Vec<Row>> {
     let scores: Vec<[(f64, f64); 2]> = jobs
         .par_iter()
         .map(|&(p, k, seed)| -> anyhow::Result<[(f64, f64); 2]> {
-            let problem = noisy_training_set(problems[p].0, NOISES[k], seed)?;
+            let problem = noisy_problem(problems[p].0, NOISES[k], seed)?;
             let mut out = [(0.0, 0.0); 2];
             for (slot, &w) in out.iter_mut().zip(&WEIGHTINGS) {
                 let fit = SelectionParams { seed, ccl_weighting: w, ..Default::default() }.fit(
@@ -124,18 +99,18 @@ fn toy_rows(seeds: &[u64]) -> anyhow::Result<Vec<Row>> {
                 .filter(|(j, _)| j.0 == p && j.1 == k)
                 .map(|(_, s)| s)
                 .collect();
-            rows.extend(rows_of(name, noise.label(), &these));
+            rows.extend(rows_of(name, &noise.label(), &these));
         }
     }
     Ok(rows)
 }
 
 /// One row per weighting from paired scores (index 0 Uniform, 1 SquaredNorm).
-fn rows_of(problem: &'static str, noise: String, these: &[&[(f64, f64); 2]]) -> Vec<Row> {
+fn rows_of(problem: &str, noise: &str, these: &[&[(f64, f64); 2]]) -> Vec<Row> {
     (0..2)
         .map(|w| Row {
-            problem,
-            noise: noise.clone(),
+            problem: problem.to_owned(),
+            noise: noise.to_owned(),
             weighting: WEIGHTINGS[w],
             nupe: MeanStd::of(&these.iter().map(|s| s[w].0).collect::<Vec<_>>()),
             ncpe: MeanStd::of(&these.iter().map(|s| s[w].1).collect::<Vec<_>>()),
@@ -170,12 +145,8 @@ fn wiping_rows(trials: usize, protocol: Protocol, seed: u64) -> anyhow::Result<V
             .map(|(a, b)| [(a.ccl.nupe, a.ccl.ncpe), (b.ccl.nupe, b.ccl.ncpe)])
             .collect();
         let refs: Vec<&[(f64, f64); 2]> = paired.iter().collect();
-        let name: &'static str = match nc {
-            8 => "wiping, LWCCL tuned, Nc = 8",
-            12 => "wiping, LWCCL tuned, Nc = 12",
-            _ => "wiping, LWCCL tuned, Nc = 20",
-        };
-        rows.extend(rows_of(name, "proportional 2-20% (the simulator's)".into(), &refs));
+        let name = format!("wiping, LWCCL tuned, Nc = {nc}");
+        rows.extend(rows_of(&name, "proportional 2-20% (the simulator's)", &refs));
     }
     Ok(rows)
 }

@@ -86,5 +86,5 @@ pub use rollout::{
 pub use surface::{lambda, Decomposition, Surface, CONSTRAINT_ROWS, TASK_ROWS};
 pub use toys::{
     generate_planar_arm, generate_toy, planar_jacobian, planar_policy, PlanarArmConfig, ToyConfig,
-    ToyPolicy, PLANAR_REST,
+    ToyNoise, ToyPolicy, PLANAR_REST,
 };

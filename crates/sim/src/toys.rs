@@ -51,6 +51,17 @@ impl ToyPolicy {
     }
 }
 
+/// How [`generate_toy`] makes its observations noisy.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum ToyNoise {
+    /// `u = N pi + noise z`: the same level for every sample (the CCL toolbox's toys).
+    #[default]
+    Additive,
+    /// `u = N (pi + noise |pi| z)`, componentwise: noise proportional to the policy and then
+    /// constrained, as the wiping simulator draws it.
+    Proportional,
+}
+
 /// Settings of [`generate_toy`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ToyConfig {
@@ -58,13 +69,20 @@ pub struct ToyConfig {
     pub policy: ToyPolicy,
     /// Samples (the toolbox uses 500 for training and 500 for testing).
     pub samples: usize,
-    /// Standard deviation of the Gaussian noise added to each component of `u`.
+    /// Standard deviation of the Gaussian noise (see [`ToyConfig::noise_model`]).
     pub noise: f64,
+    /// Where the noise enters.
+    pub noise_model: ToyNoise,
 }
 
 impl Default for ToyConfig {
     fn default() -> Self {
-        Self { policy: ToyPolicy::Linear, samples: 500, noise: 0.01 }
+        Self {
+            policy: ToyPolicy::Linear,
+            samples: 500,
+            noise: 0.01,
+            noise_model: ToyNoise::Additive,
+        }
     }
 }
 
@@ -103,13 +121,20 @@ pub fn generate_toy(config: &ToyConfig, seed: u64) -> Result<Dataset, Error> {
         let a = random_direction(&mut rng);
         let p = config.policy.eval(s);
         // N = I - a aᵀ for a unit row a (eq. 2: A^+ A = a aᵀ).
-        let ap = a[0] * p[0] + a[1] * p[1];
-        let ns = [p[0] - a[0] * ap, p[1] - a[1] * ap];
+        let project = |v: [f64; 2]| {
+            let av = a[0] * v[0] + a[1] * v[1];
+            [v[0] - a[0] * av, v[1] - a[1] * av]
+        };
+        let ns = project(p);
         x.extend_from_slice(&s);
         pi.extend_from_slice(&p);
         ns_u.extend_from_slice(&ns);
-        for v in ns {
-            u.push(v + if config.noise > 0.0 { noise.sample(&mut rng) } else { 0.0 });
+        let mut draw = || if config.noise > 0.0 { noise.sample(&mut rng) } else { 0.0 };
+        match config.noise_model {
+            ToyNoise::Additive => u.extend(ns.map(|v| v + draw())),
+            ToyNoise::Proportional => {
+                u.extend(project(p.map(|v| v + config.noise * v.abs() * draw())))
+            }
         }
         lambdas.extend_from_slice(&a);
     }
@@ -122,9 +147,10 @@ pub fn generate_toy(config: &ToyConfig, seed: u64) -> Result<Dataset, Error> {
     data.lambda = Some(Stack::new(n, 1, 2, lambdas)?);
     data.group = Some((0..n as i64).collect());
     data.meta = Metadata::new(format!(
-        "nullspace-sim toy {} (samples {n}, noise {}, seed {seed})",
+        "nullspace-sim toy {} (samples {n}, noise {}{}, seed {seed})",
         config.policy.name(),
-        config.noise
+        config.noise,
+        if config.noise_model == ToyNoise::Proportional { " proportional" } else { "" }
     ));
     Ok(data)
 }
@@ -278,7 +304,11 @@ mod tests {
     #[test]
     fn toys_lie_in_the_null_space_and_follow_their_policy() {
         for policy in [ToyPolicy::Linear, ToyPolicy::LimitCycle] {
-            let d = generate_toy(&ToyConfig { policy, samples: 200, noise: 0.0 }, 3).unwrap();
+            let d = generate_toy(
+                &ToyConfig { policy, samples: 200, noise: 0.0, ..Default::default() },
+                3,
+            )
+            .unwrap();
             assert_null_space(&d);
             let (x, pi) = (&d.x, d.pi.as_ref().unwrap());
             for i in 0..d.len() {
@@ -309,6 +339,45 @@ mod tests {
         let var: f64 =
             d.u.as_slice().iter().zip(ns.as_slice()).map(|(u, t)| (u - t).powi(2)).sum::<f64>() / n;
         assert!((var.sqrt() - 0.05).abs() < 0.003, "noise std {}", var.sqrt());
+    }
+
+    /// Proportional noise is drawn before the constraint: the noisy `u` stays in the null
+    /// space (additive noise leaves it), its error grows with `|pi|`, and without noise the
+    /// two models give the same file.
+    #[test]
+    fn proportional_noise_is_constrained_and_scales_with_the_policy() {
+        let cfg = |noise, noise_model| ToyConfig {
+            samples: 4000,
+            noise,
+            noise_model,
+            ..Default::default()
+        };
+        let prop = generate_toy(&cfg(0.1, ToyNoise::Proportional), 1).unwrap();
+        let add = generate_toy(&cfg(0.1, ToyNoise::Additive), 1).unwrap();
+        let a = prop.lambda.as_ref().unwrap();
+        let au = |d: &Dataset, i: usize| {
+            let (l, u) = (a.matrix(i), d.u.row(i));
+            l[0] * u[0] + l[1] * u[1]
+        };
+        assert!((0..prop.len()).all(|i| au(&prop, i).abs() < 1e-12));
+        assert!((0..add.len()).filter(|&i| au(&add, i).abs() > 1e-3).count() > add.len() / 2);
+        // relative error: the same order for slow and fast samples
+        let (pi, ns) = (prop.pi.as_ref().unwrap(), prop.ns_u.as_ref().unwrap());
+        let (mut slow, mut fast) = (Vec::new(), Vec::new());
+        for i in 0..prop.len() {
+            let e: f64 =
+                (0..2).map(|k| (prop.u.row(i)[k] - ns.row(i)[k]).powi(2)).sum::<f64>().sqrt();
+            let p: f64 = pi.row(i).iter().map(|v| v * v).sum::<f64>().sqrt();
+            if p < 1.5 {
+                slow.push(e)
+            } else if p > 3.0 {
+                fast.push(e)
+            }
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        assert!(mean(&fast) > 2.0 * mean(&slow), "fast {} slow {}", mean(&fast), mean(&slow));
+        let quiet = |m| generate_toy(&cfg(0.0, m), 1).unwrap().u;
+        assert_eq!(quiet(ToyNoise::Proportional), quiet(ToyNoise::Additive));
     }
 
     #[test]
