@@ -133,7 +133,8 @@ pub fn generate_toy(config: &ToyConfig, seed: u64) -> Result<Dataset, Error> {
         match config.noise_model {
             ToyNoise::Additive => u.extend(ns.map(|v| v + draw())),
             ToyNoise::Proportional => {
-                u.extend(project(p.map(|v| v + config.noise * v.abs() * draw())))
+                // `draw` has the standard deviation `noise` already
+                u.extend(project(p.map(|v| v + v.abs() * draw())))
             }
         }
         lambdas.extend_from_slice(&a);
@@ -376,6 +377,16 @@ mod tests {
         }
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         assert!(mean(&fast) > 2.0 * mean(&slow), "fast {} slow {}", mean(&fast), mean(&slow));
+        // its size: E |N e|^2 = noise^2 sum_i pi_i^2 N_ii for e_i = noise |pi_i| z_i
+        let (mut err, mut expected) = (0.0, 0.0);
+        for i in 0..prop.len() {
+            let l = a.matrix(i);
+            for k in 0..2 {
+                err += (prop.u.row(i)[k] - ns.row(i)[k]).powi(2);
+                expected += 0.01 * pi.row(i)[k].powi(2) * (1.0 - l[k] * l[k]);
+            }
+        }
+        assert!((err / expected - 1.0).abs() < 0.1, "noise power {} of the asked", err / expected);
         let quiet = |m| generate_toy(&cfg(0.0, m), 1).unwrap().u;
         assert_eq!(quiet(ToyNoise::Proportional), quiet(ToyNoise::Additive));
     }
