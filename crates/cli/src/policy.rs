@@ -86,8 +86,8 @@ pub struct LearnArgs {
     #[arg(long, default_value_t = nullspace_policy::select::DEFAULT_FOLDS)]
     pub folds: usize,
     /// How CCL weights its samples (CPL ignores it): squared-norm suits noise of a fixed
-    /// level, uniform noise proportional to the motion (docs/results/weighting.md: each is
-    /// 4-100x better than the other on the noise it suits).
+    /// level, uniform noise proportional to the motion (on the CCL toys each is clearly
+    /// better than the other on the noise it suits: docs/results/weighting.md).
     #[arg(long, value_enum, default_value_t = CclWeightsArg::SquaredNorm)]
     pub ccl_weights: CclWeightsArg,
     /// Seed of k-means.

@@ -104,8 +104,8 @@ pub enum CclWeighting {
     /// That reasoning needs noise of a fixed level `sigma`. Noise proportional to the
     /// motion tilts every `û_n` by about the same angle, and these weights then only let
     /// the fast samples outvote the slow ones: use [`CclWeighting::Uniform`] there
-    /// (`docs/results/weighting.md`: 4-12x worse than uniform on the toys with 10-20%
-    /// proportional noise).
+    /// (`docs/results/weighting.md`: worse than uniform on the CCL toys with proportional
+    /// noise, in 39 of 40 cases).
     SquaredNorm,
 }
 
