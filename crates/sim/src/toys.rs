@@ -380,10 +380,9 @@ mod tests {
         // its size: E |N e|^2 = noise^2 sum_i pi_i^2 N_ii for e_i = noise |pi_i| z_i
         let (mut err, mut expected) = (0.0, 0.0);
         for i in 0..prop.len() {
-            let l = a.matrix(i);
-            for k in 0..2 {
+            for (k, l) in a.matrix(i).iter().enumerate() {
                 err += (prop.u.row(i)[k] - ns.row(i)[k]).powi(2);
-                expected += 0.01 * pi.row(i)[k].powi(2) * (1.0 - l[k] * l[k]);
+                expected += 0.01 * pi.row(i)[k].powi(2) * (1.0 - l * l);
             }
         }
         assert!((err / expected - 1.0).abs() < 0.1, "noise power {} of the asked", err / expected);
