@@ -870,20 +870,24 @@ impl<'a> Validation<'a> {
         // them would be pairs x ridges x q values: gigabytes on wiping-sized data).
         let mut ws = Workspace::new(q, p);
         for block in (0..k).collect::<Vec<_>>().chunks(MODELS_PER_BLOCK) {
-            let per_model: Vec<Result<Vec<f64>>> = if parallel {
+            let per_model: Vec<Result<ModelPredictions>> = if parallel {
                 block.par_iter().map_init(|| Workspace::new(q, p), |ws, &m| one(ws, m)).collect()
             } else {
                 block.iter().map(|&m| one(&mut ws, m)).collect()
             };
             for (&m, contributions) in block.iter().zip(per_model) {
                 let (idx, w) = self.table.model(m);
-                let Ok(c) = contributions else {
-                    // Only a ridge of 0 can fail; mark every ridge of 0.
+                let Ok(ModelPredictions { values: c, failed }) = contributions else {
+                    // Only a ridge of 0 can fail (its failure is reported in `failed`);
+                    // anything else marks every ridge of 0, as a refit would fail.
                     for (r, &ridge) in ridges.iter().enumerate() {
                         singular[r] |= ridge == 0.0;
                     }
                     continue;
                 };
+                for (s, f) in singular.iter_mut().zip(&failed) {
+                    *s |= f;
+                }
                 let mut i = 0;
                 for (&s, &wt) in idx.iter().zip(w) {
                     let j = at[s as usize];
@@ -927,7 +931,8 @@ impl<'a> Validation<'a> {
 
     /// For model `m`: `w_s B_{m,f(s),r} phi_m(z_s)` for each of its scored samples `s` (in
     /// table order; `at` marks the scored samples) and ridge `r`, where `B_{m,f,r}` is
-    /// fitted without fold `f`.
+    /// fitted without fold `f`. A ridge of 0 whose system is singular on some fold is
+    /// marked failed (its values are zero) without touching the other ridges' values.
     fn local_model_predictions(
         &self,
         problems: &LocalProblems<'_>,
@@ -935,7 +940,7 @@ impl<'a> Validation<'a> {
         m: usize,
         ridges: &[f64],
         at: &[u32],
-    ) -> Result<Vec<f64>> {
+    ) -> Result<ModelPredictions> {
         let (q, d) = (self.data.q, self.fields.dim());
         let p = d + 1;
         let nf = self.folds.folds;
@@ -970,6 +975,7 @@ impl<'a> Validation<'a> {
         let nr = ridges.len();
         let mut out = vec![0.0; outputs * nr * q];
         let mut coefficients = vec![vec![0.0; q * p]; nr];
+        let mut failed = vec![false; nr];
         let centre = &self.fields.centres[m * d..(m + 1) * d];
         let inv_h = 1.0 / self.fields.width;
         let mut phi = vec![0.0; p];
@@ -990,7 +996,17 @@ impl<'a> Validation<'a> {
             ws.r.copy_from(&train_r);
             problems.expand(ws);
             for (r, &ridge) in ridges.iter().enumerate() {
-                problems.solve_expanded(ws, m, ridge, &mut coefficients[r])?;
+                if failed[r] {
+                    continue;
+                }
+                match problems.solve_expanded(ws, m, ridge, &mut coefficients[r]) {
+                    Ok(_) => {}
+                    Err(_) if ridge == 0.0 => {
+                        failed[r] = true;
+                        coefficients[r].fill(0.0);
+                    }
+                    Err(e) => return Err(e),
+                }
             }
             for &i in &by_fold[f] {
                 let (s, wt) = (idx[i] as usize, w[i]);
@@ -1009,7 +1025,7 @@ impl<'a> Validation<'a> {
                 }
             }
         }
-        Ok(out)
+        Ok(ModelPredictions { values: out, failed })
     }
 
     /// The global model's features and the system of every fold that trains a scored
@@ -1070,6 +1086,13 @@ impl<'a> Validation<'a> {
         }
         sums
     }
+}
+
+/// What [`Validation::local_model_predictions`] gives for one model: the weighted predictions,
+/// and which ridges (only a ridge of 0 can) failed on a singular system.
+struct ModelPredictions {
+    values: Vec<f64>,
+    failed: Vec<bool>,
 }
 
 #[cfg(test)]

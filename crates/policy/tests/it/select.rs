@@ -361,3 +361,36 @@ fn racing_keeps_the_survivors_scores_to_the_bit() {
         }
     }
 }
+
+/// A ridge of 0 that is singular on some model and fold is the only candidate it removes:
+/// the other ridges score as they do without it. Folds by region (x_0), narrow fields on
+/// all the data: a model in one region sees almost nothing of the other regions' samples,
+/// so without a ridge its fold system is singular.
+#[test]
+fn a_singular_ridge_of_zero_leaves_the_other_ridges_scores_alone() {
+    let d = toy(ToyPolicy::Linear, 150, 4);
+    let x = Mat::from_fn(d.len(), 2, |i, j| d.x.row(i)[j]);
+    let u = Mat::from_fn(d.len(), 2, |i, j| d.u.row(i)[j]);
+    let groups: Vec<i64> = (0..d.len()).map(|i| ((x[(i, 0)] + 1.0) * 1.5).floor() as i64).collect();
+    let fp = FieldParams { allocation: Allocation::Fixed { models: 40 }, ..Default::default() };
+    let select = |ridges: Vec<f64>| {
+        let sp = SelectionParams {
+            folds: 3,
+            ridges,
+            local_widths: vec![0.15],
+            global_widths: vec![],
+            fold_fields: false,
+            race: None,
+            ..Default::default()
+        };
+        let fit = sp.fit(x.as_ref(), u.as_ref(), Projection::Ccl, Some(&groups), &fp).unwrap();
+        fit.policy.report().selection.clone().unwrap()
+    };
+    let with_zero = select(vec![0.0, 1e-3, 1e-1]);
+    let without = select(vec![1e-3, 1e-1]);
+    assert!(with_zero.candidates[0].score.is_none(), "ridge 0 was not singular here");
+    for (a, b) in with_zero.candidates[1..].iter().zip(&without.candidates) {
+        assert_eq!(a.score.map(f64::to_bits), b.score.map(f64::to_bits), "ridge {}", b.ridge);
+        assert!(b.score.is_some());
+    }
+}
