@@ -185,7 +185,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if jobs.is_empty() {
         bail!("{}: no recording starts in group {:?}", args.data.display(), args.group);
     }
-    let rows: anyhow::Result<Vec<Row>> = jobs
+    // Every rollout's result first, then the first error in start order (rayon's collect
+    // into a `Result` keeps whichever error a thread meets first).
+    let rows: Vec<anyhow::Result<Row>> = jobs
         .par_iter()
         .map(|(s, end, g, model, start)| {
             // One workspace per rollout, not one per step.
@@ -210,7 +212,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             })
         })
         .collect();
-    let rows = rows?;
+    let rows = rows.into_iter().collect::<anyhow::Result<Vec<Row>>>()?;
     let tau = std::f64::consts::TAU;
     for r in &rows {
         say!(

@@ -112,8 +112,16 @@ impl ValidSeparationParams {
         let groups: Vec<(i64, Vec<usize>)> =
             data.groups().into_iter().map(|g| (g, data.indices_of_group(g))).collect();
         let one = |(g, idx): &(i64, Vec<usize>)| separate_group(data, &p, *g, idx);
+        // Every group's result first, then the first error in group order: rayon's
+        // collect into a `Result` stops at whichever error a thread meets first, and the
+        // message would name a different group from run to run.
         let outs: Vec<GroupOut> = if p.parallel {
-            groups.par_iter().map(one).collect::<Result<_>>()?
+            groups
+                .par_iter()
+                .map(one)
+                .collect::<Vec<Result<_>>>()
+                .into_iter()
+                .collect::<Result<_>>()?
         } else {
             groups.iter().map(one).collect::<Result<_>>()?
         };

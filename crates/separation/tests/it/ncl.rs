@@ -125,3 +125,34 @@ fn too_few_samples_for_the_model_is_an_error_naming_the_group() {
         Err(nullspace_separation::Error::TooFewSamples { group: 0, samples: 10, needed: 20, .. })
     ));
 }
+
+/// With the groups separated in parallel, the error is the first group's, whatever thread
+/// meets its error first (rayon's collect into a `Result` keeps the first one met). Group 0
+/// is large, so its error comes after copying its samples, when the small groups' errors
+/// have long been met on the other threads.
+#[test]
+fn the_error_of_a_parallel_separation_names_the_first_failing_group() {
+    let (big, _) = turning(1, 400_000);
+    let (small, _) = turning(15, 10);
+    let cat = |a: &Matrix, b: &Matrix| {
+        let v = [a.as_slice(), b.as_slice()].concat();
+        Matrix::new(a.rows() + b.rows(), a.cols(), v).unwrap()
+    };
+    let mut data = Dataset::from_states(cat(&big.x, &small.x), cat(&big.u, &small.u)).unwrap();
+    let groups = (0..big.len()).map(|_| 0).chain((0..small.len()).map(|i| 1 + i as i64 / 10));
+    data.group = Some(groups.collect());
+    let p = SeparationParams {
+        method: SeparationMethod::Ncl,
+        models: 500_000,
+        parallel: true,
+        ..Default::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+    for _ in 0..5 {
+        let e = pool.install(|| p.fit(&data));
+        assert!(
+            matches!(e, Err(nullspace_separation::Error::TooFewSamples { group: 0, .. })),
+            "{e:?}"
+        );
+    }
+}
